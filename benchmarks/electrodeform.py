@@ -44,7 +44,7 @@ def run(settings: Settings, from_json: bool) -> dict:
     path = RUNS / f"{name}.json"
     if not (from_json or name in COMPUTED):
         print(f"running {name} ...", flush=True)
-        write_json(path, simulate(settings, progress=False))
+        write_json(path, simulate(settings).to_dict())
         COMPUTED.add(name)
     return json.loads(path.read_text())
 

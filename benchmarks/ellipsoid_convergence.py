@@ -18,14 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from rbc_ngs.experiments.ellipsoid import RESOLUTIONS, solve
+from rbc_ngs.experiments.ellipsoid import RESOLUTIONS, Settings, simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 # the paper's COMSOL meshes (§5.1), quadratic Lagrange elements: nodal points = dofs
 PAPER = [("paper, COMSOL coarse", 7_089, 7.1e-3, 6.7e-2),
          ("paper, COMSOL fine", 510_051, 4.5e-4, 2.1e-2)]
 
-RUNS = [  # (series, keyword arguments of rbc_ngs.experiments.ellipsoid.solve over BASE)
+RUNS = [  # (series, fields of rbc_ngs.experiments.ellipsoid.Settings over BASE)
     *[("h, p = 2", dict(order=2, refinements=r)) for r in range(3)],
     *[("h, p = 3", dict(order=3, refinements=r)) for r in range(2)],
     *[("p", dict(order=p)) for p in (2, 3, 4, 5)],
@@ -42,8 +42,7 @@ def run_all():
     rows = []
     for series, kwargs in RUNS:
         t0 = time.perf_counter()
-        result = solve(**{**BASE, **kwargs})
-        result.pop("_objects")
+        result = simulate(Settings(**{**BASE, **kwargs})).to_dict()
         result["series"], result["total_s"] = series, time.perf_counter() - t0
         rows.append(result)
         print(f"  {series}: {result['ndof']} dofs, {result['total_s']:.1f} s", file=sys.stderr,
@@ -56,9 +55,9 @@ def table(rows) -> str:
             "total s | error Ψ | error f_Γ (36) | error f_Γ direct | half force pN | force error |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
-        i = r["inputs"]
+        i, m = r["inputs"], r["mesh"]
         lines.append(
-            f"| {r['series']} | {i['order']} | {i['refinements']} | {i['curvature_safety']:g} | "
+            f"| {r['series']} | {m['order']} | {i['refinements']} | {m['curvature_safety']:g} | "
             f"{i['bc']}{'' if i['symmetric'] else ', full'} | {i['box_factor']:g} | "
             f"{r['ndof']:,} | "
             f"{r['iterations']} | {r['wall_times_s']['solve']:.1f} | {r['total_s']:.1f} | "

@@ -104,7 +104,7 @@ def main() -> None:
         if args.from_json:
             results[name] = json.loads(path.read_text())
             continue
-        results[name] = tweezers.simulate(resolution=name, progress=False).result
+        results[name] = tweezers.simulate(tweezers.Settings(resolution=name)).to_dict()
         write_json(path, results[name])
         results[name] = json.loads(path.read_text())
         print("\n".join(cost_table({name: results[name]})), flush=True)

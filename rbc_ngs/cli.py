@@ -1,22 +1,34 @@
 """`rbc-ngs` command line: one sub-command per experiment.
 
 Each experiment module in :mod:`rbc_ngs.experiments` registered in ``COMMANDS`` provides
-``add_arguments(parser)``, ``run(args) -> dict`` (every reported number, SI units) and
-``summary(result) -> str`` (a short human table). The CLI adds the common options ``--config``
-(TOML file whose keys are the options' argparse destination names: mostly the option name with
-underscores, ``membrane_h = 0.5e-6`` for ``--membrane-h``, but a flag's destination may differ,
-e.g. ``symmetric = false`` for ``--full``, ``progress = false`` for ``--no-progress``),
-``--json FILE`` and ``--out DIR``. It turns a :class:`ValueError` (bad input) into one line on
-stderr with exit status 2, and a solver failing on valid input (Newton, fixed point, mesh quality,
-CG) into one line ``rbc-ngs: failed: ...`` with exit status 1.
+``add_arguments(parser)`` (its option flags, destination = the option key), ``Settings``,
+``simulate(settings, out=None, *, progress=False, ...) -> Result`` and ``summary(result) -> str``
+(a short human table of ``Result.to_dict()``). The CLI adds the common options:
+
+- ``--config FILE.toml``: top-level keys are the experiment's option keys (the flag's destination:
+  ``membrane_h = 0.5e-6`` for ``--membrane-h``, ``symmetric = false`` for ``--full``), the run keys
+  ``out``, ``json``, ``progress`` (and ``resume`` for electrodeform), and the sections
+  ``[electrical]``, ``[membrane]``, ``[cell]`` (:mod:`rbc_ngs.config`). File names in it are
+  relative to the config file.
+- ``--set KEY=VALUE`` / ``--set SECTION.KEY=VALUE`` (repeatable; the value is read as TOML, a bare
+  word as a string).
+- ``--json FILE``, ``--out DIR``, ``--no-progress`` (alias ``--quiet``; config ``progress = false``).
+
+Precedence: defaults < config file < command-line flags < ``--set`` (later ``--set`` win).
+Bad input (:class:`ValueError`, naming the config key) is one line on stderr with exit status 2; a
+solver failing on valid input (Newton, fixed point, mesh quality, CG) one line
+``rbc-ngs: failed: ...`` with exit status 1. ``rbc-ngs`` alone prints this usage and the
+sub-commands on stderr and exits with status 2 (a usage error).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 import sys
-import tomllib
 from pathlib import Path
+
+from . import __version__
+from . import config as configuration
 
 COMMANDS = {
     "ellipsoid": ("rbc_ngs.experiments.ellipsoid", "coated ellipsoid in a uniform field (paper §5.1)"),
@@ -24,6 +36,7 @@ COMMANDS = {
     "electrodeform": ("rbc_ngs.experiments.electrodeform",
                       "electro-deformation of a RBC between two electrodes (paper §5.3)"),
 }
+RUN_PATHS = ("out", "json")  # run keys that name files
 
 
 def _solver_failures() -> tuple:
@@ -40,106 +53,94 @@ class _ArgumentParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows each option's default, except where it says nothing: None (unset, e.g. taken from a
-    preset) and on/off flags (whose destination's default is the state without the flag)."""
+class _HelpFormatter(argparse.HelpFormatter):
+    """Shows each option's default (kept in `shown_default`: the parsed defaults are suppressed so
+    that only the flags given reach the configuration), except where it says nothing: None (unset,
+    e.g. taken from a preset) and on/off flags."""
 
     def _get_help_string(self, action):
-        if action.default is None or action.nargs == 0:
+        shown = getattr(action, "shown_default", None)
+        if shown is None or action.nargs == 0:
             return action.help
-        return super()._get_help_string(action)
-
-
-def _describe(action: argparse.Action) -> str:
-    """What a config value for `action` must be, in words (for error messages)."""
-    if action.choices is not None:
-        what = "one of " + ", ".join(map(str, action.choices))
-    else:
-        what = {int: "an integer", float: "a number", str: "a string"}.get(
-            action.type, getattr(action.type, "__name__", "a string"))
-    if action.nargs is None:
-        return what
-    count = f"{action.nargs} " if isinstance(action.nargs, int) else ""
-    return f"a list of {count}values, each {what}"
-
-
-def _flatten(value) -> list:
-    return [x for v in value for x in _flatten(v)] if isinstance(value, list) else [value]
-
-
-def _check_config_value(action: argparse.Action, key: str, value, path: str):
-    """`value` of config `key` as argparse would store it from the command line (its `type`
-    applied to the value's text, element-wise for `nargs` options; `choices` checked), or
-    ValueError naming the key and the accepted values."""
-    def bad():
-        return ValueError(f"config: {key} = {value!r} in {path}: must be {_describe(action)}")
-
-    if action.nargs == 0:  # a flag (store_true/store_false/store_const): true or false
-        if not isinstance(value, bool):
-            raise ValueError(f"config: {key} = {value!r} in {path}: must be true or false")
-        return value
-
-    def convert(item):
-        if action.type is None:  # argparse stores the text itself
-            if not isinstance(item, str):
-                raise bad()
-        elif isinstance(item, (bool, list, dict)):
-            raise bad()
-        else:
-            try:
-                item = action.type(str(item))
-            except (TypeError, ValueError, argparse.ArgumentTypeError):
-                raise bad() from None
-        if action.choices is not None and item not in action.choices:
-            raise bad()
-        return item
-
-    if action.nargs is None:
-        return convert(value)
-    if not isinstance(value, list):  # a nested list (e.g. a 3×3 matrix) is read row by row
-        raise bad()
-    items = _flatten(value)
-    if isinstance(action.nargs, int) and len(items) != action.nargs \
-            or action.nargs == "+" and not items:
-        raise bad()
-    return [convert(item) for item in items]
-
-
-def _load_config(parser: argparse.ArgumentParser, path: str | None) -> None:
-    """Use the TOML file's values as defaults of `parser` (command-line flags still win).
-
-    Each value is checked as argparse checks a command-line value (its option's `choices` and
-    `type`); a bad value or an unknown key raises ValueError naming it and what is accepted.
-    """
-    if path is None:
-        return
-    try:
-        with open(path, "rb") as f:
-            config = tomllib.load(f)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ValueError(f"config: cannot read {path}: {exc}") from None
-    actions = {a.dest: a for a in parser._actions if a.dest not in ("help", "config")}
-    unknown = sorted(set(config) - set(actions))
-    if unknown:
-        raise ValueError(f"config: unknown key(s) {', '.join(unknown)} in {path}; "
-                         f"accepted: {', '.join(sorted(actions))}")
-    parser.set_defaults(**{key: _check_config_value(actions[key], key, value, path)
-                           for key, value in config.items()})
+        if isinstance(shown, (list, tuple)):
+            shown = " ".join(map(str, shown))
+        return f"{action.help} (default: {shown})"
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     parser = _ArgumentParser(prog="rbc-ngs", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_ArgumentParser)
+    parser.add_argument("--version", action="version", version=f"rbc-ngs {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_ArgumentParser)
     subparsers = {}
-    for name, (module_name, help_text) in COMMANDS.items():
+    for name, (_, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text,
                            formatter_class=_HelpFormatter)
-        p.add_argument("--config", metavar="FILE.toml", help="TOML file of option values")
+        p.add_argument("--config", metavar="FILE.toml",
+                       help="TOML file of option values and [electrical]/[membrane]/[cell] "
+                            "sections (flags and --set override it)")
+        p.add_argument("--set", metavar="KEY=VALUE", action="append", dest="set",
+                       help="set an option or SECTION.KEY (repeatable; overrides flags and "
+                            "--config)")
         p.add_argument("--json", metavar="FILE", help="write every reported number to FILE (JSON)")
         p.add_argument("--out", metavar="DIR", help="write VTK/CSV/PNG output to DIR")
-        p.set_defaults(_module=module_name)
+        p.add_argument("--no-progress", "--quiet", dest="progress", action="store_false",
+                       help="no progress bar")
         subparsers[name] = p
     return parser, subparsers
+
+
+def _merge(into: dict, config: dict) -> None:
+    """Override `into` (normalised) by `config` (normalised), section by section."""
+    for key, value in config.items():
+        if key in configuration.SECTIONS:
+            into.setdefault(key, {}).update(value)
+        else:
+            into[key] = value
+
+
+def _configuration(command: str, module, parser, args) -> tuple[dict, dict]:
+    """(settings config, run options) of the parsed `args`: config file < flags < --set."""
+    given = dict(vars(args))
+    given.pop("command")
+    path, assignments = given.pop("config", None), given.pop("set", None) or []
+    merged: dict = {}
+
+    def layer(config: dict) -> dict:
+        """One source's values, its alias `frequency` as electrical.frequency (so that a later
+        source overrides either spelling; within one source both must agree)."""
+        if "frequency" in config and "electrical" in configuration.experiment_sections(command):
+            frequency = config.pop("frequency")
+            electrical = config.setdefault("electrical", {})
+            if electrical.get("frequency", frequency) != frequency:
+                raise ValueError(f"frequency = {frequency!r} and electrical.frequency = "
+                                 f"{electrical['frequency']!r} differ (frequency is an alias of "
+                                 "electrical.frequency): give one of them")
+            electrical["frequency"] = frequency
+        return config
+
+    if path is not None:
+        from_file = configuration.normalise(configuration.read_toml(path))
+        base = Path(path).parent
+        for key in (*RUN_PATHS, *getattr(module.Settings, "PATHS", ())):
+            if isinstance(from_file.get(key), str):
+                from_file[key] = str(base / from_file[key])
+        _merge(merged, layer(from_file))
+    _merge(merged, layer(given))
+    for text in assignments:
+        _merge(merged, layer(configuration.normalise(dict([configuration.parse_assignment(text)]))))
+    run_keys = ({a.dest for a in parser._actions}
+                - set(configuration.option_keys(command)) - {"help", "config", "set"})
+    run = {"out": None, "json": None, "progress": True}
+    for key in run_keys:
+        if key in merged:
+            run[key] = merged.pop(key)
+    for key in RUN_PATHS:
+        if run[key] is not None and not isinstance(run[key], str):
+            raise ValueError(f"{key} must be a file name, got {run[key]!r}")
+    for key in run_keys - set(RUN_PATHS):
+        if key in run and not isinstance(run[key], bool):
+            raise ValueError(f"{key} must be true or false, got {run[key]!r}")
+    return merged, run
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -151,13 +152,17 @@ def main(argv: list[str] | None = None) -> int:
         if command in subparsers:
             module = importlib.import_module(COMMANDS[command][0])
             module.add_arguments(subparsers[command])
-            pre, _ = subparsers[command].parse_known_args(argv[argv.index(command) + 1:])
-            _load_config(subparsers[command], pre.config)
+            for action in subparsers[command]._actions:  # only the flags given are parsed
+                if action.dest != "help":
+                    action.shown_default, action.default = action.default, argparse.SUPPRESS
         args = parser.parse_args(argv)
-        module = importlib.import_module(args._module)
-        if args.out:
-            Path(args.out).mkdir(parents=True, exist_ok=True)
-        result = module.run(args)
+        if args.command is None:
+            parser.print_help(sys.stderr)
+            return 2
+        settings_config, run = _configuration(command, module, subparsers[command], args)
+        settings = configuration.make_settings(command, settings_config)
+        options = {k: v for k, v in run.items() if k != "json"}
+        result = module.simulate(settings, **options).to_dict()
     except ValueError as exc:
         print(f"rbc-ngs: error: {exc}", file=sys.stderr)
         return 2
@@ -168,9 +173,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rbc-ngs: failed: {message}", file=sys.stderr)
         return 1
     print(module.summary(result))
-    if args.json:
+    if run["json"]:
         from .io import write_json
-        write_json(args.json, result)
+        write_json(run["json"], result)
     return 0
 
 

@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from .checks import choice, is_real, real, reals
+
 LENGTH_UNIT = 1e-6  # metres per mesh unit (meshes are in µm)
 
 # Table 2: meridional section of the RBC (Evans–Fung)
@@ -68,12 +70,29 @@ def ellipsoid_solid(semi_axes):
     return Ellipsoid(Axes((0, 0, 0), n=Z, h=X), az, ax, ay)
 
 
+def check_rotation(rotation, name: str = "rotation") -> np.ndarray:
+    """`rotation` (3 rows of 3 numbers) as a float array if it is a proper rotation matrix
+    (orthogonal to 1e-10, determinant +1), else ValueError naming `name`."""
+    bad = ValueError(f"{name} must be a proper 3×3 rotation matrix (3 rows of 3 numbers), "
+                     f"got {rotation!r}")
+    if isinstance(rotation, (str, bytes)) or not hasattr(rotation, "__len__") or len(rotation) != 3:
+        raise bad
+    rows = []
+    for row in rotation:
+        if isinstance(row, (str, bytes)) or not hasattr(row, "__len__") or len(row) != 3 \
+                or not all(is_real(x) for x in row):
+            raise bad
+        rows.append([float(x) for x in row])
+    R = np.array(rows)
+    if not np.all(np.isfinite(R)) or not np.allclose(R @ R.T, np.eye(3), atol=1e-10) \
+            or np.linalg.det(R) < 0:
+        raise bad
+    return R
+
+
 def rotated(solid, rotation):
     """The solid rotated by a 3×3 rotation matrix about the origin (identity: unchanged)."""
-    rotation = np.asarray(rotation, dtype=float)
-    if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-10) \
-            or np.linalg.det(rotation) < 0:
-        raise ValueError("rotation must be a proper 3×3 rotation matrix")
+    rotation = check_rotation(rotation)
     if np.allclose(rotation, np.eye(3)):
         return solid
     from netgen.occ import Axis, Dir
@@ -87,6 +106,70 @@ def rotated(solid, rotation):
         w = vecs[:, np.argmax(vals)]
     axis = w / np.linalg.norm(w)
     return solid.Rotate(Axis((0, 0, 0), Dir(*map(float, axis))), math.degrees(angle))
+
+
+CELL_SHAPES = ("biconcave", "ellipsoid", "sphere")
+
+
+@dataclasses.dataclass(frozen=True)
+class CellShape:
+    """The unloaded cell, centred at the origin, symmetric about the three coordinate planes.
+
+    ``shape``: ``"biconcave"`` (eq. (58), symmetry axis z; `radius` is R, default Table 2's
+    3.91 µm, and scales the whole profile), ``"sphere"`` (`radius` required) or ``"ellipsoid"``
+    (`semi_axes` (ax, ay, az) along x, y, z required). Lengths in m. The config section ``[cell]``.
+    """
+
+    shape: str = "biconcave"
+    radius: float | None = None
+    semi_axes: tuple | None = None
+
+    def __post_init__(self):
+        choice("shape", self.shape, CELL_SHAPES)
+        if self.shape == "ellipsoid":
+            if self.radius is not None:
+                raise ValueError("radius must not be given for shape 'ellipsoid' (use semi_axes)")
+            if self.semi_axes is None:
+                raise ValueError("semi_axes (m) are required for shape 'ellipsoid'")
+            object.__setattr__(self, "semi_axes",
+                               reals("semi_axes", self.semi_axes, 3, 0.0, low_open=True))
+            return
+        if self.semi_axes is not None:
+            raise ValueError(f"semi_axes must not be given for shape {self.shape!r} (use radius)")
+        if self.radius is None and self.shape == "sphere":
+            raise ValueError("radius (m) is required for shape 'sphere'")
+        radius = RBC_RADIUS if self.radius is None else self.radius
+        object.__setattr__(self, "radius", real("radius", radius, 0.0, low_open=True))
+
+    @property
+    def half_extents(self) -> np.ndarray:
+        """Half extents (m) of the cell along x, y, z (its bounding box)."""
+        if self.shape == "ellipsoid":
+            return np.array(self.semi_axes)
+        if self.shape == "sphere":
+            return np.full(3, self.radius)
+        s = np.linspace(0.0, 1.0, 20001)  # eq. (58) in s = (r/R)², its maximum sampled to 1e-8 R
+        thickness = biconcave_profile(self.radius * np.sqrt(s), self.radius).max()
+        return np.array([self.radius, self.radius, thickness])
+
+    @property
+    def diameter(self) -> float:
+        """The largest diameter (m): no rotation of the cell makes it longer along any axis."""
+        return 2.0 * float(self.half_extents.max())
+
+    @property
+    def pole_height(self) -> float:
+        """z (m) where the membrane crosses the positive z axis (the biconcave dimple: f(0))."""
+        if self.shape == "biconcave":
+            return float(biconcave_profile(0.0, self.radius))
+        return float(self.half_extents[2])
+
+    def solid(self):
+        """The OCC solid (mesh units)."""
+        if self.shape == "biconcave":
+            return biconcave_solid(self.radius)
+        axes = self.semi_axes if self.shape == "ellipsoid" else (self.radius,) * 3
+        return ellipsoid_solid(axes)
 
 
 @dataclasses.dataclass
@@ -247,24 +330,18 @@ def membrane_surface(mesh, bcname: str = "membrane", unit: float = LENGTH_UNIT) 
     return MembraneSurface(vertices=points[used] * unit, triangles=compact, vertex_numbers=used)
 
 
-def cell_surface(shape: str = "biconcave", *, maxh: float = 0.27e-6, semi_axes=None,
-                 order: int = 1) -> MembraneSurface:
+def cell_surface(cell: CellShape | str | None = None, *, maxh: float = 0.27e-6) -> MembraneSurface:
     """Closed surface triangulation of a cell alone (for the mechanics), vertices in m, outward.
 
-    `shape` is ``"biconcave"`` (eq. 58) or ``"ellipsoid"`` (needs `semi_axes`, m).
+    `cell`: a :class:`CellShape` or a shape name with its default size (default: the biconcave
+    cell of eq. (58)).
     """
     import netgen.meshing as nm
     from netgen.occ import OCCGeometry
 
     _positive("maxh", maxh)
-    if shape == "biconcave":
-        solid = biconcave_solid()
-    elif shape == "ellipsoid":
-        if semi_axes is None:
-            raise ValueError("semi_axes are required for shape='ellipsoid'")
-        solid = ellipsoid_solid(semi_axes)
-    else:
-        raise ValueError(f"shape must be 'biconcave' or 'ellipsoid', got {shape!r}")
+    cell = CellShape(shape=cell) if isinstance(cell, str) else cell or CellShape()
+    solid = cell.solid()
     for face in solid.faces:
         face.name = "membrane"
     ngmesh = OCCGeometry(solid).GenerateMesh(maxh=maxh / LENGTH_UNIT,
@@ -298,23 +375,25 @@ def diameters(vertices, axial_axis, polar_axis) -> tuple[float, float, float]:
     return tuple(float(np.ptp(x @ e)) for e in (a, t, p))
 
 
-def chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6, rotation=None,
-                   field_axis: int = 0, **kwargs) -> ElectricDomain:
-    """The electro-deformation chamber of §5.3 (Fig. 8) with the biconcave cell at its centre.
+def chamber_domain(*, cell: CellShape | None = None, electrode_size: float = 50e-6,
+                   gap: float = 20e-6, rotation=None, field_axis: int = 0,
+                   **kwargs) -> ElectricDomain:
+    """The electro-deformation chamber of §5.3 (Fig. 8) with the cell at its centre.
 
     Two facing square electrodes (side `electrode_size`, m) `gap` apart along `field_axis`, lateral
-    walls insulated. Unrotated, the cell's symmetry axis is z and its disc plane contains the field
+    walls insulated. `cell` is a :class:`CellShape` (default: the biconcave cell of eq. (58)).
+    Unrotated, the biconcave cell's symmetry axis is z and its disc plane contains the field
     axis x, so the axial diameter grows along the field. `rotation` (3×3) turns the cell about its
     centre; remaining keyword arguments go to :func:`electric_domain`.
     """
+    cell = cell or CellShape()
     electrode_size = float(_positive("electrode_size", electrode_size))
     gap = float(_positive("gap", gap))
-    cell_diameter = 2.0 * RBC_RADIUS
-    if gap <= cell_diameter or electrode_size <= cell_diameter:
+    if gap <= cell.diameter or electrode_size <= cell.diameter:
         raise ValueError(f"gap and electrode_size must exceed the cell diameter "
-                         f"{cell_diameter:.3g} m, got gap={gap:.3g} m, "
+                         f"{cell.diameter:.3g} m, got gap={gap:.3g} m, "
                          f"electrode_size={electrode_size:.3g} m")
     half = np.full(3, 0.5 * electrode_size)
     half[field_axis] = 0.5 * gap
-    cell = biconcave_solid() if rotation is None else rotated(biconcave_solid(), rotation)
-    return electric_domain(cell, half, field_axis=field_axis, **kwargs)
+    solid = cell.solid() if rotation is None else rotated(cell.solid(), rotation)
+    return electric_domain(solid, half, field_axis=field_axis, **kwargs)

@@ -10,6 +10,16 @@ from pathlib import Path
 
 import numpy as np
 
+# VTK point/cell array names, the same in every command's output (complex arrays get _re / _im)
+DISPLACEMENT = "displacement_m"
+TRACTION = "traction_N_per_m2"                     # Maxwell traction f_Γ, eq. (36)
+TRACTION_ANALYTIC = "traction_analytic_N_per_m2"   # Appendix B, eqs. (A.28)–(A.29)
+TRANSMEMBRANE_POTENTIAL = "transmembrane_potential_V"  # [Ψ]
+ELECTRIC_FIELD_CELL = "E_cell_V_per_m"
+ELECTRIC_FIELD_MEDIUM = "E_medium_V_per_m"
+PRINCIPAL_STRETCHES = "principal_stretches"
+TENSION = "tension_N_per_m"
+
 
 def _jsonable(obj):
     if isinstance(obj, dict):

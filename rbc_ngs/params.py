@@ -8,26 +8,16 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from .checks import real
+
 BOLTZMANN = 1.380649e-23  # J/K
 VACUUM_PERMITTIVITY = 8.8541878128e-12  # F/m
 
 
-def _check(name: str, value, *, low: float = -math.inf, high: float = math.inf,
-           low_open: bool = False, high_open: bool = False, allow_inf: bool = False) -> None:
-    """Raise ValueError naming `name` unless `value` is a real number in the given interval."""
-    lo = "(" if low_open else "["
-    hi = ")" if high_open else "]"
-    accepted = f"{lo}{low:g}, {high:g}{hi}"
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number in {accepted}, got {value!r}") from None
-    if math.isnan(v) or (math.isinf(v) and not allow_inf):
-        raise ValueError(f"{name} must be finite, in {accepted}, got {value!r}")
-    below = v <= low if low_open else v < low
-    above = v >= high if high_open else v > high
-    if below or above:
-        raise ValueError(f"{name} must lie in {accepted}, got {value!r}")
+def _check(owner, name: str, **interval) -> None:
+    """Check the field `name` of the frozen dataclass `owner` (:func:`rbc_ngs.checks.real`) and
+    store it as a float."""
+    object.__setattr__(owner, name, real(name, getattr(owner, name), **interval))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,16 +38,16 @@ class ElectricalParameters:
     frequency: float = 500e3                # Hz
 
     def __post_init__(self):
-        _check("sigma_cell", self.sigma_cell, low=0.0)
-        _check("sigma_medium", self.sigma_medium, low=0.0)
-        _check("eps_cell", self.eps_cell, low=1.0)
-        _check("eps_medium", self.eps_medium, low=1.0)
-        _check("membrane_capacitance", self.membrane_capacitance, low=0.0, low_open=True)
-        _check("membrane_conductance", self.membrane_conductance, low=0.0)
-        _check("electrode_capacitance", self.electrode_capacitance, low=0.0, low_open=True,
+        _check(self, "sigma_cell", low=0.0)
+        _check(self, "sigma_medium", low=0.0)
+        _check(self, "eps_cell", low=1.0)
+        _check(self, "eps_medium", low=1.0)
+        _check(self, "membrane_capacitance", low=0.0, low_open=True)
+        _check(self, "membrane_conductance", low=0.0)
+        _check(self, "electrode_capacitance", low=0.0, low_open=True,
                allow_inf=True)
-        _check("electrode_conductance", self.electrode_conductance, low=0.0)
-        _check("frequency", self.frequency, low=0.0, low_open=True)
+        _check(self, "electrode_conductance", low=0.0)
+        _check(self, "frequency", low=0.0, low_open=True)
 
     @property
     def omega(self) -> float:
@@ -133,8 +123,8 @@ class MembraneParameters:
     def __post_init__(self):
         for name in ("contour_length", "rest_length", "persistence_length", "exponent_q",
                      "temperature", "bending_modulus", "area_penalty", "volume_penalty"):
-            _check(name, getattr(self, name), low=0.0, low_open=True)
-        _check("gaussian_modulus", self.gaussian_modulus)
+            _check(self, name, low=0.0, low_open=True)
+        _check(self, "gaussian_modulus")
         x0 = float(self.rest_length) / float(self.contour_length)
         if not 0.0 < x0 < 1.0:
             raise ValueError(f"rest_length / contour_length (x0) must lie in (0, 1), got {x0:g}")
@@ -143,7 +133,7 @@ class MembraneParameters:
                 raise ValueError("spontaneous_curvature must be 'reference' or a number in 1/m, "
                                  f"got {self.spontaneous_curvature!r}")
         else:
-            _check("spontaneous_curvature", self.spontaneous_curvature)
+            _check(self, "spontaneous_curvature")
 
     @property
     def kT(self) -> float:
@@ -159,3 +149,23 @@ class MembraneParameters:
     def plaquette_area(self) -> float:
         """Area a0 = L0²√3/4 of an undeformed lattice triangle (Table 3)."""
         return self.rest_length**2 * math.sqrt(3.0) / 4.0
+
+
+def electrical_at(frequency, electrical, default: ElectricalParameters) -> ElectricalParameters:
+    """The electrical parameters of an experiment whose option `frequency` is an alias of
+    ``electrical.frequency``: `electrical` (None: `default`) at `frequency` (None: its own).
+    Both given and different → ValueError."""
+    if electrical is None:
+        electrical = default
+        if frequency is None:
+            return electrical
+        return dataclasses.replace(electrical, frequency=real("frequency", frequency, 0.0,
+                                                              low_open=True))
+    if not isinstance(electrical, ElectricalParameters):
+        raise ValueError(f"electrical must be ElectricalParameters, got {electrical!r}")
+    if frequency is not None and real("frequency", frequency, 0.0, low_open=True) \
+            != electrical.frequency:
+        raise ValueError(f"frequency = {frequency!r} and electrical.frequency = "
+                         f"{electrical.frequency!r} differ (frequency is an alias of "
+                         "electrical.frequency): give one of them")
+    return electrical

@@ -1,41 +1,59 @@
-"""The `rbc-ngs` command line: config files checked like flags, exit statuses, help texts."""
+"""The `rbc-ngs` command line: config files, flags and --set merged in order and checked like the
+Settings, exit statuses, help texts."""
+import dataclasses
+
 import pytest
 
+from rbc_ngs import __version__
 from rbc_ngs.cli import main
-from rbc_ngs.experiments import electrodeform, ellipsoid
+from rbc_ngs.experiments import electrodeform, ellipsoid, tweezers
+
+MODULES = {"ellipsoid": ellipsoid, "tweezers": tweezers, "electrodeform": electrodeform}
+
+
+class _Done:
+    def to_dict(self):
+        return {}
 
 
 @pytest.fixture
 def seen(monkeypatch):
-    """The parsed arguments that reach an experiment's `run` (which is replaced: no solve)."""
+    """(settings, run options) of each call of an experiment's `simulate` (replaced: no solve)."""
     calls = []
-    for module in (ellipsoid, electrodeform):
-        monkeypatch.setattr(module, "run", lambda args: calls.append(args) or {})
+    for module in MODULES.values():
+        monkeypatch.setattr(module, "simulate",
+                            lambda settings, **options: calls.append((settings, options)) or _Done())
         monkeypatch.setattr(module, "summary", lambda result: "summary")
     return calls
 
 
-def _config(tmp_path, text):
-    path = tmp_path / "config.toml"
+def _config(tmp_path, text, name="config.toml"):
+    path = tmp_path / name
     path.write_text(text + "\n")
     return str(path)
 
 
 @pytest.mark.parametrize("command, line, accepted", [
-    ("ellipsoid", 'resolution = "bogus"', "one of coarse, fine, medium"),   # not a choice
-    ("ellipsoid", 'bc = 3', "one of faces, exact"),
-    ("ellipsoid", 'field = "strong"', "a number"),                          # wrong type
-    ("ellipsoid", 'order = 2.5', "an integer"),
-    ("ellipsoid", 'semi_axes = [7e-6, 2e-6]', "a list of 3 values, each a number"),  # nargs
-    ("ellipsoid", 'symmetric = "no"', "true or false"),                     # a flag
-    ("electrodeform", 'rotation = [[1.0, 0.0], [0.0, 1.0]]', "a list of 9 values"),
-    ("electrodeform", 'steps = "eight"', "an integer"),
+    ("ellipsoid", 'resolution = "bogus"', "resolution must be one of coarse, fine, medium"),
+    ("ellipsoid", 'bc = 3', "bc must be one of faces, exact"),
+    ("ellipsoid", 'field = "strong"', "field must be a number"),            # a string
+    ("ellipsoid", 'field = true', "field must be a number"),                # a bool
+    ("ellipsoid", 'order = 2.5', "order must be an integer in [1, 8]"),
+    ("ellipsoid", 'semi_axes = [7e-6, 2e-6]', "semi_axes must be a list of 3 numbers"),
+    ("ellipsoid", 'semi_axes = [[7e-6, 2e-6, 1e-6]]', "semi_axes must be a list of 3 numbers"),
+    ("ellipsoid", 'symmetric = "no"', "symmetric must be true or false"),
+    ("electrodeform", 'rotation = [[1.0, 0.0], [0.0, 1.0]]', "rotation must be a proper 3×3"),
+    ("electrodeform", 'rotation = [1, 0, 0, 0, 1, 0, 0, 0, 1]', "rotation must be a proper 3×3"),
+    ("electrodeform", 'steps = "eight"', "steps must be an integer"),
+    ("electrodeform", '[electrical]\nsigma_medium = -1', "electrical.sigma_medium must be a number"),
+    ("tweezers", '[membrane]\npersistence_length = "long"', "membrane.persistence_length must"),
+    ("tweezers", '[cell]\nshape = "cube"', "cell.shape must be one of biconcave, ellipsoid, sphere"),
+    ("tweezers", 'progress = 1', "progress must be true or false"),
 ])
 def test_bad_config_value_is_one_line_and_exit_2(command, line, accepted, tmp_path, capsys, seen):
     assert main([command, "--config", _config(tmp_path, line)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    key = line.split(" = ")[0]
-    assert len(err) == 1 and f"config: {key} = " in err[0] and accepted in err[0]
+    assert len(err) == 1 and accepted in err[0], err
     assert not seen
 
 
@@ -43,30 +61,127 @@ def test_config_values_are_converted_like_flags(tmp_path, seen):
     config = _config(tmp_path, 'semi_axes = [7e-6, 2e-6, 1e-6]\norder = 3\nfield = 100000\n'
                                'symmetric = false\nresolution = "medium"')
     assert main(["ellipsoid", "--config", config, "--order", "4"]) == 0
-    args = seen[-1]
-    assert args.semi_axes == [7e-6, 2e-6, 1e-6] and args.resolution == "medium"
-    assert args.order == 4  # the command line wins
-    assert isinstance(args.field, float) and args.field == 1e5
-    assert args.symmetric is False
+    settings, _ = seen[-1]
+    assert settings.semi_axes == (7e-6, 2e-6, 1e-6) and settings.resolution == "medium"
+    assert settings.order == 4  # the command line wins
+    assert isinstance(settings.field, float) and settings.field == 1e5
+    assert settings.symmetric is False
     rotation = [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
     assert main(["electrodeform", "--config", _config(tmp_path, f"rotation = {rotation}")]) == 0
-    assert electrodeform.settings_from_args(seen[-1]).rotation == tuple(map(tuple, rotation))
+    assert seen[-1][0].rotation == tuple(map(tuple, rotation))
+    assert main(["electrodeform", "--rotation", *map(str, sum(rotation, []))]) == 0
+    assert seen[-1][0].rotation == tuple(map(tuple, rotation))
 
 
-@pytest.mark.parametrize("command, flag_key, option_key", [
-    ("ellipsoid", "symmetric", "membrane_h"),        # --full stores into `symmetric`
-    ("electrodeform", "progress", "voltage_max"),    # --no-progress stores into `progress`
+def test_precedence_defaults_config_flags_set(tmp_path, seen):
+    """defaults < config file < command-line flags < --set (the last --set of a key wins)."""
+    config = _config(tmp_path, 'steps = 3\nvoltage_max = 1.0\ntolerance = 1e-4\n'
+                               '[membrane]\npersistence_length = 20e-9\n'
+                               '[electrical]\nsigma_medium = 0.1')
+    argv = ["electrodeform", "--config", config, "--steps", "5", "--voltage-max", "2.0",
+            "--set", "voltage_max=1.5", "--set", "membrane.persistence_length=21e-9",
+            "--set", "membrane.persistence_length=22e-9"]
+    assert main(argv) == 0
+    s, _ = seen[-1]
+    assert s.max_splits == electrodeform.Settings().max_splits   # default
+    assert s.tolerance == 1e-4 and s.electrical.sigma_medium == 0.1  # config file
+    assert s.steps == 5                                           # flag over config
+    assert s.voltage_max == 1.5                                   # --set over flag
+    assert s.membrane.persistence_length == 22e-9                 # last --set
+    assert s.membrane.temperature == 296.0                        # untouched section field
+
+
+def test_set_round_trips_every_kind_of_value(seen):
+    argv = ["tweezers", "--set", "steps=3", "--set", "resolution=coarse",
+            "--set", 'symmetry="none"', "--set", "membrane.spontaneous_curvature=reference",
+            "--set", "cell.shape=ellipsoid", "--set", "cell.semi_axes=[4e-6, 3e-6, 2e-6]",
+            "--set", "membrane.temperature=310"]
+    assert main(argv) == 0
+    s, _ = seen[-1]
+    assert (s.steps, s.resolution, s.symmetry) == (3, "coarse", "none")
+    assert s.membrane.spontaneous_curvature == "reference" and s.membrane.temperature == 310.0
+    assert s.cell.shape == "ellipsoid" and s.cell.semi_axes == (4e-6, 3e-6, 2e-6)
+
+
+@pytest.mark.parametrize("text", ["steps", "=3", "a.b.c=1", "steps=", "voltage_max=(1)"])
+def test_malformed_set_is_one_line_exit_2(text, capsys, seen):
+    assert main(["electrodeform", "--set", text]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--set" in err[0] and not seen
+
+
+@pytest.mark.parametrize("command", ["ellipsoid", "electrodeform"])
+def test_frequency_alias(command, tmp_path, capsys, seen):
+    assert main([command, "--frequency", "1e6"]) == 0
+    assert seen[-1][0].electrical.frequency == 1e6 == seen[-1][0].frequency
+    # one source giving both spellings differently is a contradiction
+    config = _config(tmp_path, 'frequency = 1e6\n[electrical]\nfrequency = 2e6')
+    assert main([command, "--config", config]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "frequency" in err[0] and "electrical.frequency" in err[0]
+    # a later source overrides either spelling
+    assert main([command, "--frequency", "1e6", "--set", "electrical.frequency=3e6"]) == 0
+    assert seen[-1][0].electrical.frequency == 3e6
+
+
+@pytest.mark.parametrize("command, options", [
+    ("ellipsoid", ["symmetric", "membrane_h"]),
+    ("electrodeform", ["voltage_max", "max_splits"]),
+    ("tweezers", ["force_max", "symmetry"]),
 ])
-def test_unknown_config_key_lists_the_destination_names(command, flag_key, option_key, tmp_path,
-                                                        capsys, seen):
+def test_unknown_config_key_lists_the_accepted_keys(command, options, tmp_path, capsys, seen):
     assert main([command, "--config", _config(tmp_path, "no_such_key = 1")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "unknown key(s) no_such_key" in err[0]
-    accepted = err[0].split("accepted: ")[1].split(", ")
-    assert flag_key in accepted and option_key in accepted
-    assert "help" not in accepted and "config" not in accepted
-    assert main([command, "--config", _config(tmp_path, f"{flag_key} = false")]) == 0
-    assert getattr(seen[-1], flag_key) is False
+    assert len(err) == 1 and "unknown key no_such_key" in err[0]
+    accepted = err[0].split("accepted: ")[1].split("; ")[0]
+    assert all(o in accepted.split(", ") for o in options)
+    assert main([command, "--set", "membrane.no_such=1"]) == 2
+    err = capsys.readouterr().err
+    assert "membrane.no_such" in err or "[membrane] is not used" in err
+
+
+@pytest.mark.parametrize("command", list(MODULES))
+def test_progress_switch_has_one_name(command, tmp_path, seen):
+    """`progress = false` in a config file and `--no-progress` / `--quiet` on the command line;
+    on by default on the command line."""
+    assert main([command]) == 0 and seen[-1][1]["progress"] is True
+    assert main([command, "--config", _config(tmp_path, "progress = false")]) == 0
+    assert seen[-1][1]["progress"] is False
+    for flag in ("--no-progress", "--quiet"):
+        assert main([command, flag]) == 0 and seen[-1][1]["progress"] is False
+
+
+def test_paths_in_a_config_file_are_relative_to_it(tmp_path, seen):
+    folder = tmp_path / "study"
+    folder.mkdir()
+    config = _config(folder, 'export_traction = "traction.csv"\nout = "results"', "run.toml")
+    assert main(["ellipsoid", "--config", config]) == 0
+    settings, options = seen[-1]
+    assert settings.export_traction == str(folder / "traction.csv")
+    assert options["out"] == str(folder / "results")
+    assert main(["ellipsoid", "--config", config, "--export-traction", "here.csv"]) == 0
+    assert seen[-1][0].export_traction == "here.csv"  # a flag is relative to the working folder
+
+
+def test_unreadable_config_names_the_file(tmp_path, capsys, seen):
+    latin1 = tmp_path / "latin1.toml"
+    latin1.write_bytes('# température\nsteps = 3\n'.encode("latin-1"))
+    broken = _config(tmp_path, "steps = = 3", "broken.toml")
+    for path, what in ((str(latin1), "not UTF-8"), (broken, "not valid TOML"),
+                       (str(tmp_path / "missing.toml"), "cannot read")):
+        assert main(["tweezers", "--config", path]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and path in err[0] and what in err[0]
+    assert not seen
+
+
+def test_version_and_bare_command(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"rbc-ngs {__version__}"
+    assert main([]) == 2
+    err = capsys.readouterr().err
+    assert all(name in err for name in MODULES)
 
 
 @pytest.mark.parametrize("command, shown", [
@@ -81,6 +196,7 @@ def test_help_shows_the_defaults(command, shown, capsys):
     text = " ".join(capsys.readouterr().out.split())  # undo argparse's line wrapping
     assert all(s in text for s in shown)
     assert "(default: None)" not in text and "(default: False)" not in text
+    assert "SUPPRESS" not in text
 
 
 def test_ellipsoid_has_full_but_no_symmetric_flag(capsys, seen):
@@ -88,8 +204,16 @@ def test_ellipsoid_has_full_but_no_symmetric_flag(capsys, seen):
         main(["ellipsoid", "--symmetric"])
     assert exit_.value.code == 2
     assert "unrecognized arguments: --symmetric" in capsys.readouterr().err
-    assert main(["ellipsoid"]) == 0 and seen[-1].symmetric is True
-    assert main(["ellipsoid", "--full"]) == 0 and seen[-1].symmetric is False
+    assert main(["ellipsoid"]) == 0 and seen[-1][0].symmetric is True
+    assert main(["ellipsoid", "--full"]) == 0 and seen[-1][0].symmetric is False
+
+
+def test_flags_reach_the_settings_unchanged(seen):
+    """Every flag's destination is a Settings field or a run option: nothing is dropped."""
+    assert main(["tweezers", "--force-max", "1e-10", "--maxh", "4e-7", "--symmetry", "none"]) == 0
+    s, _ = seen[-1]
+    assert dataclasses.replace(tweezers.Settings(), force_max=1e-10, maxh=4e-7,
+                               symmetry="none") == s
 
 
 def _failures():
@@ -108,14 +232,10 @@ def _failures():
 @pytest.mark.parametrize("command, error", _failures(),
                          ids=lambda x: x if isinstance(x, str) else type(x).__name__)
 def test_solver_failure_is_one_line_and_exit_1(command, error, tmp_path, monkeypatch, capsys):
-    from rbc_ngs.experiments import tweezers
-
-    module = {"ellipsoid": ellipsoid, "tweezers": tweezers, "electrodeform": electrodeform}[command]
-
-    def run(args):
+    def simulate(settings, **options):
         raise error
 
-    monkeypatch.setattr(module, "run", run)
+    monkeypatch.setattr(MODULES[command], "simulate", simulate)
     report = tmp_path / "result.json"
     assert main([command, "--json", str(report)]) == 1
     out, err = capsys.readouterr()
@@ -124,9 +244,9 @@ def test_solver_failure_is_one_line_and_exit_1(command, error, tmp_path, monkeyp
 
 
 def test_other_runtime_errors_are_not_hidden(monkeypatch):
-    def run(args):
+    def simulate(settings, **options):
         raise RuntimeError("a bug")
 
-    monkeypatch.setattr(ellipsoid, "run", run)
+    monkeypatch.setattr(ellipsoid, "simulate", simulate)
     with pytest.raises(RuntimeError, match="a bug"):
         main(["ellipsoid"])

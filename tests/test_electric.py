@@ -15,11 +15,16 @@ from rbc_ngs.electric import (MembraneFields, evaluate, half_cell_force, membran
                               membrane_quadrature, outward_normal, solve_potential,
                               vertex_values)
 from rbc_ngs.electric.analytic import CoatedEllipsoid
-from rbc_ngs.experiments.ellipsoid import PAPER_FIELD, PAPER_SEMI_AXES, analytic_potential_cf, solve
+from rbc_ngs.experiments.ellipsoid import (PAPER_FIELD, PAPER_SEMI_AXES, Settings,
+                                          analytic_potential_cf, simulate)
 from rbc_ngs.geometry import ellipsoid_domain, membrane_surface
 from rbc_ngs.params import ElectricalParameters
 
 AXES = np.array(PAPER_SEMI_AXES)
+
+
+def solve(**options):
+    return simulate(Settings(**options))
 
 
 @pytest.fixture(scope="module")
@@ -39,11 +44,11 @@ def full():
 def test_numerical_matches_analytic(order, potential, traction, force, coarse):
     result = coarse if order == 2 else solve(order=3, membrane_h=0.5e-6, curvature_safety=2.0,
                                              bc="exact")
-    assert result["error_potential_l2"] < 1.25 * potential
-    assert result["error_traction_l2"] < 1.25 * traction
-    assert abs(result["half_force_relative_error"]) < 1.25 * force
+    assert result.data["error_potential_l2"] < 1.25 * potential
+    assert result.data["error_traction_l2"] < 1.25 * traction
+    assert abs(result.data["half_force_relative_error"]) < 1.25 * force
     # §4.1: E_n from eq. (36) beats the direct −∇Ψ·n
-    assert result["error_traction_l2_direct_En"] > 2.0 * result["error_traction_l2"]
+    assert result.data["error_traction_l2_direct_En"] > 2.0 * result.data["error_traction_l2"]
 
 
 def test_analytic_half_force_is_the_papers():
@@ -52,7 +57,7 @@ def test_analytic_half_force_is_the_papers():
 
 
 def test_outward_normal(coarse):
-    mesh = coarse["_objects"]["domain"].mesh
+    mesh = coarse.domain.mesh
     mips, points, _ = membrane_quadrature(mesh, 4)
     n = evaluate(outward_normal(mesh), mips)
     exact = CoatedEllipsoid(AXES, PAPER_FIELD, ElectricalParameters()).outward_normal(points)
@@ -95,21 +100,21 @@ def test_symmetric_and_full_models_agree(coarse, full):
     """The one-eighth model (symmetry conditions) and the full box agree to within their
     discretisation errors (different meshes): each half force is within 9.3e-4 of the analytic one
     at p = 2, so they agree within 2e-3 (measured 6.4e-5)."""
-    sym, whole = coarse["_objects"], full["_objects"]
-    assert full["half_force_N"][0] == pytest.approx(coarse["half_force_N"][0], rel=2e-3)
+    sym, whole = coarse, full
+    assert full.data["half_force_N"][0] == pytest.approx(coarse.data["half_force_N"][0], rel=2e-3)
     # transverse components vanish by symmetry, here only to the discretisation (measured 1.1e-4)
-    assert abs(full["half_force_N"][1:]).max() < 1e-3 * full["half_force_N"][0]
+    assert abs(full.data["half_force_N"][1:]).max() < 1e-3 * full.data["half_force_N"][0]
     # traction at points spread over the octant: the largest pointwise error of either model at
     # these points is 3.5e-2 of the peak traction (measured), so they agree within 7e-2
     rng = np.random.default_rng(1)
     t, p = rng.uniform(0.05, 0.95 * np.pi / 2, (2, 300))
     points = AXES * np.stack([np.cos(t), np.sin(t) * np.cos(p), np.sin(t) * np.sin(p)], axis=1)
-    values = [evaluate(o["fields"].traction(), membrane_points(o["domain"].mesh, points))
+    values = [evaluate(o.fields.traction(), membrane_points(o.domain.mesh, points))
               for o in (sym, whole)]
     assert np.abs(values[0] - values[1]).max() < 7e-2 * np.abs(values[0]).max()
     # the full solution is antisymmetric about x = 0, Ψ(−x) = −Ψ(x), to the discretisation error
     # of a mesh that is not mirror-symmetric (measured 5.5e-5 of max |Ψ| in the cell)
-    psi, mesh = whole["solution"].psi_cell, whole["domain"].mesh
+    psi, mesh = whole.solution.psi_cell, whole.domain.mesh
     inside = 0.5 * points / 1e-6
     plus = np.asarray(psi(mesh(inside[:, 0], inside[:, 1], inside[:, 2])))
     minus = np.asarray(psi(mesh(-inside[:, 0], inside[:, 1], inside[:, 2])))
@@ -117,8 +122,8 @@ def test_symmetric_and_full_models_agree(coarse, full):
 
 
 def test_vertex_values_and_point_evaluation(coarse):
-    objects = coarse["_objects"]
-    mesh, traction, exact = objects["domain"].mesh, objects["fields"].traction(), objects["exact"]
+    objects = coarse
+    mesh, traction, exact = objects.domain.mesh, objects.fields.traction(), objects.exact
     surface = membrane_surface(mesh)
     at_vertices = vertex_values(traction, mesh, surface)
     reference = exact.traction(surface.vertices)
@@ -132,14 +137,14 @@ def test_vertex_values_and_point_evaluation(coarse):
     assert np.abs(evaluate(CF((x, y, z)), mips) * 1e-6 - surface.vertices).max() < 1e-12
     # the jump equals (A.25) at the vertices to the discretisation error (L² 5.0e-4 at p = 2,
     # maximum at the vertices measured 2.5e-3)
-    jump = vertex_values(objects["fields"].jump, mesh, surface)
+    jump = vertex_values(objects.fields.jump, mesh, surface)
     assert np.abs(jump - exact.jump(surface.vertices)).max() < 4e-3 * np.abs(jump).max()
 
 
 def test_point_location_follows_a_mesh_deformation(coarse):
     from ngsolve import CF, GridFunction, VectorH1, x, y, z
 
-    mesh = coarse["_objects"]["domain"].mesh
+    mesh = coarse.domain.mesh
     surface = membrane_surface(mesh)
     stretch = GridFunction(VectorH1(mesh, order=1))
     stretch.Set(CF((0.1 * x, 0.0, 0.0)))       # x → 1.1 x: moves the tips by 0.7 µm
@@ -215,14 +220,14 @@ def test_bad_inputs_raise_value_error_naming_the_field(make, field):
 
 
 def test_unknown_region_names_raise(coarse):
-    objects = coarse["_objects"]
-    domain, params = objects["domain"], objects["solution"].params
+    objects = coarse
+    domain, params = objects.domain, objects.solution.params
     with pytest.raises(ValueError, match="electrode_3"):
         solve_potential(domain, params, {"electrode_3": 1.0})
     with pytest.raises(ValueError, match="cytoplasm"):
         membrane_quadrature(domain.mesh, 2, bcname="cytoplasm")
     with pytest.raises(ValueError, match="side"):
-        objects["fields"].field("inside")
+        objects.fields.field("inside")
     with pytest.raises(ValueError, match="admittance"):
         solve_potential(domain, params, {"electrode_1": 1.0, "electrode_2": 0.0},
                         admittance=-1.0)
@@ -236,6 +241,6 @@ def test_fine_preset_meets_the_section_5_1_accuracy():
     from rbc_ngs.experiments.ellipsoid import RESOLUTIONS
 
     r = solve(bc="exact", **RESOLUTIONS["fine"])
-    assert r["error_traction_l2"] <= 2e-4 and r["error_potential_l2"] <= 1e-5
-    force, exact = np.asarray(r["half_force_N"]), np.asarray(r["analytic_half_force_N"])
+    assert r.data["error_traction_l2"] <= 2e-4 and r.data["error_potential_l2"] <= 1e-5
+    force, exact = np.asarray(r.data["half_force_N"]), np.asarray(r.data["analytic_half_force_N"])
     assert np.linalg.norm(force - exact) <= 1e-3 * np.linalg.norm(exact)

@@ -9,6 +9,10 @@ from rbc_ngs import cli
 from rbc_ngs.experiments import electrodeform
 from rbc_ngs.experiments.electrodeform import Settings, simulate
 
+
+def run(settings, **kwargs) -> dict:
+    return simulate(settings, **kwargs).to_dict()
+
 # 1.5 µm membrane triangles, p = 1, coarse far field: ≈ 2,500 electric dofs, a minute per run
 TINY = dict(voltage_max=1.0, steps=2, membrane_h=1.5e-6, far_h=8e-6, order=1)
 NUMBERS = ("voltage_V", "half_force_N", "axial_m", "transverse_m", "polar_m",
@@ -19,7 +23,7 @@ NUMBERS = ("voltage_V", "half_force_N", "axial_m", "transverse_m", "polar_m",
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     out = tmp_path_factory.mktemp("tiny")
-    return simulate(Settings(**TINY), out=out, progress=False), out
+    return run(Settings(**TINY), out=out), out
 
 
 def _table(steps):
@@ -58,12 +62,12 @@ def test_tiny_case_converges(tiny):
 
 
 def test_tiny_case_is_repeatable(tiny):
-    again = simulate(Settings(**TINY), progress=False)
+    again = run(Settings(**TINY))
     assert _same(_table(again["steps"]), _table(tiny[0]["steps"]))
 
 
 def test_zero_voltage_leaves_the_cell_unchanged():
-    result = simulate(Settings(**dict(TINY, voltage_max=0.0, steps=1)), progress=False)
+    result = run(Settings(**dict(TINY, voltage_max=0.0, steps=1)))
     (step,) = result["steps"]
     assert step["half_force_N"] == 0.0 and step["newton_iterations"] == 0
     assert step["area_change"] == 0.0 and step["volume_change"] == 0.0
@@ -79,20 +83,19 @@ def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, monkeypatch):
 
     monkeypatch.setattr(electrodeform, "_checkpoint", crash_after_first)
     with pytest.raises(KeyboardInterrupt):
-        simulate(Settings(**TINY), out=tmp_path, progress=False)
+        run(Settings(**TINY), out=tmp_path)
     monkeypatch.setattr(electrodeform, "_checkpoint", original)
     assert len(json.loads((tmp_path / "state.json").read_text())["steps"]) == 1
-    resumed = simulate(Settings(**TINY), out=tmp_path, resume=True, progress=False)
+    resumed = run(Settings(**TINY), out=tmp_path, resume=True)
     assert _same(_table(resumed["steps"]), _table(tiny[0]["steps"]))
     with pytest.raises(ValueError, match="voltage_max"):
-        simulate(Settings(**dict(TINY, voltage_max=2.0)), out=tmp_path, resume=True,
-                 progress=False)
+        run(Settings(**dict(TINY, voltage_max=2.0)), out=tmp_path, resume=True)
 
 
 def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
     # remesh after every converged step (threshold 1: the quality of a moved mesh is < 1)
     monkeypatch.setattr(electrodeform, "REMESH_QUALITY", 1.0)
-    uninterrupted = simulate(Settings(**TINY), progress=False)
+    uninterrupted = run(Settings(**TINY))
     assert uninterrupted["counts"]["remeshes"] == 2
     # the same mechanics on another electric mesh: same physics up to the electric discretisation
     for a, b in zip(uninterrupted["steps"], tiny[0]["steps"]):
@@ -105,10 +108,10 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
 
     monkeypatch.setattr(electrodeform, "_checkpoint", crash_after_first)
     with pytest.raises(KeyboardInterrupt):
-        simulate(Settings(**TINY), out=tmp_path, progress=False)
+        run(Settings(**TINY), out=tmp_path)
     monkeypatch.setattr(electrodeform, "_checkpoint", original)
     assert (tmp_path / "electric_mesh_000.vol").exists()
-    resumed = simulate(Settings(**TINY), out=tmp_path, resume=True, progress=False)
+    resumed = run(Settings(**TINY), out=tmp_path, resume=True)
     assert _same(_table(resumed["steps"]), _table(uninterrupted["steps"]))
 
 
@@ -140,7 +143,7 @@ def test_paper_resolution_matches_section_5_3():
     """Acceptance (issue 4): at 2.5 V and `paper` resolution, half-cell force 252 pN ± 5 % and
     diameters 14.1 / 4.64 / 2.44 µm ± 5 % (§5.3), all 8 scheduled steps converged (simulate
     raises otherwise), area change ≤ 1 % and volume change ≤ 0.5 %."""
-    r = simulate(Settings(resolution="paper", acceleration="aitken"), progress=False)
+    r = run(Settings(resolution="paper", acceleration="aitken"))
     last = r["steps"][-1]
     assert last["voltage_V"] == 2.5 and sum(s["scheduled"] for s in r["steps"]) == 8
     assert last["half_force_N"] == pytest.approx(252e-12, rel=0.05)

@@ -45,15 +45,15 @@ def symmetric_cell(n_meridian=12, n_azimuth=32):
 def coarse():
     """Default model (mirrored one-eighth mesh, symmetric displacements) at coarse resolution, two
     load steps to 40 pN (the soft, strongly nonlinear start of Fig. 7)."""
-    return tweezers.simulate(force_max=40e-12, steps=2, resolution="coarse", progress=False)
+    return tweezers.simulate(tweezers.Settings(force_max=40e-12, steps=2, resolution="coarse"))
 
 
 @pytest.fixture(scope="module")
 def supported():
     """No symmetry imposed, four pole supports, on a mirror-symmetric mesh (1,344 triangles, 5
     nodes per contact area), one load step to 20 pN."""
-    return tweezers.simulate(force_max=20e-12, steps=1, symmetry="none", surface=symmetric_cell(),
-                             progress=False)
+    return tweezers.simulate(tweezers.Settings(force_max=20e-12, steps=1, symmetry="none"),
+                             surface=symmetric_cell())
 
 
 def mirror_permutation(vertices, axis):
@@ -94,7 +94,7 @@ def test_constraint_reactions_vanish(case, request):
     """Minimal supports under self-equilibrated loads, or symmetry constraints of a mirror-invariant
     energy, carry no reaction: what is left is Newton's out-of-balance (residual_tol 1e-8 of the
     load) times O(1) lever ratios."""
-    assert request.getfixturevalue(case).result["max_reaction_relative"] <= 1e-6
+    assert request.getfixturevalue(case).to_dict()["max_reaction_relative"] <= 1e-6
 
 
 @pytest.mark.parametrize("case", ["coarse", "supported"])
@@ -125,9 +125,9 @@ def test_load_path_stops_at_the_measured_forces():
 
 
 def test_diameters_monotone_in_force(coarse):
-    steps = coarse.result["steps"]
+    steps = coarse.to_dict()["steps"]
     assert [s["force_N"] for s in steps] == pytest.approx([0.0, 20e-12, 40e-12])
-    assert coarse.result["inputs"]["symmetry"] == "eighth"
+    assert coarse.to_dict()["inputs"]["symmetry"] == "eighth"
     axial = np.array([s["axial_m"] for s in steps])
     transverse = np.array([s["transverse_m"] for s in steps])
     assert np.all(np.diff(axial) > 0) and np.all(np.diff(transverse) < 0)
@@ -135,7 +135,7 @@ def test_diameters_monotone_in_force(coarse):
 
 
 def test_result_reports_inputs_counts_and_times(coarse):
-    r = coarse.result
+    r = coarse.to_dict()
     assert r["inputs"]["force_max_N"] == 40e-12 and r["inputs"]["steps"] == 2
     assert r["elements"] == len(coarse.surface.triangles) and r["ndof"] == 3 * r["vertices"]
     assert r["newton_iterations"] == sum(s["newton_iterations"] for s in r["steps"])
@@ -150,7 +150,7 @@ def test_outputs(coarse, tmp_path):
     assert sorted(p.name for p in tmp_path.glob("*.vtp")) == [f"tweezers_{k:03d}.vtp" for k in range(n)]
     assert (tmp_path / "tweezers.pvd").read_text().count("<DataSet") == n
     table = np.loadtxt(tmp_path / "tweezers_diameters.csv", delimiter=",", skiprows=1)
-    assert table.shape[0] == len(coarse.result["steps"]) == 3
+    assert table.shape[0] == len(coarse.to_dict()["steps"]) == 3
     assert (tmp_path / "tweezers_diameters.png").stat().st_size > 0
     import pyvista as pv
 
@@ -182,7 +182,7 @@ def test_mills_data_and_comparison():
                                            ({"symmetry": "half"}, "symmetry")])
 def test_bad_input(kwargs, field):
     with pytest.raises(ValueError, match=field):
-        tweezers.simulate(progress=False, **kwargs)
+        tweezers.Settings(**kwargs)
 
 
 def test_contact_area_without_nodes_is_rejected():
@@ -205,7 +205,7 @@ def test_medium_matches_mills2004():
     """Acceptance (issue 3): at medium resolution every axial and transverse diameter lies within
     the Mills (2004) error bars, the axial RMS deviation is ≤ 0.5 µm, and at 200 pN the area changes
     by ≤ 1 % and the volume by ≤ 0.5 %."""
-    r = tweezers.simulate(resolution="medium", progress=False).result
+    r = tweezers.simulate(tweezers.Settings(resolution="medium")).to_dict()
     m = r["mills2004"]
     assert m["force_N"].size == 13
     assert m["axial_inside_error_bar"].all() and m["transverse_inside_error_bar"].all()

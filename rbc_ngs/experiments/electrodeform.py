@@ -1,6 +1,7 @@
 """`rbc-ngs electrodeform`: electro-deformation of a RBC between two electrodes (paper §5.3, Fig. 8–10).
 
-The biconcave cell (eq. 58) sits at the centre of the chamber of Fig. 8 (two facing square
+The cell (``[cell]``, :class:`~rbc_ngs.geometry.CellShape`; by default the biconcave cell of
+eq. 58) sits at the centre of the chamber of Fig. 8 (two facing square
 electrodes, `gap` apart along the field axis x, insulated lateral walls, Table 1 media, double layer
 C_e). Its disc plane contains the field axis (`rotation` turns the cell about its centre; only
 the difference of the two electrode potentials matters, so Ψ is applied as ±Ψ/2). A voltage Ψ at `frequency` is raised in `steps`
@@ -19,6 +20,9 @@ and the displacement and load of the last step — ``--resume`` continues from i
 ``electrodeform.pvd`` of ``membrane_NNN.vtp`` (displacement, traction, transmembrane potential
 [Ψ]), ``electrodeform.csv`` (the step table) and ``fig10.png`` (diameters and half-cell force
 versus Ψ, the paper's Fig. 10).
+
+Python: ``simulate(Settings(...), out=None, resume=False) -> Result``; ``Result.to_dict()`` is the
+JSON of ``rbc-ngs electrodeform --json``.
 """
 from __future__ import annotations
 
@@ -28,12 +32,13 @@ import json
 import math
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
-from .. import coupling
-from ..geometry import diameters
-from ..params import ElectricalParameters, MembraneParameters
+from .. import checks, coupling
+from ..geometry import CellShape, check_rotation, diameters
+from ..params import ElectricalParameters, MembraneParameters, electrical_at
 
 # membrane and far-field mesh sizes (m) and order p of the electric discretisation
 RESOLUTIONS = {
@@ -52,11 +57,13 @@ PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
 
 @dataclasses.dataclass(frozen=True)
 class Settings:
-    """Inputs of the experiment (SI). `order`, `membrane_h`, `far_h` None: from `resolution`."""
+    """Inputs of the experiment (SI), validated on construction. `order`, `membrane_h`, `far_h`
+    None: from `resolution`. `frequency` is an alias of ``electrical.frequency`` (both given and
+    different: ValueError)."""
 
     voltage_max: float = 2.5          # Ψ_max (V)
     steps: int = 8                    # potential steps, quadratic spacing
-    frequency: float = 500e3          # Hz
+    frequency: float | None = None    # Hz, alias of electrical.frequency
     resolution: str = "coarse"
     order: int | None = None
     membrane_h: float | None = None   # m
@@ -68,42 +75,42 @@ class Settings:
     tolerance: float = 1e-3           # δ of §4.3
     max_iterations: int = 10          # fixed-point iterations before a step is split
     max_splits: int = 4               # splits of one scheduled step
+    electrical: ElectricalParameters | None = None
+    membrane: MembraneParameters = MembraneParameters()
+    cell: CellShape = CellShape()
+
+    UNITS: ClassVar[dict] = {"voltage_max": "V", "frequency": "Hz", "membrane_h": "m",
+                             "far_h": "m", "gap": "m", "electrode_size": "m"}
 
     def __post_init__(self):
-        if not (isinstance(self.voltage_max, (int, float)) and math.isfinite(self.voltage_max)
-                and self.voltage_max >= 0):
-            raise ValueError(f"voltage_max must be finite and ≥ 0 V, got {self.voltage_max!r}")
-        for name in ("steps", "max_iterations"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value > 0):
-                raise ValueError(f"{name} must be an integer > 0, got {value!r}")
-        if not (isinstance(self.max_splits, int) and self.max_splits >= 0):
-            raise ValueError(f"max_splits must be an integer ≥ 0, got {self.max_splits!r}")
-        if self.resolution not in RESOLUTIONS:
-            raise ValueError(f"resolution must be one of {', '.join(RESOLUTIONS)}, "
-                             f"got {self.resolution!r}")
-        if self.acceleration not in coupling.ACCELERATIONS:
-            raise ValueError(f"acceleration must be one of {', '.join(coupling.ACCELERATIONS)}, "
-                             f"got {self.acceleration!r}")
-        if self.order is not None and not (isinstance(self.order, int) and self.order >= 1):
-            raise ValueError(f"order must be an integer ≥ 1, got {self.order!r}")
+        def put(name, value):
+            object.__setattr__(self, name, value)
+
+        put("voltage_max", checks.real("voltage_max", self.voltage_max, 0.0))
+        put("steps", checks.integer("steps", self.steps, 1))
+        put("max_iterations", checks.integer("max_iterations", self.max_iterations, 1))
+        put("max_splits", checks.integer("max_splits", self.max_splits, 0))
+        checks.choice("resolution", self.resolution, tuple(RESOLUTIONS))
+        checks.choice("acceleration", self.acceleration, coupling.ACCELERATIONS)
+        if self.order is not None:
+            put("order", checks.integer("order", self.order, 1))
         for name in ("membrane_h", "far_h"):
-            value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be finite and > 0 m, got {value!r}")
-        if not 0 < self.tolerance < 1:
-            raise ValueError(f"tolerance must lie in (0, 1), got {self.tolerance!r}")
-        ElectricalParameters(frequency=self.frequency)  # validates the frequency
+            if getattr(self, name) is not None:
+                put(name, checks.real(name, getattr(self, name), 0.0, low_open=True))
+        put("tolerance", checks.real("tolerance", self.tolerance, 0.0, 1.0, low_open=True,
+                                     high_open=True))
+        electrical = electrical_at(self.frequency, self.electrical, ElectricalParameters())
+        put("electrical", electrical)
+        put("frequency", electrical.frequency)
+        if not isinstance(self.membrane, MembraneParameters):
+            raise ValueError(f"membrane must be MembraneParameters, got {self.membrane!r}")
+        if not isinstance(self.cell, CellShape):
+            raise ValueError(f"cell must be a CellShape, got {self.cell!r}")
         if self.rotation is not None:
-            R = np.asarray(self.rotation, dtype=float)
-            if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-10) \
-                    or np.linalg.det(R) < 0:
-                raise ValueError(f"rotation must be a proper 3×3 rotation matrix, got {self.rotation!r}")
-        cell = 2 * 3.91e-6  # diameter of the reference cell (Table 2)
+            put("rotation", tuple(map(tuple, check_rotation(self.rotation).tolist())))
+        diameter = self.cell.diameter
         for name in ("gap", "electrode_size"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > cell):
-                raise ValueError(f"{name} must exceed the cell diameter {cell:.3g} m, got {value!r}")
+            put(name, checks.real(name, getattr(self, name), diameter, low_open=True))
 
     @property
     def mesh(self) -> dict:
@@ -155,23 +162,23 @@ class ElectroDeformation:
     (:class:`rbc_ngs.coupling.MeshMotion`), `timings` (accumulated wall times, s) and `counts`.
     """
 
-    def __init__(self, settings: Settings, electrical: ElectricalParameters | None = None,
-                 membrane: MembraneParameters | None = None):
+    def __init__(self, settings: Settings):
         from ..geometry import chamber_domain, membrane_surface
         from ..mechanics import ShellModel
 
         start = time.perf_counter()
         self.settings = settings
-        self.electrical = electrical or ElectricalParameters(frequency=settings.frequency)
+        self.electrical = settings.electrical
         mesh = settings.mesh
-        self.domain = chamber_domain(electrode_size=settings.electrode_size, gap=settings.gap,
-                                     rotation=settings.rotation, split_axis=0, **mesh)
+        self.domain = chamber_domain(cell=settings.cell, electrode_size=settings.electrode_size,
+                                     gap=settings.gap, rotation=settings.rotation, split_axis=0,
+                                     **mesh)
         rotation = np.eye(3) if settings.rotation is None else np.asarray(settings.rotation, float)
         self.polar_axis = rotation[:, 2]  # the cell's symmetry axis
         self.surface = membrane_surface(self.domain.mesh)   # the shell's reference
         self.membrane = self.surface                        # its vertices in the current mesh
         self.model = ShellModel(self.surface.vertices, self.surface.triangles,
-                                membrane or MembraneParameters())
+                                settings.membrane)
         self.motion = coupling.MeshMotion(self.domain.mesh, self.surface.vertex_numbers)
         self.remeshed = None  # last remesh: {"displacement": u, "file": its .vol once saved}
         self.constraints = minimal_constraints(self.surface.vertices, self.domain.field_axis)
@@ -345,9 +352,13 @@ def _resume(out: Path, inputs: dict, problem: ElectroDeformation) -> tuple[list,
     path = out / "state.json"
     if not path.exists():
         return None
+    from ..io import _jsonable
+
     data = json.loads(path.read_text())
-    if data["inputs"] != json.loads(json.dumps(inputs)):
-        changed = sorted(k for k in inputs if data["inputs"].get(k) != inputs[k])
+    inputs = json.loads(json.dumps(_jsonable(inputs)))
+    if data["inputs"] != inputs:
+        changed = sorted(k for k in inputs.keys() | data["inputs"].keys()
+                         if data["inputs"].get(k) != inputs.get(k))
         raise ValueError(f"resume: {path} was written with other inputs ({', '.join(changed)}); "
                          "use the same options or another --out")
     s = data["state"]
@@ -362,25 +373,54 @@ def _resume(out: Path, inputs: dict, problem: ElectroDeformation) -> tuple[list,
 
 
 def _write_vtk(out: Path, problem: ElectroDeformation, state: State, index: int) -> str:
-    from ..io import write_surface_vtk
+    from ..io import DISPLACEMENT, TRACTION, TRANSMEMBRANE_POTENTIAL, write_surface_vtk
 
     name = f"membrane_{index:03d}.vtp"
     write_surface_vtk(out / name, problem.surface.vertices + state.u, problem.surface.triangles,
-                      point_data={"displacement": state.u, "traction": problem.last["traction"],
-                                  "transmembrane_potential": problem.last["jump"]})
+                      point_data={DISPLACEMENT: state.u, TRACTION: problem.last["traction"],
+                                  TRANSMEMBRANE_POTENTIAL: problem.last["jump"]})
     return name
 
 
-def simulate(settings: Settings, out=None, resume: bool = False, progress: bool = True) -> dict:
+@dataclasses.dataclass
+class Result:
+    """A finished run: `data` (every reported number, :meth:`to_dict`) and the coupled `problem`
+    (:class:`ElectroDeformation`, on its last mesh)."""
+
+    data: dict
+    problem: ElectroDeformation
+
+    def to_dict(self) -> dict:
+        """Every reported number (SI, JSON-ready): the JSON of ``rbc-ngs electrodeform --json``."""
+        return self.data
+
+
+def checkpoint_inputs(settings: Settings) -> dict:
+    """The inputs a checkpoint must match to be resumed: the options (unit-suffixed keys) and the
+    sections' fields as dotted keys (``electrical.sigma_cell``)."""
+    from .. import config
+
+    echo = config.echo(settings)
+    flat = dict(echo.pop("inputs"))
+    for section, values in echo.items():
+        flat.update({f"{section}.{k}": v for k, v in values.items()})
+    return flat
+
+
+def simulate(settings: Settings, out=None, *, progress: bool = False,
+             resume: bool = False) -> Result:
     """Run the experiment; with `out`, checkpoint every converged step (and resume from it)."""
     from tqdm.auto import tqdm
 
+    from .. import config
     from ..io import plot_fig10, write_pvd
 
     wall = time.perf_counter()
     problem = ElectroDeformation(settings)
-    inputs = dataclasses.asdict(settings)
+    inputs = checkpoint_inputs(settings)
     out = None if out is None else Path(out)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
     steps, state = [], State(0.0, np.zeros_like(problem.surface.vertices),
                              np.zeros_like(problem.surface.vertices))
     if resume:
@@ -411,23 +451,22 @@ def simulate(settings: Settings, out=None, resume: bool = False, progress: bool 
                               schedule[done:], max_splits=settings.max_splits, on_step=on_step,
                               failures=(coupling.FixedPointError, coupling.MeshQualityError,
                                         ConvergenceError))
-    result = _result(problem, inputs, steps, time.perf_counter() - wall)
+    result = _result(problem, config.echo(settings), steps, time.perf_counter() - wall)
     if out is not None:
         _write_outputs(out, steps)
         plot_fig10(result, out / "fig10.png")
         write_pvd(out / "electrodeform.pvd", [(s["voltage_V"], s["vtk"]) for s in steps])
-    return result
+    return Result(result, problem)
 
 
-def _result(problem: ElectroDeformation, inputs: dict, steps: list, total: float) -> dict:
+def _result(problem: ElectroDeformation, echo: dict, steps: list, total: float) -> dict:
     from ..electric import CoatedEllipsoid
 
     last = steps[-1]
     timings = dict(problem.timings, total=total)
     overhead = (timings["motion"] + timings["transfer"]) / total
     result = {
-        "inputs": inputs,
-        "electrical": dataclasses.asdict(problem.electrical),
+        **echo,
         "mesh": {"membrane_triangles": len(problem.surface.triangles),
                  "membrane_vertices": len(problem.surface.vertices),
                  "tetrahedra": problem.domain.mesh.ne, "order": problem.domain.order,
@@ -471,7 +510,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--voltage-max", type=float, default=d.voltage_max, help="Ψ_max (V)")
     parser.add_argument("--steps", type=int, default=d.steps,
                         help="potential steps, quadratic spacing Ψ_k = Ψ_max (k/N)²")
-    parser.add_argument("--frequency", type=float, default=d.frequency, help="frequency (Hz)")
+    parser.add_argument("--frequency", type=float, default=d.frequency,
+                        help="frequency (Hz), alias of electrical.frequency")
     parser.add_argument("--order", type=int, help="order p of the electric problem")
     parser.add_argument("--resolution", choices=tuple(RESOLUTIONS), default=d.resolution,
                         help="membrane mesh preset (paper: 0.26 µm, 4,144 triangles ≈ 8 × 524)")
@@ -482,7 +522,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gap", type=float, default=d.gap, help="electrode distance (m)")
     parser.add_argument("--electrode-size", type=float, default=d.electrode_size,
                         help="electrode side (m)")
-    parser.add_argument("--rotation", type=float, nargs=9, metavar="R",
+    parser.add_argument("--rotation", type=float, nargs=9, metavar="R", action=_RowsOf3,
                         help="3×3 rotation of the cell (row by row); the config takes a nested list")
     parser.add_argument("--tolerance", type=float, default=d.tolerance,
                         help="δ: relative change of the nodal coordinates (§4.3)")
@@ -492,20 +532,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="splits allowed per scheduled step")
     parser.add_argument("--resume", action="store_true",
                         help="continue from the last converged step in --out")
-    parser.add_argument("--no-progress", "--quiet", dest="progress", action="store_false",
-                        help="no progress bar")
 
 
-def settings_from_args(args) -> Settings:
-    values = {f.name: getattr(args, f.name) for f in dataclasses.fields(Settings)}
-    if values["rotation"] is not None:
-        values["rotation"] = tuple(map(tuple, np.reshape(values["rotation"], (3, 3)).tolist()))
-    return Settings(**values)
+class _RowsOf3(argparse.Action):
+    """Stores 9 numbers as 3 rows of 3 (a matrix, as the config gives it)."""
 
-
-def run(args) -> dict:
-    return simulate(settings_from_args(args), out=args.out, resume=args.resume,
-                    progress=args.progress)
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, [list(values[i:i + 3]) for i in (0, 3, 6)])
 
 
 def summary(result: dict) -> str:

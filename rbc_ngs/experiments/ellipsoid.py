@@ -13,18 +13,25 @@ solved (the paper's); ``--full`` meshes the whole box, split at x = 0.
 Reported errors are relative L² errors: of Ψ over the domain (computed at the integration points
 against eq. (A.24)), and of f_Γ over the membrane (numerical traction at the integration points of
 the curved membrane versus eqs. (A.28)–(A.29) at the same points scaled onto the ellipsoid). The
-benchmark is run with ideal electrodes (Ce = ∞): the analytic problem has no electrode layer.
+benchmark is run with ideal electrodes (Ce = ∞): the analytic problem has no electrode layer, so
+an ``electrical.electrode_capacitance`` other than ``inf`` is rejected (ValueError).
+
+Python: ``simulate(Settings(...), out=None) -> Result``; ``Result.to_dict()`` is the JSON of
+``rbc-ngs ellipsoid --json``.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
-from ..params import ElectricalParameters
+from .. import checks
+from ..params import ElectricalParameters, electrical_at
 
 PAPER_SEMI_AXES = (7.05e-6, 2.32e-6, 1.22e-6)
 PAPER_FIELD = 1.25e5  # V/m
@@ -36,30 +43,116 @@ RESOLUTIONS = {
 }
 
 
+IDEAL_ELECTRODES = ElectricalParameters(electrode_capacitance=math.inf)
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Inputs of the benchmark (SI), validated on construction. `order`, `membrane_h`,
+    `curvature_safety` None: from `resolution`; `far_h` None: a tenth of the largest box half
+    length. `frequency` is an alias of ``electrical.frequency``; `electrical` must have ideal
+    electrodes (Appendix B has no electrode layer). `export_traction`: CSV file of the vertex
+    tractions, or None. `refinements`: uniform refinements of the generated mesh."""
+
+    semi_axes: tuple = PAPER_SEMI_AXES    # m, AX along the field x
+    field: float = PAPER_FIELD            # E∞, V/m
+    frequency: float | None = None        # Hz, alias of electrical.frequency
+    resolution: str = "coarse"
+    order: int | None = None
+    membrane_h: float | None = None       # m
+    far_h: float | None = None            # m
+    curvature_safety: float | None = None
+    grading: float = 0.3
+    box_factor: float = 80.0
+    bc: str = "faces"
+    symmetric: bool = True
+    solver: str = "auto"
+    refinements: int = 0
+    export_traction: str | None = None
+    electrical: ElectricalParameters | None = None
+
+    UNITS: ClassVar[dict] = {"semi_axes": "m", "field": "V_per_m", "frequency": "Hz",
+                             "membrane_h": "m", "far_h": "m"}
+    PATHS: ClassVar[tuple] = ("export_traction",)  # relative to a config file that gives them
+
+    def __post_init__(self):
+        def put(name, value):
+            object.__setattr__(self, name, value)
+
+        put("semi_axes", checks.reals("semi_axes", self.semi_axes, 3, 0.0, low_open=True))
+        put("field", checks.real("field", self.field))
+        electrical = electrical_at(self.frequency, self.electrical, IDEAL_ELECTRODES)
+        if not electrical.ideal_electrodes:
+            raise ValueError("electrical.electrode_capacitance must be inf: the ellipsoid "
+                             "benchmark has ideal electrodes (Appendix B has no electrode layer), "
+                             f"got {electrical.electrode_capacitance!r}")
+        put("electrical", electrical)
+        put("frequency", electrical.frequency)
+        checks.choice("resolution", self.resolution, sorted(RESOLUTIONS))
+        if self.order is not None:
+            put("order", checks.integer("order", self.order, 1, 8))
+        for name in ("membrane_h", "far_h", "curvature_safety"):
+            if getattr(self, name) is not None:
+                put(name, checks.real(name, getattr(self, name), 0.0, low_open=True))
+        put("grading", checks.real("grading", self.grading, 0.0, low_open=True))
+        put("box_factor", checks.real("box_factor", self.box_factor, 2.0, low_open=True))
+        checks.choice("bc", self.bc, ("faces", "exact"))
+        put("symmetric", checks.flag("symmetric", self.symmetric))
+        checks.choice("solver", self.solver, ("auto", "direct", "cg"))
+        put("refinements", checks.integer("refinements", self.refinements, 0))
+        put("export_traction", checks.optional_path("export_traction", self.export_traction))
+
+    @property
+    def mesh(self) -> dict:
+        """order, membrane_h, curvature_safety (the preset's unless given) and far_h."""
+        preset = dict(RESOLUTIONS[self.resolution], far_h=self.far_h)
+        return {k: preset[k] if getattr(self, k) is None else getattr(self, k) for k in preset}
+
+
+@dataclasses.dataclass
+class Result:
+    """A finished benchmark: `data` (every reported number, :meth:`to_dict`) and the live objects
+    (`domain`, `solution`, `fields`: :class:`~rbc_ngs.electric.MembraneFields`, `exact`:
+    :class:`~rbc_ngs.electric.CoatedEllipsoid`) for plots and further evaluation."""
+
+    data: dict
+    domain: object
+    solution: object
+    fields: object
+    exact: object
+
+    def to_dict(self) -> dict:
+        """Every reported number (SI, JSON-ready): the JSON of ``rbc-ngs ellipsoid --json``."""
+        return self.data
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    d = Settings()
     parser.add_argument("--semi-axes", nargs=3, type=float, metavar=("AX", "AY", "AZ"),
-                        default=list(PAPER_SEMI_AXES), help="semi-axes (m), AX along the field x")
-    parser.add_argument("--field", type=float, default=PAPER_FIELD, help="E∞ (V/m)")
-    parser.add_argument("--frequency", type=float, default=ElectricalParameters.frequency,
-                        help="frequency (Hz)")
-    parser.add_argument("--resolution", choices=sorted(RESOLUTIONS), default="coarse",
+                        default=list(d.semi_axes), help="semi-axes (m), AX along the field x")
+    parser.add_argument("--field", type=float, default=d.field, help="E∞ (V/m)")
+    parser.add_argument("--frequency", type=float, default=d.frequency,
+                        help="frequency (Hz), alias of electrical.frequency")
+    parser.add_argument("--resolution", choices=sorted(RESOLUTIONS), default=d.resolution,
                         help="preset of order and mesh sizes (explicit flags override it)")
     parser.add_argument("--order", type=int, help="polynomial order p (mesh curved to p)")
     parser.add_argument("--membrane-h", type=float, help="mesh size on the membrane (m)")
     parser.add_argument("--far-h", type=float, help="mesh size far from the cell (m)")
     parser.add_argument("--curvature-safety", type=float,
                         help="netgen curvaturesafety (refines the strongly curved tips)")
-    parser.add_argument("--grading", type=float, default=0.3, help="netgen mesh grading")
-    parser.add_argument("--box-factor", type=float, default=80.0,
+    parser.add_argument("--grading", type=float, default=d.grading, help="netgen mesh grading")
+    parser.add_argument("--box-factor", type=float, default=d.box_factor,
                         help="box sides / semi-axes (the paper: 80)")
-    parser.add_argument("--bc", choices=("faces", "exact"), default="faces",
+    parser.add_argument("--bc", choices=("faces", "exact"), default=d.bc,
                         help="faces: voltage between the faces normal to the field (paper); "
                              "exact: analytic potential on the outer boundary")
     parser.add_argument("--full", dest="symmetric", action="store_false",
                         help="mesh the whole box (default: the one-eighth model)")
-    parser.add_argument("--solver", choices=("auto", "direct", "cg"), default="auto",
+    parser.add_argument("--solver", choices=("auto", "direct", "cg"), default=d.solver,
                         help="linear solver: direct (sparse Cholesky), cg (CG with a two-level "
                              "preconditioner) or auto (direct up to 25,000 dofs, else cg)")
+    parser.add_argument("--refinements", type=int, default=d.refinements,
+                        help="uniform refinements of the generated mesh")
     parser.add_argument("--export-traction", metavar="FILE.csv",
                         help="write x,y,z,fx,fy,fz (SI) at the membrane vertices")
 
@@ -102,19 +195,6 @@ def appendix_b_admittance(exact, coordinates):
     return exact.params.membrane_admittance / exact.mean_support * support
 
 
-def _settings(args) -> dict:
-    preset = RESOLUTIONS[args.resolution]
-    chosen = {key: preset[key] if getattr(args, key) is None else getattr(args, key)
-              for key in ("order", "membrane_h", "curvature_safety")}
-    chosen["far_h"] = args.far_h
-    if int(chosen["order"]) != chosen["order"] or not 1 <= chosen["order"] <= 8:
-        raise ValueError(f"order must be an integer in [1, 8], got {chosen['order']!r}")
-    for key, value in (("curvature-safety", chosen["curvature_safety"]), ("grading", args.grading)):
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{key} must be finite and > 0, got {value!r}")
-    return chosen
-
-
 def _relative_l2(weights, numerical, exact) -> float:
     diff = np.abs(numerical - exact) ** 2
     ref = np.abs(exact) ** 2
@@ -123,38 +203,37 @@ def _relative_l2(weights, numerical, exact) -> float:
     return float(np.sqrt(weights @ diff / (weights @ ref)))
 
 
-def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, order=2,
-          membrane_h=0.5e-6, far_h=None, curvature_safety=2.0, grading=0.3, box_factor=80.0,
-          bc="faces", symmetric=True, solver="auto", refinements=0) -> dict:
-    """Run the benchmark; returns the result dict of :func:`run` plus the live objects under
-    ``"_objects"`` (domain, solution, fields, exact) for plots and further evaluation.
-    `refinements`: uniform refinements of the generated mesh (convergence studies)."""
+def simulate(settings: Settings, out=None, *, progress: bool = False) -> Result:
+    """Run the benchmark; with `out`, write ``ellipsoid_membrane.vtp`` there (vertex values of
+    [Ψ], the fields on both sides and the numerical and analytic tractions), and the CSV
+    ``settings.export_traction`` if set. (No progress bar: a single linear solve.)"""
     from ngsolve import TaskManager
 
+    from .. import config
     from ..electric.analytic import CoatedEllipsoid
     from ..electric.fields import (MembraneFields, evaluate, half_cell_force,
                                    membrane_quadrature, volume_quadrature)
     from ..electric.solver import si_coordinates, solve_potential
     from ..geometry import ellipsoid_domain
 
-    if bc not in ("faces", "exact"):
-        raise ValueError(f"bc must be 'faces' or 'exact', got {bc!r}")
-    params = ElectricalParameters(frequency=frequency, electrode_capacitance=math.inf)
-    exact = CoatedEllipsoid(semi_axes, field, params, field_axis=0)
+    s, mesh_sizes = settings, settings.mesh
+    order, params, field = mesh_sizes["order"], s.electrical, s.field
+    exact = CoatedEllipsoid(s.semi_axes, field, params, field_axis=0)
     t0 = time.perf_counter()
     # (netgen meshes on its own threads; a TaskManager around it only adds contention)
-    domain = ellipsoid_domain(semi_axes, box_factor=box_factor, field_axis=0, symmetric=symmetric,
-                              order=order, membrane_h=membrane_h, far_h=far_h, grading=grading,
-                              curvaturesafety=curvature_safety, split_axis=None if symmetric else 0,
-                              refinements=refinements)
+    domain = ellipsoid_domain(s.semi_axes, box_factor=s.box_factor, field_axis=0,
+                              symmetric=s.symmetric, order=order,
+                              membrane_h=mesh_sizes["membrane_h"], far_h=mesh_sizes["far_h"],
+                              grading=s.grading, curvaturesafety=mesh_sizes["curvature_safety"],
+                              split_axis=None if s.symmetric else 0, refinements=s.refinements)
     t_mesh = time.perf_counter() - t0
     X = si_coordinates(domain)
     h = domain.half_lengths[0]
     solution = solve_potential(
         domain, params, {"electrode_1": field * h, "electrode_2": -field * h},
         admittance=appendix_b_admittance(exact, X),
-        boundary_potential=analytic_potential_cf(exact, X) if bc == "exact" else None,
-        solver=solver)
+        boundary_potential=analytic_potential_cf(exact, X) if s.bc == "exact" else None,
+        solver=s.solver)
 
     t0 = time.perf_counter()
     quad = 2 * order + 2
@@ -178,16 +257,12 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
     analytic_force = exact.half_force()
     t_post = time.perf_counter() - t0
 
-    result = {
-        "inputs": {"semi_axes_m": list(map(float, semi_axes)), "field_V_per_m": float(field),
-                   "frequency_Hz": float(frequency), "order": int(order),
-                   "membrane_h_m": float(membrane_h),
-                   "far_h_m": None if far_h is None else float(far_h),
-                   "curvature_safety": float(curvature_safety), "grading": float(grading),
-                   "box_factor": float(box_factor), "bc": bc, "symmetric": bool(symmetric),
-                   "refinements": int(refinements),
-                   "solver": solver, "membrane_admittance": "Y0 p(x)/<p> (eq. A.18)",
-                   "electrical_parameters": dict(vars(params))},
+    data = {
+        **config.echo(s),
+        "mesh": {"order": int(order), "membrane_h_m": float(mesh_sizes["membrane_h"]),
+                 "far_h_m": None if mesh_sizes["far_h"] is None else float(mesh_sizes["far_h"]),
+                 "curvature_safety": float(mesh_sizes["curvature_safety"])},
+        "membrane_admittance": "Y0 p(x)/<p> (eq. A.18)",
         "ndof": int(solution.ndof),
         "n_elements": int(domain.mesh.ne),
         "n_vertices": int(domain.mesh.nv),
@@ -201,51 +276,44 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
         "half_force_N": force,
         "analytic_half_force_N": analytic_force,
         "half_force_relative_error": float(force[0] / analytic_force[0] - 1.0),
-        "_objects": {"domain": domain, "solution": solution, "fields": fields, "exact": exact},
     }
+    result = Result(data, domain, solution, fields, exact)
+    if s.export_traction or out is not None:
+        _write_outputs(result, s.export_traction, out)
     return result
 
 
-def run(args) -> dict:
-    """The benchmark for parsed CLI `args`; writes --export-traction and --out files."""
+def _write_outputs(result: Result, export_traction, out) -> None:
     from ..electric.fields import vertex_values
     from ..geometry import membrane_surface
-    from ..io import write_csv, write_surface_vtk
+    from ..io import (ELECTRIC_FIELD_CELL, ELECTRIC_FIELD_MEDIUM, TRACTION, TRACTION_ANALYTIC,
+                      TRANSMEMBRANE_POTENTIAL, write_csv, write_surface_vtk)
 
-    settings = _settings(args)
-    result = solve(args.semi_axes, args.field, args.frequency, grading=args.grading,
-                   box_factor=args.box_factor, bc=args.bc, symmetric=args.symmetric,
-                   solver=args.solver, **settings)
-    objects = result.pop("_objects")
-    result["inputs"]["resolution"] = args.resolution
-    if args.export_traction or args.out:
-        mesh, fields = objects["domain"].mesh, objects["fields"]
-        surface = membrane_surface(mesh)
-        traction = vertex_values(fields.traction(), mesh, surface)
-        if args.export_traction:
-            write_csv(args.export_traction, {
-                "x": surface.vertices[:, 0], "y": surface.vertices[:, 1],
-                "z": surface.vertices[:, 2], "fx": traction[:, 0], "fy": traction[:, 1],
-                "fz": traction[:, 2]})
-            result["traction_csv"] = str(args.export_traction)
-        if args.out:
-            path = Path(args.out) / "ellipsoid_membrane.vtp"
-            exact = objects["exact"]
-            write_surface_vtk(path, surface.vertices, surface.triangles, point_data={
-                "jump_V": vertex_values(fields.jump, mesh, surface),
-                "E_cell_V_per_m": vertex_values(fields.field("cell"), mesh, surface),
-                "E_medium_V_per_m": vertex_values(fields.field("medium"), mesh, surface),
-                "traction_N_per_m2": traction,
-                "traction_analytic_N_per_m2": exact.traction(surface.vertices)})
-            result["vtk"] = str(path)
-    return result
+    mesh, fields = result.domain.mesh, result.fields
+    surface = membrane_surface(mesh)
+    traction = vertex_values(fields.traction(), mesh, surface)
+    if export_traction:
+        write_csv(export_traction, {
+            "x": surface.vertices[:, 0], "y": surface.vertices[:, 1],
+            "z": surface.vertices[:, 2], "fx": traction[:, 0], "fy": traction[:, 1],
+            "fz": traction[:, 2]})
+        result.data["traction_csv"] = str(export_traction)
+    if out is not None:
+        path = Path(out) / "ellipsoid_membrane.vtp"
+        write_surface_vtk(path, surface.vertices, surface.triangles, point_data={
+            TRANSMEMBRANE_POTENTIAL: vertex_values(fields.jump, mesh, surface),
+            ELECTRIC_FIELD_CELL: vertex_values(fields.field("cell"), mesh, surface),
+            ELECTRIC_FIELD_MEDIUM: vertex_values(fields.field("medium"), mesh, surface),
+            TRACTION: traction,
+            TRACTION_ANALYTIC: result.exact.traction(surface.vertices)})
+        result.data["vtk"] = str(path)
 
 
 def summary(result: dict) -> str:
     inputs, t = result["inputs"], result["wall_times_s"]
     model = "one-eighth" if inputs["symmetric"] else "full"
     lines = [
-        f"coated ellipsoid (paper §5.1): p = {inputs['order']}, {model} model, "
+        f"coated ellipsoid (paper §5.1): p = {result['mesh']['order']}, {model} model, "
         f"bc = {inputs['bc']}, {result['ndof']} dofs, {result['solver']} solver"
         + (f" ({result['iterations']} CG iterations)" if result["iterations"] else ""),
         f"  relative L2 error   potential {result['error_potential_l2']:.3e}   traction "

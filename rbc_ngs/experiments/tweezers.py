@@ -1,8 +1,9 @@
 """Optical-tweezers stretching of a RBC (paper §5.2, Fig. 5–7): ``rbc-ngs tweezers``.
 
-The full biconcave cell (eq. 58, Table 2; symmetry axis z) is discretised with the shell model of
+The full cell (``[cell]``, :class:`~rbc_ngs.geometry.CellShape`: by default the biconcave cell of
+eq. 58, Table 2; symmetry axis z) is discretised with the shell model of
 §4.2 and the membrane law of Table 3. Two rigid beads hold the rim at the diametrically opposite
-points (±R, 0, 0): the contact nodes of a bead are those within half the contact diameter D (1.1 µm)
+points (±R, 0, 0) (the cell's extreme points along x): the contact nodes of a bead are those within half the contact diameter D (1.1 µm)
 of its rim point, and they share one x-displacement (one reduced dof per bead, rigid bead), on which
 the bead force ±F acts (distributed over the contact nodes by their lumped areas; with the shared
 dof only the total enters the equilibrium (40)). F grows in uniform load steps to F_max, each solved
@@ -21,7 +22,8 @@ Symmetry (``symmetry``). The loaded problem is symmetric about the planes x = 0,
 - ``"none"``: any closed mesh (``cell_surface``, which is not mirror symmetric) and no symmetry
   imposed. The rigid beads already forbid rotations about y and z (they would move the contact
   nodes by different amounts along x); the four remaining rigid-body motions are removed by
-  supports that the symmetric solution satisfies, at the poles P± = (0, 0, ±f(0)): u_x(P+) = 0,
+  supports that the symmetric solution satisfies, at the poles P± (where the membrane crosses the z
+axis; the biconcave cell's (0, 0, ±f(0))): u_x(P+) = 0,
   u_y(P+) = u_y(P−) = 0, u_z(P+) = −u_z(P−). They are minimal and the loads self-equilibrated, so
   their reactions vanish. Without the symmetry, the compressed flanks of the rim (y ≈ ±2.5 µm) can
   buckle out of plane at the larger forces, which the Newton solver may not get through.
@@ -31,6 +33,9 @@ The largest reaction at the constrained dofs divided by F is ``max_reaction_rela
 Diameters (Fig. 5, DESIGN.md): axial = extent of the deformed cell along x (the stretch axis),
 transverse = along y, polar = along z (the symmetry axis). They are compared with the optical
 tweezers measurements of Mills et al. (2004) shipped in ``rbc_ngs/data``.
+
+Python: ``simulate(Settings(...), out=None) -> Result``; ``Result.to_dict()`` is the JSON of
+``rbc-ngs tweezers --json``.
 """
 from __future__ import annotations
 
@@ -41,12 +46,13 @@ import math
 import time
 from importlib import resources
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
+from .. import checks
 from ..coupling import consistent_nodal_loads
-from ..geometry import (LENGTH_UNIT, RBC_RADIUS, MembraneSurface, biconcave_profile, biconcave_solid,
-                        cell_surface, diameters)
+from ..geometry import LENGTH_UNIT, CellShape, MembraneSurface, cell_surface, diameters
 from ..mechanics.model import ShellModel
 from ..mechanics.newton import (ConvergenceError, LinearConstraints, LoadPath, NewtonOptions,
                                 solve_load_steps)
@@ -59,30 +65,54 @@ SYMMETRIES = ("eighth", "none")
 MILLS2004 = "mills2004_optical_tweezers.csv"
 
 
-@dataclasses.dataclass
-class TweezersSolution:
-    """`result`: every reported number (JSON-ready, SI); the mesh, the model and the load path."""
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Inputs of the experiment (SI), validated on construction. `maxh` None: from `resolution`."""
 
-    result: dict
+    force_max: float = 200e-12        # F_max on each bead, N
+    steps: int = 16                   # uniform load steps
+    contact_diameter: float = 1.1e-6  # D, m
+    resolution: str = "medium"
+    maxh: float | None = None         # membrane mesh size, m
+    symmetry: str = "eighth"
+    membrane: MembraneParameters = MembraneParameters()
+    cell: CellShape = CellShape()
+
+    UNITS: ClassVar[dict] = {"force_max": "N", "contact_diameter": "m", "maxh": "m"}
+
+    def __post_init__(self):
+        def put(name, value):
+            object.__setattr__(self, name, value)
+
+        if not isinstance(self.membrane, MembraneParameters):
+            raise ValueError(f"membrane must be MembraneParameters, got {self.membrane!r}")
+        if not isinstance(self.cell, CellShape):
+            raise ValueError(f"cell must be a CellShape, got {self.cell!r}")
+        diameter = self.cell.diameter
+        put("force_max", checks.real("force_max", self.force_max, 0.0, low_open=True))
+        put("steps", checks.integer("steps", self.steps, 1))
+        put("contact_diameter", checks.real("contact_diameter", self.contact_diameter, 0.0,
+                                            diameter, low_open=True, high_open=True))
+        checks.choice("resolution", self.resolution, tuple(RESOLUTIONS))
+        if self.maxh is not None:
+            put("maxh", checks.real("maxh", self.maxh, 0.0, diameter, low_open=True,
+                                    high_open=True))
+        checks.choice("symmetry", self.symmetry, SYMMETRIES)
+
+
+@dataclasses.dataclass
+class Result:
+    """A finished (or, attached to a ConvergenceError, partial) run: `data` (every reported
+    number, :meth:`to_dict`), the mesh, the model and the load path."""
+
+    data: dict
     surface: MembraneSurface
     model: ShellModel
     path: LoadPath
 
-
-def _check_inputs(force_max, steps, contact_diameter, resolution, maxh):
-    if not (isinstance(force_max, (int, float)) and math.isfinite(force_max) and force_max > 0):
-        raise ValueError(f"force_max must be a finite force > 0 (N), got {force_max!r}")
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
-    diameter = 2 * RBC_RADIUS
-    if not (isinstance(contact_diameter, (int, float)) and 0 < contact_diameter < diameter):
-        raise ValueError(f"contact_diameter must lie in (0, {diameter:g}) m (the cell diameter), "
-                         f"got {contact_diameter!r}")
-    if resolution not in RESOLUTIONS:
-        raise ValueError(f"resolution must be one of {', '.join(RESOLUTIONS)}, got {resolution!r}")
-    if maxh is not None and not (isinstance(maxh, (int, float)) and math.isfinite(maxh)
-                                 and 0 < maxh < diameter):
-        raise ValueError(f"maxh must lie in (0, {diameter:g}) m, got {maxh!r}")
+    def to_dict(self) -> dict:
+        """Every reported number (SI, JSON-ready): the JSON of ``rbc-ngs tweezers --json``."""
+        return self.data
 
 
 def contact_nodes(vertices: np.ndarray, centre, diameter: float) -> np.ndarray:
@@ -94,12 +124,13 @@ def contact_nodes(vertices: np.ndarray, centre, diameter: float) -> np.ndarray:
     return nodes
 
 
-def tweezers_constraints(vertices: np.ndarray, beads: tuple[np.ndarray, np.ndarray]):
-    """Rigid beads (one shared x-dof each) and the four symmetric minimal supports at the poles.
+def tweezers_constraints(vertices: np.ndarray, beads: tuple[np.ndarray, np.ndarray],
+                         pole_z: float):
+    """Rigid beads (one shared x-dof each) and the four symmetric minimal supports at the poles
+    (0, 0, ±pole_z) (m; the nearest nodes).
 
     Returns (LinearConstraints, support dofs whose reactions must vanish).
     """
-    pole_z = biconcave_profile(0.0)
     top = int(np.argmin(np.linalg.norm(vertices - [0.0, 0.0, pole_z], axis=1)))
     bottom = int(np.argmin(np.linalg.norm(vertices - [0.0, 0.0, -pole_z], axis=1)))
     fixed = [3 * top, 3 * top + 1, 3 * bottom + 1]
@@ -109,16 +140,19 @@ def tweezers_constraints(vertices: np.ndarray, beads: tuple[np.ndarray, np.ndarr
     return constraints, np.array(fixed + pair)
 
 
-def eighth_cell_surface(maxh: float) -> MembraneSurface:
-    """The biconcave membrane (eq. 58) meshed by netgen on one eighth (x, y, z ≥ 0) and mirrored
-    about the three coordinate planes: a closed, outward, mirror-symmetric triangulation (m)."""
+def eighth_cell_surface(maxh: float, cell: CellShape | None = None) -> MembraneSurface:
+    """The membrane of `cell` (default: the biconcave cell, eq. 58) meshed by netgen on one eighth
+    (x, y, z ≥ 0) and mirrored about the three coordinate planes: a closed, outward,
+    mirror-symmetric triangulation (m)."""
     import netgen.meshing as nm
     from netgen.occ import Box, OCCGeometry, Pnt
 
-    solid = biconcave_solid()
+    cell = cell or CellShape()
+    solid = cell.solid()
     for face in solid.faces:
         face.name = "membrane"
-    box = Box(Pnt(0, 0, 0), Pnt(*(3 * RBC_RADIUS / LENGTH_UNIT,) * 3))
+    box = Box(Pnt(0, 0, 0), Pnt(*(2 * cell.half_extents / LENGTH_UNIT)))
+    tiny = 1e-9 * cell.diameter  # coordinates closer than this coincide
     ngmesh = OCCGeometry(solid * box).GenerateMesh(maxh=maxh / LENGTH_UNIT,
                                                    perfstepsend=nm.MeshingStep.MESHSURFACE)
     faces = [i for i in range(ngmesh.GetNFaceDescriptors())
@@ -127,7 +161,7 @@ def eighth_cell_surface(maxh: float) -> MembraneSurface:
     keep = np.isin(np.asarray(elements["index"]) - 1, faces)
     tris = np.asarray(elements["nodes"])[keep, :3].astype(np.int64) - 1
     points = np.asarray(ngmesh.Coordinates()) * LENGTH_UNIT
-    points[np.abs(points) < 1e-9 * RBC_RADIUS] = 0.0  # nodes on the cut planes lie on them exactly
+    points[np.abs(points) < tiny] = 0.0  # nodes on the cut planes lie on them exactly
     copies, offset = [], 0
     for signs in np.array(np.meshgrid([1, -1], [1, -1], [1, -1])).T.reshape(-1, 3):
         # a mirror reverses the orientation; swapping the first two vertices keeps the first edge
@@ -139,7 +173,7 @@ def eighth_cell_surface(maxh: float) -> MembraneSurface:
     allpoints = np.vstack([p for p, _ in copies])
     alltris = np.vstack([t for _, t in copies])
     # merge the copies' coincident nodes (those on the planes), drop netgen's unused points
-    _, first, inverse = np.unique(np.round(allpoints / (1e-9 * RBC_RADIUS)), axis=0,
+    _, first, inverse = np.unique(np.round(allpoints / tiny), axis=0,
                                   return_index=True, return_inverse=True)
     alltris = inverse.ravel()[alltris]
     used, compact = np.unique(alltris, return_inverse=True)
@@ -160,7 +194,8 @@ def symmetric_constraints(vertices: np.ndarray, beads: tuple[np.ndarray, np.ndar
     zero. The x-dofs of all contact nodes share one unknown (the two beads move symmetrically).
     Returns (LinearConstraints, the constrained-to-zero dofs whose reactions must vanish).
     """
-    _, orbit = np.unique(np.round(np.abs(vertices) / (1e-9 * RBC_RADIUS)), axis=0,
+    tiny = 1e-9 * np.abs(vertices).max()  # coordinates closer than this coincide
+    _, orbit = np.unique(np.round(np.abs(vertices) / tiny), axis=0,
                          return_inverse=True)
     orbit = orbit.ravel()
     sign = np.where(vertices < 0, -1.0, 1.0)
@@ -219,69 +254,76 @@ def load_factors(steps: int, force_max: float) -> np.ndarray:
     return np.union1d(np.linspace(0.0, 1.0, steps + 1), measured[(measured > 0) & (measured < 1)])
 
 
-def simulate(*, force_max: float = 200e-12, steps: int = 16, contact_diameter: float = 1.1e-6,
-             resolution: str = "medium", maxh: float | None = None, symmetry: str = "eighth",
-             params: MembraneParameters | None = None, surface: MembraneSurface | None = None,
-             progress: bool = True) -> TweezersSolution:
+def simulate(settings: Settings, out=None, *, progress: bool = False,
+             surface: MembraneSurface | None = None) -> Result:
     """Stretch the cell by two rigid beads with forces F = F_max k/steps, k = 0..steps (§5.2).
 
     The membrane mesh has the size `maxh` (from `resolution` unless given): the mirrored eighth
-    (:func:`eighth_cell_surface`) for ``symmetry="eighth"``, ``cell_surface('biconcave', maxh)``
-    for ``"none"``; or it is `surface` (a closed biconcave triangulation with symmetry axis z, in m;
-    mirror symmetric if ``symmetry="eighth"``). Raises
-    ValueError on bad input and :class:`~rbc_ngs.mechanics.newton.ConvergenceError` if a load step
-    cannot be completed; the error's ``solution`` (a :class:`TweezersSolution`) holds the converged
-    steps.
+    (:func:`eighth_cell_surface`) for ``symmetry="eighth"``, ``cell_surface(cell, maxh)`` for
+    ``"none"``; or it is `surface` (a closed triangulation of ``settings.cell`` with symmetry axis
+    z, in m; mirror symmetric if ``symmetry="eighth"``). With `out`, writes the outputs of
+    :func:`write_outputs` there (also of the converged steps when a step fails). Raises
+    :class:`~rbc_ngs.mechanics.newton.ConvergenceError` if a load step cannot be completed; the
+    error's ``solution`` (a :class:`Result`) holds the converged steps.
     """
-    _check_inputs(force_max, steps, contact_diameter, resolution, maxh)
-    if symmetry not in SYMMETRIES:
-        raise ValueError(f"symmetry must be one of {', '.join(SYMMETRIES)}, got {symmetry!r}")
-    maxh = RESOLUTIONS[resolution] if maxh is None else float(maxh)
+    from .. import config
+
+    s, cell = settings, settings.cell
+    maxh = RESOLUTIONS[s.resolution] if s.maxh is None else s.maxh
     t0 = time.perf_counter()
     if surface is None:
-        surface = (eighth_cell_surface(maxh) if symmetry == "eighth"
-                   else cell_surface("biconcave", maxh=maxh))
+        surface = (eighth_cell_surface(maxh, cell) if s.symmetry == "eighth"
+                   else cell_surface(cell, maxh=maxh))
+        mesh = {"maxh_m": maxh, "surface": "netgen, " + (
+            "mirrored eighth" if s.symmetry == "eighth" else "full cell")}
     else:
-        resolution = maxh = None  # the mesh is the caller's
+        mesh = {"maxh_m": None, "surface": "given"}
     t_mesh = time.perf_counter() - t0
     X, tri = surface.vertices, surface.triangles
     t0 = time.perf_counter()
-    model = ShellModel(X, tri, params)
+    model = ShellModel(X, tri, s.membrane)
     t_model = time.perf_counter() - t0
 
-    beads = tuple(contact_nodes(X, [s * RBC_RADIUS, 0.0, 0.0], contact_diameter) for s in (1, -1))
-    constraints, supports = (symmetric_constraints if symmetry == "eighth"
-                             else tweezers_constraints)(X, beads)
+    rim = cell.half_extents[0]
+    beads = tuple(contact_nodes(X, [sign * rim, 0.0, 0.0], s.contact_diameter) for sign in (1, -1))
+    if s.symmetry == "eighth":
+        constraints, supports = symmetric_constraints(X, beads)
+    else:
+        constraints, supports = tweezers_constraints(X, beads, cell.pole_height)
     # lumped nodal areas (a third of each triangle at the node) = nodal loads (42) of a unit traction
     areas = consistent_nodal_loads(X, tri, np.ones_like(X))[:, 0]
     pattern = np.zeros_like(X)
     for sign, nodes in zip((1.0, -1.0), beads):
         a = areas[nodes]
-        pattern[nodes, 0] = sign * force_max * a / a.sum()
+        pattern[nodes, 0] = sign * s.force_max * a / a.sum()
 
-    inputs = {"force_max_N": force_max, "steps": steps, "contact_diameter_m": contact_diameter,
-              "resolution": resolution, "maxh_m": maxh, "symmetry": symmetry,
-              "parameters": dataclasses.asdict(model.params)}
+    echo = dict(config.echo(s), mesh=mesh)
     timings = {"mesh": t_mesh, "model_setup": t_model}
     t0 = time.perf_counter()
     try:
-        path = solve_load_steps(model, lambda lam: lam * pattern, load_factors(steps, force_max),
+        path = solve_load_steps(model, lambda lam: lam * pattern, load_factors(s.steps, s.force_max),
                                 constraints, options=NewtonOptions(progress=progress))
     except ConvergenceError as exc:  # hand the converged steps back with the error
         timings["solve"] = time.perf_counter() - t0
-        exc.solution = TweezersSolution(_result(inputs, X, model, constraints, beads, supports,
-                                                exc.path, timings), surface, model, exc.path)
+        exc.solution = Result(_result(s, echo, X, model, constraints, beads, supports, exc.path,
+                                      timings), surface, model, exc.path)
+        if out is not None:
+            write_outputs(exc.solution, out)
         raise
     timings["solve"] = time.perf_counter() - t0
-    return TweezersSolution(_result(inputs, X, model, constraints, beads, supports, path, timings),
-                            surface, model, path)
+    result = Result(_result(s, echo, X, model, constraints, beads, supports, path, timings),
+                    surface, model, path)
+    if out is not None:
+        write_outputs(result, out)
+    return result
 
 
-def _result(inputs, X, model, constraints, beads, supports, path: LoadPath, timings) -> dict:
+def _result(settings: Settings, echo: dict, X, model, constraints, beads, supports, path: LoadPath,
+            timings) -> dict:
     """The JSON result of :func:`simulate` from its load path (reference vertices `X`): `steps`
     lists the uniform load steps (Newton iterations and sub-steps counted since the previous one,
     including the path's stops at the measured forces); the Mills comparison uses every state."""
-    force_max, steps = inputs["force_max_N"], inputs["steps"]
+    force_max, steps = settings.force_max, settings.steps
     rows, states, pending = [], [], np.zeros(2, int)
     for state in path.steps:
         axial, transverse, polar = diameters(X + state.u, (1, 0, 0), (0, 0, 1))  # stretch along x
@@ -298,7 +340,7 @@ def _result(inputs, X, model, constraints, beads, supports, path: LoadPath, timi
     reactions = max(np.abs(s.out_of_balance.ravel()[supports]).max() for s in path.steps)
     stats = dataclasses.asdict(path.statistics)
     return {
-        "inputs": inputs,
+        **echo,
         "elements": len(model.triangles), "vertices": len(X), "ndof": 3 * len(X),
         "ndof_reduced": constraints.n_reduced,
         "contact_nodes": [len(b) for b in beads],
@@ -315,55 +357,41 @@ def _result(inputs, X, model, constraints, beads, supports, path: LoadPath, timi
     }
 
 
-def write_outputs(solution: TweezersSolution, out) -> None:
+def write_outputs(solution: Result, out) -> None:
     """VTK series of the deformed membrane (+ .pvd), CSV of the diameters table, PNG of Fig. 7."""
-    from ..io import plot_fig7_diameters, write_csv, write_pvd, write_surface_vtk
+    from ..io import (DISPLACEMENT, PRINCIPAL_STRETCHES, TENSION, plot_fig7_diameters, write_csv,
+                      write_pvd, write_surface_vtk)
 
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     X, tri, model = solution.surface.vertices, solution.surface.triangles, solution.model
     entries = []
     for k, state in enumerate(solution.path.steps):
         name = f"tweezers_{k:03d}.vtp"
-        write_surface_vtk(out / name, X + state.u, tri, point_data={"displacement": state.u},
-                          cell_data={"principal_stretches": model.element_principal_stretches(state.u),
-                                     "tension": model.element_tension(state.u)})
-        entries.append((state.load_factor * solution.result["inputs"]["force_max_N"], name))
+        write_surface_vtk(out / name, X + state.u, tri, point_data={DISPLACEMENT: state.u},
+                          cell_data={PRINCIPAL_STRETCHES: model.element_principal_stretches(state.u),
+                                     TENSION: model.element_tension(state.u)})
+        entries.append((state.load_factor * solution.data["inputs"]["force_max_N"], name))
     write_pvd(out / "tweezers.pvd", entries)
-    rows = solution.result["steps"]
+    rows = solution.data["steps"]
     write_csv(out / "tweezers_diameters.csv", {k: [r[k] for r in rows] for k in rows[0]})
-    plot_fig7_diameters(solution.result, load_mills2004(), out / "tweezers_diameters.png")
+    plot_fig7_diameters(solution.data, load_mills2004(), out / "tweezers_diameters.png")
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--force-max", type=float, default=200e-12,
+    d = Settings()
+    parser.add_argument("--force-max", type=float, default=d.force_max,
                         help="force on each bead at the last step, N")
-    parser.add_argument("--steps", type=int, default=16, help="uniform load steps")
-    parser.add_argument("--contact-diameter", type=float, default=1.1e-6,
+    parser.add_argument("--steps", type=int, default=d.steps, help="uniform load steps")
+    parser.add_argument("--contact-diameter", type=float, default=d.contact_diameter,
                         help="diameter of each bead's contact area, m")
-    parser.add_argument("--resolution", choices=list(RESOLUTIONS), default="medium",
+    parser.add_argument("--resolution", choices=list(RESOLUTIONS), default=d.resolution,
                         help="membrane mesh: coarse ≈1.5k, medium ≈4.1k, fine ≈13k triangles")
     parser.add_argument("--maxh", type=float, default=None,
                         help="membrane mesh size, m (overrides --resolution)")
-    parser.add_argument("--symmetry", choices=SYMMETRIES, default="eighth",
+    parser.add_argument("--symmetry", choices=SYMMETRIES, default=d.symmetry,
                         help="eighth: mirrored one-eighth mesh, symmetric displacements (the paper's "
                              "model); none: netgen full-cell mesh, four pole supports")
-    parser.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
-                        help="no progress bar")
-
-
-def run(args) -> dict:
-    kwargs = dict(force_max=args.force_max, steps=args.steps, contact_diameter=args.contact_diameter,
-                  resolution=args.resolution, maxh=args.maxh, symmetry=args.symmetry,
-                  progress=not args.quiet)
-    try:
-        solution = simulate(**kwargs)
-    except ConvergenceError as exc:
-        if args.out:  # keep the converged steps on disk
-            write_outputs(exc.solution, args.out)
-        raise
-    if args.out:
-        write_outputs(solution, args.out)
-    return solution.result
 
 
 def summary(result: dict) -> str:
