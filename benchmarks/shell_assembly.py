@@ -16,6 +16,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
 from test_shell import rbc_mesh  # noqa: E402
 
 from rbc_ngs import MembraneParameters  # noqa: E402
+from rbc_ngs.experiments.electrodeform import minimal_constraints  # noqa: E402
 from rbc_ngs.mechanics import ShellModel  # noqa: E402
 from rbc_ngs.mechanics import shell  # noqa: E402
 
@@ -27,12 +28,6 @@ def best(fun, repeat):
         out = fun()
         times.append(time.perf_counter() - t)
     return min(times), out
-
-
-def minimal_constraints(X):
-    """Six dofs that remove the rigid motions without stressing the cell (3-2-1 rule)."""
-    a, b, c = np.argmax(X[:, 0]), np.argmin(X[:, 0]), np.argmax(X[:, 1])
-    return np.array([3 * a, 3 * a + 1, 3 * a + 2, 3 * b + 1, 3 * b + 2, 3 * c + 2])
 
 
 def timing_table(levels, repeat):
@@ -47,7 +42,7 @@ def timing_table(levels, repeat):
         t_f, _ = best(lambda: model.internal_force(u), repeat)
         t_k, K = best(lambda: model.tangent(u), repeat)
         r = model.internal_force(u).ravel()
-        t_s, _ = best(lambda: K.solve(r, fixed=minimal_constraints(X)), repeat)
+        t_s, _ = best(lambda: K.solve(r, transform=minimal_constraints(X).T), repeat)
         print(f"{len(f):9d} {3 * len(X):7d} {t_setup:7.2f} {t_e:8.4f} {t_f:8.4f} {t_k:8.4f} {t_s:8.4f}")
 
 

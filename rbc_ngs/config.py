@@ -28,6 +28,7 @@ from .params import ElectricalParameters, MembraneParameters
 
 SECTIONS = ("electrical", "membrane", "cell")
 EXPERIMENTS = ("ellipsoid", "tweezers", "electrodeform")
+RUN_KEYS = ("out", "json", "progress", "resume")  # of a run, not of its Settings (CLI config only)
 SECTION_CLASSES = {"electrical": ElectricalParameters, "membrane": MembraneParameters,
                    "cell": CellShape}
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
@@ -139,6 +140,9 @@ def normalise(config: Mapping, experiment_name: str | None = None) -> dict:
             if key in SECTIONS and key not in sections:
                 raise ValueError(f"section [{key}] is not used by {experiment_name}; its sections: "
                                  f"{', '.join(sections) or 'none'}")
+            if key in RUN_KEYS:
+                raise ValueError(f"{key} is an option of the run, not of the settings: pass it to "
+                                 "run() or simulate() (a config file of the CLI accepts it)")
             if key not in SECTIONS and key not in options:
                 raise ValueError(f"unknown key {key} for {experiment_name}; accepted: "
                                  f"{', '.join(options)}; sections: {', '.join(sections)}")

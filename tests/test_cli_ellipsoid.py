@@ -30,6 +30,17 @@ def test_coarse_run_writes_json_csv_and_vtk(tmp_path, capsys):
     axes = np.array(result["inputs"]["semi_axes_m"])
     assert np.allclose(((table[:, :3] / axes) ** 2).sum(axis=1), 1.0, atol=1e-9)
     assert (out / "ellipsoid_membrane.vtp").is_file()
+    # the inputs are echoed with unit suffixes, the electrical section in SI (ideal electrodes)
+    assert result["inputs"]["field_V_per_m"] == 1.25e5 and result["inputs"]["frequency_Hz"] == 5e5
+    assert result["electrical"]["frequency"] == 5e5 and result["electrical"]["sigma_cell"] == 0.5
+    assert result["electrical"]["electrode_capacitance"] == "inf"
+    assert result["mesh"]["order"] == 2
+    import pyvista as pv
+
+    from rbc_ngs.io import TRACTION, TRANSMEMBRANE_POTENTIAL
+
+    arrays = set(pv.read(out / "ellipsoid_membrane.vtp").point_data)
+    assert {TRACTION, TRANSMEMBRANE_POTENTIAL + "_re", TRANSMEMBRANE_POTENTIAL + "_im"} <= arrays
 
 
 @pytest.mark.parametrize("flags, field", [

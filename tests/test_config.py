@@ -88,6 +88,8 @@ def test_key_given_twice_and_sections_of_other_experiments():
     with pytest.raises(ValueError, match=r"unknown key voltage_max for tweezers; accepted: "
                                          r"force_max, steps"):
         config.make_settings("tweezers", {"voltage_max": 1.0})
+    with pytest.raises(ValueError, match="progress is an option of the run"):
+        config.make_settings("tweezers", {"progress": False})
     with pytest.raises(ValueError, match="experiment must be one of"):
         config.make_settings("stretch", {})
 
@@ -111,7 +113,7 @@ def test_key_given_twice_and_sections_of_other_experiments():
     ("electrodeform", {"cell.shape": "sphere", "cell.radius": 6e-6, "electrode_size": 11e-6},
      "electrode_size must be a number in (1.2e-05, inf)"),
     ("electrodeform", {"electrical.sigma_medium": "0.05"}, "electrical.sigma_medium must be"),
-    ("electrodeform", {"membrane.rest_length": 200e-9}, "membrane: rest_length / contour_length"),
+    ("electrodeform", {"membrane.rest_length": 200e-9}, "membrane.rest_length / contour_length (x0) must lie in (0, 1)"),
     ("electrodeform", {"cell.shape": "sphere"}, "cell.radius (m) is required"),
     ("electrodeform", {"cell.shape": "ellipsoid", "cell.radius": 3e-6},
      "cell.radius must not be given"),

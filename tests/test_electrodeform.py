@@ -56,6 +56,21 @@ def test_tiny_case_converges(tiny):
     assert abs(result["area_change"]) < 1e-2 and abs(result["volume_change"]) < 5e-3
     written = json.loads((out / "state.json").read_text())
     assert len(written["steps"]) == 2
+    # the checkpoint's inputs (compared on --resume) include the sections, as dotted keys
+    assert written["inputs"]["voltage_max_V"] == 1.0 and written["inputs"]["membrane_h_m"] == 1.5e-6
+    assert written["inputs"]["electrical.electrode_capacitance"] == 144e-3
+    assert written["inputs"]["membrane.persistence_length"] == 18.7e-9
+    assert written["inputs"]["cell.shape"] == "biconcave"
+    # the result echoes the inputs with unit suffixes and the sections in SI
+    assert result["inputs"]["gap_m"] == 20e-6 and result["inputs"]["frequency_Hz"] == 5e5
+    assert result["electrical"]["sigma_medium"] == 0.05 and result["cell"]["radius"] == 3.91e-6
+    assert result["membrane"]["temperature"] == 296.0
+    import pyvista as pv
+
+    from rbc_ngs.io import DISPLACEMENT, TRACTION, TRANSMEMBRANE_POTENTIAL
+
+    arrays = set(pv.read(out / "membrane_001.vtp").point_data)
+    assert {DISPLACEMENT, TRACTION, TRANSMEMBRANE_POTENTIAL + "_re"} <= arrays
     for name in ("electrodeform.csv", "electrodeform.pvd", "fig10.png", "membrane_000.vtp",
                  "membrane_001.vtp"):
         assert (out / name).stat().st_size > 0

@@ -6,6 +6,7 @@ import pytest
 
 from rbc_ngs.cli import main
 from rbc_ngs.experiments import tweezers
+from rbc_ngs.io import DISPLACEMENT, PRINCIPAL_STRETCHES, TENSION
 from rbc_ngs.mechanics import ShellModel
 from rbc_ngs.geometry import RBC_RADIUS, MembraneSurface, biconcave_profile, cell_surface
 
@@ -155,7 +156,8 @@ def test_outputs(coarse, tmp_path):
     import pyvista as pv
 
     mesh = pv.read(tmp_path / f"tweezers_{n - 1:03d}.vtp")
-    assert {"displacement"} <= set(mesh.point_data) and {"principal_stretches", "tension"} <= set(mesh.cell_data)
+    assert {DISPLACEMENT} <= set(mesh.point_data)
+    assert {PRINCIPAL_STRETCHES, TENSION} <= set(mesh.cell_data)
 
 
 def test_mills_data_and_comparison():

@@ -42,7 +42,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-import math
 import time
 from importlib import resources
 from pathlib import Path
