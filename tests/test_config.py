@@ -319,8 +319,9 @@ def test_energy_scaling_invariance_of_the_tweezers():
 @pytest.mark.parametrize("cell", [{"shape": "sphere", "radius": 3e-6},
                                   {"shape": "ellipsoid", "semi_axes": [4e-6, 3e-6, 2e-6]}],
                          ids=["sphere", "ellipsoid"])
-def test_other_cells_in_the_tweezers(cell):
+def test_other_cells_in_the_tweezers(cell, capfd):
     result = config.run("tweezers", dict(TWEEZERS, cell=cell, contact_diameter=1.0e-6))
+    assert "%|" not in capfd.readouterr().err  # a library call shows no progress bar (tqdm's)
     shape = CellShape(**cell)
     reference, loaded = result["steps"][0], result["steps"][-1]
     # the mirrored mesh has vertices at the ends of the three axes: the reference extents
@@ -338,8 +339,9 @@ ELECTRODEFORM = {"voltage_max": 0.5, "steps": 1, "membrane_h": 1.5e-6, "far_h": 
 @pytest.mark.parametrize("cell", [{"shape": "sphere", "radius": 3e-6},
                                   {"shape": "ellipsoid", "semi_axes": [4e-6, 3e-6, 2e-6]}],
                          ids=["sphere", "ellipsoid"])
-def test_other_cells_between_the_electrodes(cell):
+def test_other_cells_between_the_electrodes(cell, capfd):
     result = config.run("electrodeform", dict(ELECTRODEFORM, cell=cell))
+    assert "%|" not in capfd.readouterr().err  # a library call shows no progress bar (tqdm's)
     shape = CellShape(**cell)
     reference = np.array(result["reference_diameters_m"])
     # the membrane vertices lie on the shape: its extents bound theirs (a coarse mesh: within h)
