@@ -7,7 +7,7 @@ Each experiment module in :mod:`rbc_ngs.experiments` registered in ``COMMANDS`` 
 
 - ``--config FILE.toml``: top-level keys are the experiment's option keys (the flag's destination:
   ``membrane_h = 0.5e-6`` for ``--membrane-h``, ``symmetric = false`` for ``--full``), the run keys
-  ``out``, ``json``, ``progress`` (and ``resume`` for electrodeform), and the sections
+  ``out``, ``json``, ``progress`` (and ``resume``, ``overwrite`` for electrodeform), and the sections
   ``[electrical]``, ``[membrane]``, ``[cell]`` (:mod:`rbc_ngs.config`). File names in it are
   relative to the config file.
 - ``--set KEY=VALUE`` / ``--set SECTION.KEY=VALUE`` (repeatable; the value is read as TOML, a bare
@@ -15,10 +15,14 @@ Each experiment module in :mod:`rbc_ngs.experiments` registered in ``COMMANDS`` 
 - ``--json FILE``, ``--out DIR``, ``--no-progress`` (alias ``--quiet``; config ``progress = false``).
 
 Precedence: defaults < config file < command-line flags < ``--set`` (later ``--set`` win).
-Bad input (:class:`ValueError`, naming the config key) is one line on stderr with exit status 2; a
-solver failing on valid input (Newton, fixed point, mesh quality, CG) one line
-``rbc-ngs: failed: ...`` with exit status 1. ``rbc-ngs`` alone prints this usage and the
-sub-commands on stderr and exits with status 2 (a usage error).
+Bad input (:class:`ValueError`, naming the config key) is one line on stderr with exit status 2;
+so are output paths that cannot be written (``--out`` a file, under a file, or in a read-only or
+forbidden folder; ``--json`` a folder, or in a missing, read-only or forbidden folder), checked
+before any computation, and an unusable checkpoint on ``--resume``. A solver failing on valid
+input (Newton, fixed point, mesh quality, CG) is one line ``rbc-ngs: failed: ...`` with exit
+status 1; an interrupt (Ctrl-C, SIGINT) one line ``rbc-ngs: interrupted ...`` (electrodeform:
+after which step, and whether ``--resume`` can continue) with exit status 130. ``rbc-ngs`` alone
+prints this usage and the sub-commands on stderr and exits with status 2 (a usage error).
 """
 from __future__ import annotations
 
@@ -143,6 +147,16 @@ def _configuration(command: str, module, parser, args) -> tuple[dict, dict]:
     return merged, run
 
 
+def _check_outputs(run: dict) -> None:
+    """The output paths of a run, checked before any computation (ValueError, one line)."""
+    from .io import check_output_file, check_output_folder
+
+    if run["out"] is not None:
+        check_output_folder(run["out"], "--out")
+    if run["json"] is not None:
+        check_output_file(run["json"], "--json")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser, subparsers = build_parser()
@@ -161,11 +175,16 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         settings_config, run = _configuration(command, module, subparsers[command], args)
         settings = configuration.make_settings(command, settings_config)
+        _check_outputs(run)
         options = {k: v for k, v in run.items() if k != "json"}
         result = module.simulate(settings, **options).to_dict()
     except ValueError as exc:
         print(f"rbc-ngs: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:  # a run's note tells how far it got
+        notes = getattr(exc, "__notes__", None)
+        print(f"rbc-ngs: {notes[-1] if notes else 'interrupted'}", file=sys.stderr)
+        return 130
     except RuntimeError as exc:  # all solver failures are RuntimeErrors; other ones are bugs
         if not isinstance(exc, _solver_failures()):
             raise

@@ -28,7 +28,7 @@ from .params import ElectricalParameters, MembraneParameters
 
 SECTIONS = ("electrical", "membrane", "cell")
 EXPERIMENTS = ("ellipsoid", "tweezers", "electrodeform")
-RUN_KEYS = ("out", "json", "progress", "resume")  # of a run, not of its Settings (CLI config only)
+RUN_KEYS = ("out", "json", "progress", "resume", "overwrite")  # of a run, not of its Settings (CLI config only)
 SECTION_CLASSES = {"electrical": ElectricalParameters, "membrane": MembraneParameters,
                    "cell": CellShape}
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")

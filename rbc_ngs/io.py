@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -45,8 +46,58 @@ def write_json(path, data) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(data), indent=2) + "\n")
-    tmp.replace(path)
+    try:
+        tmp.write_text(json.dumps(_jsonable(data), indent=2) + "\n")
+        tmp.replace(path)
+    except BaseException:  # also an interrupt: no stray .tmp beside the (unchanged) file
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _exists(path: Path, name: str) -> bool:
+    try:
+        return path.exists()
+    except OSError as exc:  # e.g. a folder on the way that may not be searched
+        raise ValueError(f"{name}: cannot access {path}: {exc.strerror or exc}") from None
+
+
+def _writable(folder: Path, path: Path, name: str) -> None:
+    if not os.access(folder, os.W_OK | os.X_OK):  # also false on a read-only file system
+        raise ValueError(f"{name}: cannot write to {path}: the folder {folder} is read-only or "
+                         "not permitted")
+
+
+def check_output_folder(path, name: str = "out") -> Path:
+    """`path` as a folder outputs can be written to, checked before any computation: an existing
+    writable folder, or a new one whose nearest existing parent is a writable folder (nothing is
+    created). ValueError naming `name` (the option) otherwise."""
+    path = Path(path)
+    if _exists(path, name) and not path.is_dir():
+        raise ValueError(f"{name}: {path} is a file, not a folder")
+    existing = path
+    while not _exists(existing, name):
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"{name}: {path} is under {existing}, which is a file, not a folder")
+    _writable(existing, path, name)
+    return path
+
+
+def check_output_file(path, name: str = "json") -> Path:
+    """`path` as a file that can be written, checked before any computation: not a folder, in an
+    existing writable folder, not a read-only file. ValueError naming `name` otherwise."""
+    path = Path(path)
+    folder = path.parent
+    if _exists(path, name) and path.is_dir():
+        raise ValueError(f"{name}: {path} is a folder; give a file name")
+    if not _exists(folder, name):
+        raise ValueError(f"{name}: the folder of {path} does not exist: create {folder} first")
+    if not folder.is_dir():
+        raise ValueError(f"{name}: {path} is under {folder}, which is a file, not a folder")
+    _writable(folder, path, name)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise ValueError(f"{name}: cannot write to {path}: the file is read-only")
+    return path
 
 
 def write_csv(path, columns: dict[str, np.ndarray]) -> None:

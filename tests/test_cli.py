@@ -1,6 +1,8 @@
 """The `rbc-ngs` command line: config files, flags and --set merged in order and checked like the
 Settings, exit statuses, help texts."""
 import dataclasses
+import os
+import tempfile
 
 import pytest
 
@@ -250,3 +252,97 @@ def test_other_runtime_errors_are_not_hidden(monkeypatch):
     monkeypatch.setattr(ellipsoid, "simulate", simulate)
     with pytest.raises(RuntimeError, match="a bug"):
         main(["ellipsoid"])
+
+
+def _output_cases(tmp_path):
+    """(flags, the path the one-line error must name) of output paths that cannot be written;
+    each is refused whoever runs the test, also root."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder\n")
+    (tmp_path / "a_folder").mkdir()
+    return [
+        (["--out", str(a_file)], str(a_file)),                                     # a file
+        (["--out", str(a_file / "results")], str(a_file)),                         # under a file
+        (["--json", str(tmp_path / "a_folder")], str(tmp_path / "a_folder")),      # a folder
+        (["--json", str(tmp_path / "missing" / "r.json")], str(tmp_path / "missing")),
+        (["--json", str(a_file / "r.json")], str(a_file)),                         # under a file
+    ]
+
+
+@pytest.mark.parametrize("command", list(MODULES))
+def test_output_paths_are_checked_before_any_computation(command, tmp_path, capsys, seen):
+    for flags, named in _output_cases(tmp_path):
+        before = sorted(tmp_path.rglob("*"))
+        assert main([command, *flags]) == 2, flags
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and named in err[0] and flags[0] in err[0], (flags, err)
+        assert not seen                                       # nothing was computed
+        assert sorted(tmp_path.rglob("*")) == before          # nothing created, no stray .tmp
+
+
+def _permissions_bind() -> bool:
+    """Whether a folder's permissions stop this process (they do not stop root, which has the
+    capability to override them)."""
+    with tempfile.TemporaryDirectory() as folder:
+        os.chmod(folder, 0o500)
+        try:
+            return not os.access(folder, os.W_OK)
+        finally:
+            os.chmod(folder, 0o700)
+
+
+@pytest.mark.skipif(not _permissions_bind(), reason="running as root (with the capability to "
+                    "override permissions): read-only folders are writable to it; the root-proof "
+                    "cases (a file, under a file, a missing folder) are "
+                    "test_output_paths_are_checked_before_any_computation")
+@pytest.mark.parametrize("command", list(MODULES))
+def test_read_only_and_forbidden_folders_are_refused(command, tmp_path, capsys, seen):
+    read_only, forbidden = tmp_path / "read_only", tmp_path / "forbidden"
+    read_only.mkdir()
+    forbidden.mkdir()
+    read_only.chmod(0o500)
+    forbidden.chmod(0o000)
+    try:
+        for flags in (["--out", str(read_only)], ["--out", str(read_only / "new")],
+                      ["--json", str(read_only / "r.json")], ["--out", str(forbidden / "new")],
+                      ["--json", str(forbidden / "r.json")]):
+            assert main([command, *flags]) == 2, flags
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and flags[0] in err[0], err
+    finally:
+        read_only.chmod(0o700)
+        forbidden.chmod(0o700)
+    assert not seen
+
+
+def test_interrupt_is_one_line_and_exit_130(monkeypatch, capsys):
+    """The run's note (how far it got, what to do) or just "interrupted"; no traceback."""
+    def interrupted(note):
+        def simulate(settings, **options):
+            exc = KeyboardInterrupt()
+            if note:
+                exc.add_note(note)
+            raise exc
+        return simulate
+
+    monkeypatch.setattr(electrodeform, "simulate",
+                        interrupted("interrupted after step 1 of 2; continue with --resume"))
+    monkeypatch.setattr(tweezers, "simulate", interrupted(None))
+    assert main(["electrodeform"]) == 130
+    out, err = capsys.readouterr()
+    assert err.splitlines() == ["rbc-ngs: interrupted after step 1 of 2; continue with --resume"]
+    assert main(["tweezers"]) == 130
+    assert capsys.readouterr().err.splitlines() == ["rbc-ngs: interrupted"]
+
+
+def test_export_traction_is_checked_before_the_computation(tmp_path, capsys, monkeypatch):
+    import rbc_ngs.geometry
+
+    monkeypatch.setattr(rbc_ngs.geometry, "ellipsoid_domain",
+                        lambda *args, **kwargs: pytest.fail("the computation started"))
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder\n")
+    for path in (a_file / "traction.csv", tmp_path / "missing" / "traction.csv", tmp_path):
+        assert main(["ellipsoid", "--export-traction", str(path)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "export_traction" in err[0], err

@@ -165,3 +165,175 @@ def test_paper_resolution_matches_section_5_3():
     for key, paper in zip(("axial_m", "transverse_m", "polar_m"), (14.1e-6, 4.64e-6, 2.44e-6)):
         assert last[key] == pytest.approx(paper, rel=0.05)
     assert abs(r["area_change"]) <= 0.01 and abs(r["volume_change"]) <= 0.005
+
+
+# ---------------------------------------------------------------------------------------------
+# nothing lost, nothing silent (issue 8): folders, checkpoints, failures, interrupts
+# ---------------------------------------------------------------------------------------------
+
+def _flags(out, *more):
+    """The command line of TINY with its outputs in `out`."""
+    return ["electrodeform", "--voltage-max", "1.0", "--steps", "2", "--membrane-h", "1.5e-6",
+            "--far-h", "8e-6", "--order", "1", "--quiet", "--out", str(out), *more]
+
+
+class _Started(Exception):
+    """Raised where a run would start computing (the coupled problem is built)."""
+
+
+@pytest.fixture
+def no_computation(monkeypatch):
+    def start(settings):
+        raise _Started
+
+    monkeypatch.setattr(electrodeform, "ElectroDeformation", start)
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_a_folder_with_outputs_is_refused_unless_resume_or_overwrite(tmp_path, capsys,
+                                                                     no_computation):
+    ours = ["state.json", "state.json.tmp", "membrane_000.vtp", "membrane_012.vtp",
+            "electric_mesh_001.vol", "electrodeform.csv", "electrodeform.pvd", "fig10.png"]
+    theirs = ["notes.txt", "membrane_final.vtp", "result.json", "fig10.pdf"]
+    for name in ours + theirs:
+        (tmp_path / name).write_text("earlier\n")
+    assert cli.main(_flags(tmp_path)) == 2
+    line = _one_line(capsys)
+    assert str(tmp_path) in line and "state.json" in line
+    assert "--resume" in line and "--overwrite" in line
+    with pytest.raises(ValueError, match="earlier run"):  # the library refuses it too
+        simulate(Settings(**TINY), out=tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(ours + theirs)  # untouched
+    assert cli.main(_flags(tmp_path, "--resume", "--overwrite")) == 2
+    assert "exclude each other" in _one_line(capsys)
+    # --overwrite removes this program's outputs, only them, before it starts computing
+    with pytest.raises(_Started):
+        cli.main(_flags(tmp_path, "--overwrite"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(theirs)
+    with pytest.raises(_Started):  # a folder holding none of them needs no flag
+        cli.main(_flags(tmp_path))
+
+
+def test_resume_needs_a_checkpoint(tmp_path, capsys, no_computation):
+    missing, empty = tmp_path / "missing", tmp_path / "empty"
+    empty.mkdir()
+    for folder, what in ((missing, "does not exist"), (empty, "holds no checkpoint")):
+        assert cli.main(_flags(folder, "--resume")) == 2
+        line = _one_line(capsys)
+        assert str(folder) in line and what in line and "without --resume" in line
+    assert not missing.exists()
+    assert cli.main(["electrodeform", "--resume"]) == 2
+    assert "--resume needs --out" in _one_line(capsys)
+
+
+def _corrupt(kind, data: dict, text: str):
+    """The text of a state.json corrupted by `kind` (from a good one, `data` parsed)."""
+    state = data["state"]
+    if kind == "truncated":
+        return text[: len(text) // 2]
+    if kind == "empty list":
+        return "[]"
+    if kind == "missing key":
+        del state["load_N"]
+    if kind == "NaN displacement":
+        state["u_m"][3][1] = "nan"  # how write_json writes a NaN
+    if kind == "NaN literal":
+        return text.replace(str(state["u_m"][3][1]), "NaN", 1)
+    if kind == "missing mesh":  # a remeshed checkpoint whose .vol is gone
+        state["remeshed"] = {"displacement": state["u_m"], "file": "electric_mesh_000.vol"}
+    if kind == "no steps":
+        data["steps"] = []
+    return json.dumps(data)
+
+
+@pytest.mark.parametrize("kind, named", [
+    ("truncated", "state.json"), ("empty list", "state.json"), ("missing key", "load_N"),
+    ("NaN displacement", "NaN"), ("NaN literal", "NaN"), ("no steps", "steps"),
+    ("missing mesh", "electric_mesh_000.vol"),
+])
+def test_corrupt_checkpoint_is_one_line_exit_2(kind, named, tiny, tmp_path, capsys,
+                                               no_computation):
+    text = (tiny[1] / "state.json").read_text()
+    (tmp_path / "state.json").write_text(_corrupt(kind, json.loads(text), text))
+    assert cli.main(_flags(tmp_path, "--resume")) == 2
+    line = _one_line(capsys)
+    assert named in line and "--overwrite" in line, line
+    assert str(tmp_path / ("electric_mesh_000.vol" if kind == "missing mesh" else "state.json")) \
+        in line
+
+
+def test_failed_run_keeps_its_steps_and_resumes_with_other_solver_controls(tiny, tmp_path,
+                                                                           capsys):
+    """The second step of TINY takes 3 fixed-point iterations: with at most 2 and no split it
+    fails; the converged first step's outputs are written and the run is rescued by --resume
+    with more iterations (a solver control, which may change), reproducing the uninterrupted
+    run, its wall times and counts covering both parts."""
+    assert [s["fixed_point_iterations"] for s in tiny[0]["steps"]] == [2, 3]
+    assert cli.main(_flags(tmp_path, "--max-iterations", "2", "--max-splits", "0")) == 1
+    line = _one_line(capsys)
+    assert line.startswith("rbc-ngs: failed: no equilibrium at Ψ = 1 V (step 2 of 2")
+    assert "(to Ψ = 0.25 V)" in line and str(tmp_path) in line and "--resume" in line
+    assert ".path" not in line and "fixed point not converged in 2 iterations" in line
+    table = np.loadtxt(tmp_path / "electrodeform.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert table.shape == (1, 10) and table[0, 0] == 0.25
+    assert 'file="membrane_000.vtp"' in (tmp_path / "electrodeform.pvd").read_text()
+    assert (tmp_path / "fig10.png").stat().st_size > 0
+    failed = json.loads((tmp_path / "state.json").read_text())
+    # the work on the failed step is counted: 2 solves for step 1 and 2 for the failed step 2
+    assert failed["counts"]["electric_solves"] == 4
+
+    report = tmp_path / "result.json"
+    assert cli.main(_flags(tmp_path, "--resume", "--json", str(report))) == 0
+    assert "resumed after 1 converged steps" in capsys.readouterr().out
+    resumed = json.loads(report.read_text())
+    assert _same(_table(resumed["steps"]), _table(tiny[0]["steps"]))
+    assert resumed["inputs"]["max_iterations"] == Settings().max_iterations
+    earlier = resumed["resumed"]
+    assert earlier["converged_steps"] == 1 and earlier["voltage_V"] == 0.25
+    assert earlier["counts"] == failed["counts"] and earlier["wall_times_s"] == failed["wall_times_s"]
+    extra = {"electric_solves": 2, "mechanical_solves": 2, "mesh_updates": 2, "remeshes": 0}
+    assert resumed["counts"] == {k: v + extra[k] for k, v in tiny[0]["counts"].items()}
+    times, before = resumed["wall_times_s"], earlier["wall_times_s"]
+    assert times.keys() == before.keys() and all(times[k] >= before[k] for k in times)
+    assert times["mesh"] >= 2 * min(before["mesh"], times["mesh"] - before["mesh"])  # two meshings
+    assert resumed["coupling_overhead"] == pytest.approx(
+        (times["motion"] + times["transfer"]) / times["total"])
+    assert tiny[0]["resumed"] is None
+
+
+def test_sigint_is_one_line_exit_130_and_keeps_the_converged_steps(tmp_path):
+    """A real SIGINT to `rbc-ngs electrodeform` once its first step is checkpointed."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root))
+    run = subprocess.Popen([sys.executable, "-m", "rbc_ngs.cli", *_flags(tmp_path)], env=env,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 900
+        while not (tmp_path / "state.json").exists() and run.poll() is None \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert run.poll() is None, run.communicate()
+        run.send_signal(signal.SIGINT)
+        out, err = run.communicate(timeout=300)
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 130
+    assert err.splitlines() == ["rbc-ngs: interrupted after step 1 of 2 (Ψ = 0.25 V); "
+                                "continue with --resume"]
+    assert len(json.loads((tmp_path / "state.json").read_text())["steps"]) == 1
+    table = np.loadtxt(tmp_path / "electrodeform.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert table[:, 0].tolist() == [0.25]
+    assert (tmp_path / "fig10.png").exists() and not list(tmp_path.glob("*.tmp"))

@@ -19,9 +19,13 @@ Outputs (``--out DIR``): ``state.json`` (written after every converged step: inp
 and the displacement and load of the last step — ``--resume`` continues from it), a VTK series
 ``electrodeform.pvd`` of ``membrane_NNN.vtp`` (displacement, traction, transmembrane potential
 [Ψ]), ``electrodeform.csv`` (the step table) and ``fig10.png`` (diameters and half-cell force
-versus Ψ, the paper's Fig. 10).
+versus Ψ, the paper's Fig. 10), also of the converged steps of a run that fails or is
+interrupted. A folder holding the outputs of an earlier run is refused unless ``--resume`` (the
+same inputs; the solver controls ``--max-splits``, ``--max-iterations``, ``--acceleration`` may
+change, e.g. to get through the step that failed) or ``--overwrite`` (removes them, and only them).
+After a resume the wall times and counts cover the whole run (``resumed``: the part before it).
 
-Python: ``simulate(Settings(...), out=None, resume=False) -> Result``; ``Result.to_dict()`` is the
+Python: ``simulate(Settings(...), out=None, resume=False, overwrite=False) -> Result``; ``Result.to_dict()`` is the
 JSON of ``rbc-ngs electrodeform --json``.
 """
 from __future__ import annotations
@@ -29,6 +33,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import re
 import time
 from pathlib import Path
 from typing import ClassVar
@@ -328,47 +333,173 @@ class ElectroDeformation:
 # the experiment: steps, checkpoints, outputs
 # ---------------------------------------------------------------------------------------------
 
-def _checkpoint(out: Path, inputs: dict, steps: list, state: State,
-                problem: ElectroDeformation) -> None:
-    """Write ``state.json`` (and the electric mesh, if it was remeshed) for :func:`_resume`."""
+CHECKPOINT = "state.json"
+# options that change how, not what, is computed: a resumed run may change them (e.g. more splits
+# to get through the step at which it failed)
+SOLVER_CONTROLS = ("acceleration", "max_iterations", "max_splits")
+# every file a run writes to its folder (`overwrite` removes these and nothing else)
+OUTPUT_FILES = re.compile(r"(state\.json(\.tmp)?|electrodeform\.(csv|pvd)|fig10\.png"
+                          r"|membrane_\d{3,}\.vtp|electric_mesh_\d{3,}\.vol)\Z")
+CSV_COLUMNS = ("voltage_V", "half_force_N", "axial_m", "transverse_m", "polar_m",
+               "fixed_point_iterations", "newton_iterations", "electric_ndof", "area_change",
+               "volume_change")
+STEP_KEYS = (*CSV_COLUMNS, "scheduled", "vtk")  # of a step record, read back from a checkpoint
+STATE_KEYS = ("voltage_V", "u_m", "load_N", "history", "mesh_motion", "remeshed")
+
+
+def _checkpoint(out: Path, inputs: dict, steps: list, state: State, problem: ElectroDeformation,
+                wall_times: dict) -> dict:
+    """Write ``state.json`` (and the electric mesh, if it was remeshed) for a resume; the wall
+    times and counts are those of the whole run so far. Returns what was written."""
     from ..io import write_json
 
     remeshed = problem.remeshed
     if remeshed is not None and remeshed["file"] is None:  # remeshed at this step
         remeshed["file"] = f"electric_mesh_{len(steps) - 1:03d}.vol"
         problem.domain.mesh.ngmesh.Save(str(out / remeshed["file"]))
-    write_json(out / "state.json", {"inputs": inputs, "steps": steps,
-                                    "state": {"voltage_V": state.voltage, "u_m": state.u,
-                                              "load_N": state.load,
-                                              "history": state.history,
-                                              "mesh_motion": problem.motion.state(),
-                                              "remeshed": remeshed}})
+    data = {"inputs": inputs, "steps": steps,
+            "state": {"voltage_V": state.voltage, "u_m": state.u, "load_N": state.load,
+                      "history": state.history, "mesh_motion": problem.motion.state(),
+                      "remeshed": remeshed},
+            "wall_times_s": wall_times, "counts": dict(problem.counts)}
+    write_json(out / CHECKPOINT, data)
+    return data
 
 
-def _resume(out: Path, inputs: dict, problem: ElectroDeformation) -> tuple[list, State] | None:
-    """The steps and last converged state in ``out/state.json`` (None if absent); `problem` is
-    put back on the electric mesh and mesh-motion base of that state."""
-    path = out / "state.json"
-    if not path.exists():
+def _prepare(out: Path | None, inputs: dict, resume: bool, overwrite: bool):
+    """Check the run's folder before any computation. A new run refuses a folder holding the
+    outputs of an earlier one unless `overwrite` (they are removed, and only they); `resume`
+    needs the folder's checkpoint: returns it as :func:`_read_checkpoint` does (None otherwise)."""
+    from ..io import check_output_folder
+
+    if resume and overwrite:
+        raise ValueError("--resume and --overwrite exclude each other: continue the run in "
+                         "--out, or replace it")
+    if out is None:
+        if resume or overwrite:
+            raise ValueError(f"{'--resume' if resume else '--overwrite'} needs --out (the folder of "
+                             f"the run{' holding state.json' if resume else ''})")
         return None
+    check_output_folder(out, "--out")
+    if resume:
+        if not out.is_dir():
+            raise ValueError(f"--resume: {out} does not exist: there is no run to continue (start "
+                             "one without --resume)")
+        if not (out / CHECKPOINT).is_file():
+            raise ValueError(f"--resume: {out} holds no checkpoint ({CHECKPOINT}): there is no run "
+                             "to continue (start one without --resume)")
+        return _read_checkpoint(out, inputs)
+    earlier = sorted(p for p in out.iterdir() if OUTPUT_FILES.match(p.name) and p.is_file()) \
+        if out.is_dir() else []
+    if earlier and not overwrite:
+        names = sorted((p.name for p in earlier), key=lambda name: name != CHECKPOINT)
+        listed = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+        raise ValueError(f"--out: {out} holds the outputs of an earlier run ({listed}): continue "
+                         "it with --resume, replace it with --overwrite, or choose another --out")
+    for path in earlier:
+        path.unlink()
+    return None
+
+
+def _finite(obj) -> bool:
+    """No NaN or infinity in the nested lists/dicts `obj` (as JSON holds them: also the strings
+    ``"nan"``, ``"inf"``, ``"-inf"`` that :func:`rbc_ngs.io.write_json` writes for them)."""
+    if isinstance(obj, dict):
+        return all(_finite(v) for v in obj.values())
+    if isinstance(obj, list):
+        return all(_finite(v) for v in obj)
+    if isinstance(obj, float):
+        return np.isfinite(obj)
+    return not (isinstance(obj, str) and obj.lower() in ("nan", "inf", "-inf", "infinity"))
+
+
+def _read_checkpoint(out: Path, inputs: dict) -> tuple[dict, State]:
+    """(the data of ``out/state.json``, its last converged State), checked before any
+    computation: ValueError naming the file and what to do if it cannot be read, is not JSON
+    (e.g. truncated), lacks a key, holds a non-number or a NaN, was written with other inputs
+    (:data:`SOLVER_CONTROLS` may differ), or names a remeshed electric mesh that is missing."""
     from ..io import _jsonable
 
-    data = json.loads(path.read_text())
+    path = out / CHECKPOINT
+
+    def need(ok, why):
+        if not ok:
+            raise ValueError(f"--resume: {path} is not a usable checkpoint ({why}); start the run "
+                             "again with --overwrite, or use another --out")
+
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise ValueError(f"--resume: cannot read {path}: {exc.strerror or exc}") from None
+    except ValueError as exc:  # not UTF-8, not JSON (e.g. truncated)
+        need(False, f"not valid JSON, perhaps truncated: {exc}")
+    need(isinstance(data, dict), "not a JSON object of inputs, steps and state")
+    missing = [k for k in ("inputs", "steps", "state", "wall_times_s", "counts") if k not in data]
+    need(not missing, f"no {', '.join(missing)}")
+    steps, s = data["steps"], data["state"]
+    need(isinstance(data["inputs"], dict) and isinstance(s, dict), "inputs and state must be "
+         "JSON objects")
+    need(isinstance(steps, list) and steps and all(isinstance(r, dict) for r in steps),
+         "steps must be a list of the converged steps")
+    for k, record in enumerate(steps):
+        missing = [key for key in STEP_KEYS if key not in record]
+        need(not missing, f"step {k} has no {', '.join(missing)}")
+        need(all(isinstance(record[c], (int, float)) and not isinstance(record[c], bool)
+                 and np.isfinite(record[c]) for c in CSV_COLUMNS),
+             f"step {k}: its numbers must be finite numbers")
+    missing = [key for key in STATE_KEYS if key not in s]
+    need(not missing, f"no {', '.join('state.' + key for key in missing)}")
+    need(_finite(s), "the state holds NaN or infinite numbers")
+    need(all(isinstance(v, (int, float)) and not isinstance(v, bool)
+             for v in (*data["wall_times_s"].values(), *data["counts"].values()))
+         if isinstance(data["wall_times_s"], dict) and isinstance(data["counts"], dict) else False,
+         "wall_times_s and counts must map names to numbers")
+    try:
+        u, load = np.array(s["u_m"], dtype=float), np.array(s["load_N"], dtype=float)
+        history = tuple((float(v), np.array(w, dtype=float)) for v, w in s["history"])
+        voltage = float(s["voltage_V"])
+        remeshed = s["remeshed"]
+        if remeshed is not None:
+            shift = np.array(remeshed["displacement"], dtype=float)
+            need(isinstance(remeshed["file"], str) and shift.shape == u.shape,
+                 "state.remeshed must name its mesh file and displacement")
+    except (TypeError, ValueError, KeyError):
+        need(False, "state.u_m, load_N, history and remeshed must hold arrays of numbers")
+    need(u.ndim == 2 and u.shape[1] == 3 and load.shape == u.shape
+         and all(w.shape == u.shape for _, w in history),
+         "state.u_m, load_N and history must be (vertices, 3) arrays")
+    need(voltage == steps[-1]["voltage_V"], "state.voltage_V is not the last step's potential")
     inputs = json.loads(json.dumps(_jsonable(inputs)))
-    if data["inputs"] != inputs:
-        changed = sorted(k for k in inputs.keys() | data["inputs"].keys()
-                         if data["inputs"].get(k) != inputs.get(k))
-        raise ValueError(f"resume: {path} was written with other inputs ({', '.join(changed)}); "
+    written = data["inputs"]
+    changed = sorted(k for k in inputs.keys() | written.keys()
+                     if written.get(k) != inputs.get(k) and k not in SOLVER_CONTROLS)
+    if changed:
+        raise ValueError(f"--resume: {path} was written with other inputs ({', '.join(changed)}); "
                          "use the same options or another --out")
+    if remeshed is not None and not (out / remeshed["file"]).is_file():
+        raise ValueError(f"--resume: {out / remeshed['file']} is missing (the remeshed electric "
+                         f"mesh that {path} continues on): restore it, or start the run again "
+                         "with --overwrite")
+    return data, State(voltage, u, load, history=history)
+
+
+def _restore(out: Path, data: dict, state: State, problem: ElectroDeformation) -> None:
+    """Put `problem` back on the electric mesh and mesh-motion base of the checkpoint `data`."""
+    path = out / CHECKPOINT
+    if state.u.shape != problem.surface.vertices.shape:
+        raise ValueError(f"--resume: {path} does not match this mesh ({len(state.u)} membrane "
+                         f"vertices, the mesh has {len(problem.surface.vertices)}); start the run "
+                         "again with --overwrite, or use another --out")
     s = data["state"]
-    u, load = np.array(s["u_m"], dtype=float), np.array(s["load_N"], dtype=float)
-    if u.shape != problem.surface.vertices.shape:
-        raise ValueError(f"resume: {path} does not match this mesh")
-    if s["remeshed"] is not None:
-        problem.load_mesh(out / s["remeshed"]["file"], np.array(s["remeshed"]["displacement"]))
-    problem.motion.restore(s["mesh_motion"])
-    history = tuple((float(v), np.array(w, dtype=float)) for v, w in s["history"])
-    return data["steps"], State(float(s["voltage_V"]), u, load, history=history)
+    try:
+        if s["remeshed"] is not None:
+            problem.load_mesh(out / s["remeshed"]["file"],
+                              np.array(s["remeshed"]["displacement"], dtype=float))
+        problem.motion.restore(s["mesh_motion"])
+    except Exception as exc:  # any failure here means the files do not fit: one line, no trace
+        raise ValueError(f"--resume: the checkpoint {path} cannot be restored on this mesh "
+                         f"({type(exc).__name__}: {' '.join(str(exc).split())}); start the run "
+                         "again with --overwrite, or use another --out") from None
 
 
 def _write_vtk(out: Path, problem: ElectroDeformation, state: State, index: int) -> str:
@@ -383,8 +514,9 @@ def _write_vtk(out: Path, problem: ElectroDeformation, state: State, index: int)
 
 @dataclasses.dataclass
 class Result:
-    """A finished run: `data` (every reported number, :meth:`to_dict`) and the coupled `problem`
-    (:class:`ElectroDeformation`, on its last mesh)."""
+    """A finished (or, attached to a failed step's error as ``solution``, partial) run: `data`
+    (every reported number, :meth:`to_dict`) and the coupled `problem` (:class:`ElectroDeformation`,
+    on its last mesh)."""
 
     data: dict
     problem: ElectroDeformation
@@ -395,8 +527,9 @@ class Result:
 
 
 def checkpoint_inputs(settings: Settings) -> dict:
-    """The inputs a checkpoint must match to be resumed: the options (unit-suffixed keys) and the
-    sections' fields as dotted keys (``electrical.sigma_cell``)."""
+    """The inputs a checkpoint must match to be resumed (except :data:`SOLVER_CONTROLS`): the
+    options (unit-suffixed keys) and the sections' fields as dotted keys
+    (``electrical.sigma_cell``)."""
     from .. import config
 
     echo = config.echo(settings)
@@ -406,28 +539,55 @@ def checkpoint_inputs(settings: Settings) -> dict:
     return flat
 
 
-def simulate(settings: Settings, out=None, *, progress: bool = False,
-             resume: bool = False) -> Result:
-    """Run the experiment; with `out`, checkpoint every converged step (and resume from it)."""
+def simulate(settings: Settings, out=None, *, progress: bool = False, resume: bool = False,
+             overwrite: bool = False) -> Result:
+    """Run the experiment; with `out`, checkpoint every converged step to ``out/state.json``.
+
+    A folder `out` holding the outputs of an earlier run is refused (ValueError) unless `resume`
+    (continue from its checkpoint: the same inputs, except that :data:`SOLVER_CONTROLS` may
+    change) or `overwrite` (its outputs, the files of :data:`OUTPUT_FILES`, are removed first).
+    The folder and the checkpoint are checked before any computation. After a resume the wall
+    times and counts cover the whole run; ``resumed`` tells the part before it.
+
+    A step that still fails after ``max_splits`` splits raises its error
+    (:class:`~rbc_ngs.coupling.FixedPointError`, :class:`~rbc_ngs.coupling.MeshQualityError`,
+    :class:`~rbc_ngs.mechanics.newton.ConvergenceError`) with a message naming the potential at
+    which it failed, and ``.solution``, the :class:`Result` of the converged steps (None if none),
+    whose outputs are written to `out`; so does an interrupt (KeyboardInterrupt, its note saying
+    how far the run got).
+    """
     from tqdm.auto import tqdm
 
     from .. import config
-    from ..io import plot_fig10, write_pvd
+    from ..io import write_json
+    from ..mechanics.newton import ConvergenceError
 
     wall = time.perf_counter()
-    problem = ElectroDeformation(settings)
     inputs = checkpoint_inputs(settings)
     out = None if out is None else Path(out)
+    checkpoint = _prepare(out, inputs, resume, overwrite)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
+    problem = ElectroDeformation(settings)
     steps, state = [], State(0.0, np.zeros_like(problem.surface.vertices),
                              np.zeros_like(problem.surface.vertices))
-    if resume:
-        if out is None:
-            raise ValueError("resume needs --out (the directory holding state.json)")
-        previous = _resume(out, inputs, problem)
-        if previous is not None:
-            steps, state = previous
+    earlier, written = None, {}  # the run before this resume; the checkpoint last written
+    if checkpoint is not None:
+        written, state = checkpoint
+        steps = written["steps"]
+        _restore(out, written, state, problem)
+        earlier = {"converged_steps": len(steps), "voltage_V": state.voltage,
+                   "wall_times_s": written["wall_times_s"], "counts": written["counts"]}
+        for key, value in earlier["counts"].items():
+            problem.counts[key] = problem.counts.get(key, 0) + value
+        for key, value in earlier["wall_times_s"].items():
+            if key != "total":
+                problem.timings[key] = problem.timings.get(key, 0.0) + value
+    before = 0.0 if earlier is None else earlier["wall_times_s"].get("total", 0.0)
+
+    def wall_times() -> dict:
+        return dict(problem.timings, total=before + time.perf_counter() - wall)
+
     schedule = coupling.voltage_schedule(settings.voltage_max, settings.steps)
     done = sum(s["scheduled"] for s in steps)
     bar = tqdm(total=len(schedule), initial=done, desc="potential steps", disable=not progress)
@@ -439,31 +599,91 @@ def simulate(settings: Settings, out=None, *, progress: bool = False,
             record["vtk"] = _write_vtk(out, problem, new, len(steps))
         steps.append(record)
         if out is not None:
-            _checkpoint(out, inputs, steps, new, problem)
+            written.update(_checkpoint(out, inputs, steps, new, problem, wall_times()))
         if scheduled:
             bar.update()
 
+    attempt = {}  # the potential step being solved
+
+    def step(current: State, voltage: float) -> State:
+        attempt.update(start=current.voltage, voltage=voltage)
+        return problem.step(current, voltage, bar)
+
+    def finish() -> Result | None:
+        """The Result of the converged steps (None if none), written to `out`; the checkpoint's
+        wall times and counts brought up to now (they include the work on a failed step)."""
+        if not steps:
+            return None
+        result = Result(_result(problem, config.echo(settings), steps, wall_times(), earlier),
+                        problem)
+        if out is not None:
+            write_json(out / CHECKPOINT, dict(written, inputs=inputs,
+                                              wall_times_s=result.data["wall_times_s"],
+                                              counts=result.data["counts"]))
+            _write_outputs(out, result.data)
+        return result
+
+    failures = (coupling.FixedPointError, coupling.MeshQualityError, ConvergenceError)
+    try:
+        with bar:
+            coupling.continuation(step, state, schedule[done:], max_splits=settings.max_splits,
+                                  on_step=on_step, failures=failures)
+    except failures as exc:
+        partial = finish()
+        error = _failed(exc, settings, attempt, schedule, steps, out)
+        error.solution = partial
+        raise error from exc
+    except KeyboardInterrupt as exc:
+        finish()
+        k = sum(s["scheduled"] for s in steps)
+        if not steps:
+            exc.add_note("interrupted before the first step converged")
+        else:
+            exc.add_note(f"interrupted after step {k} of {len(schedule)} (Ψ = "
+                         f"{steps[-1]['voltage_V']:.4g} V); "
+                         + ("continue with --resume" if out is not None
+                            else "nothing was saved (no --out)"))
+        raise
+    return finish()
+
+
+def _failed(exc: RuntimeError, settings: Settings, attempt: dict, schedule, steps: list,
+            out: Path | None) -> RuntimeError:
+    """`exc`, the error of a step that failed after all splits, again (same class), its message in
+    the terms of the options: the potential, why, what was kept and what to do."""
     from ..mechanics.newton import ConvergenceError
 
-    with bar:
-        coupling.continuation(lambda current, v: problem.step(current, v, bar), state,
-                              schedule[done:], max_splits=settings.max_splits, on_step=on_step,
-                              failures=(coupling.FixedPointError, coupling.MeshQualityError,
-                                        ConvergenceError))
-    result = _result(problem, config.echo(settings), steps, time.perf_counter() - wall)
-    if out is not None:
-        _write_outputs(out, steps)
-        plot_fig10(result, out / "fig10.png")
-        write_pvd(out / "electrodeform.pvd", [(s["voltage_V"], s["vtk"]) for s in steps])
-    return Result(result, problem)
+    if isinstance(exc, ConvergenceError):
+        reached = exc.path.steps[-1].load_factor if exc.path is not None else 0.0
+        why = ("no mechanical equilibrium: Newton's method got through "
+               f"{reached:.0%} of the load change of a fixed-point iteration")
+    else:
+        why = " ".join(str(exc).split())
+    k = sum(s["scheduled"] for s in steps)
+    target, voltage = float(schedule[k]), attempt["voltage"]
+    where = f"Ψ = {voltage:.4g} V (step {k + 1} of {len(schedule)}"
+    if voltage != target:
+        where += f", a split of the step from {attempt['start']:.4g} V to {target:.4g} V"
+    message = (f"no equilibrium at {where}, after {settings.max_splits} splits): {why}; ")
+    if not steps:
+        message += "no step converged"
+    else:
+        converged = f"{len(steps)} converged step{'s' * (len(steps) > 1)} (to Ψ = " \
+                    f"{steps[-1]['voltage_V']:.4g} V)"
+        message += (f"the {converged} are written to {out}: continue with --resume, e.g. with a "
+                    "larger --max-splits or --max-iterations" if out is not None
+                    else f"{converged}, not saved (no --out)")
+    if isinstance(exc, ConvergenceError):
+        return ConvergenceError(message, exc.path, exc.load_factor)
+    return type(exc)(message)
 
 
-def _result(problem: ElectroDeformation, echo: dict, steps: list, total: float) -> dict:
+def _result(problem: ElectroDeformation, echo: dict, steps: list, wall_times: dict,
+            earlier: dict | None) -> dict:
     from ..electric import CoatedEllipsoid
 
     last = steps[-1]
-    timings = dict(problem.timings, total=total)
-    overhead = (timings["motion"] + timings["transfer"]) / total
+    overhead = (wall_times["motion"] + wall_times["transfer"]) / wall_times["total"]
     result = {
         **echo,
         "mesh": {"membrane_triangles": len(problem.surface.triangles),
@@ -480,7 +700,9 @@ def _result(problem: ElectroDeformation, echo: dict, steps: list, total: float) 
         "average_fixed_point_iterations": float(np.mean([s["fixed_point_iterations"]
                                                          for s in steps])),
         "converged_steps": len(steps),
-        "wall_times_s": timings, "counts": problem.counts, "coupling_overhead": overhead,
+        # of the whole run, also the part before a resume (`resumed`: that part; None: no resume)
+        "wall_times_s": wall_times, "counts": dict(problem.counts), "coupling_overhead": overhead,
+        "resumed": earlier,
         "paper": PAPER,
     }
     if last["voltage_V"] > 0:  # Appendix B force on the ellipsoid of the final diameters
@@ -491,13 +713,14 @@ def _result(problem: ElectroDeformation, echo: dict, steps: list, total: float) 
     return result
 
 
-def _write_outputs(out: Path, steps: list) -> None:
-    from ..io import write_csv
+def _write_outputs(out: Path, result: dict) -> None:
+    """The step table (CSV), Fig. 10 (PNG) and the VTK series (.pvd) of the converged steps."""
+    from ..io import plot_fig10, write_csv, write_pvd
 
-    columns = ("voltage_V", "half_force_N", "axial_m", "transverse_m", "polar_m",
-               "fixed_point_iterations", "newton_iterations", "electric_ndof", "area_change",
-               "volume_change")
-    write_csv(out / "electrodeform.csv", {c: [s[c] for s in steps] for c in columns})
+    steps = result["steps"]
+    write_csv(out / "electrodeform.csv", {c: [s[c] for s in steps] for c in CSV_COLUMNS})
+    plot_fig10(result, out / "fig10.png")
+    write_pvd(out / "electrodeform.pvd", [(s["voltage_V"], s["vtk"]) for s in steps])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -530,7 +753,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-splits", type=int, default=d.max_splits,
                         help="splits allowed per scheduled step")
     parser.add_argument("--resume", action="store_true",
-                        help="continue from the last converged step in --out")
+                        help="continue from the last converged step in --out (the same inputs; "
+                             "--max-splits, --max-iterations, --acceleration may change)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the outputs of an earlier run in --out (removes them first)")
 
 
 class _RowsOf3(argparse.Action):
@@ -564,4 +790,9 @@ def summary(result: dict) -> str:
                  f"{t['electric']:.1f}, mechanics {t['mechanics']:.1f}, mesh motion "
                  f"{t['motion']:.1f}, transfer {t['transfer']:.1f}, reported fields {t['post']:.1f} "
                  f"(coupling overhead {100 * result['coupling_overhead']:.1f} %)")
+    if result["resumed"] is not None:
+        r = result["resumed"]
+        lines.append(f"resumed after {r['converged_steps']} converged steps (Ψ = "
+                     f"{r['voltage_V']:.4g} V): the wall times and counts include the "
+                     f"{r['wall_times_s']['total']:.1f} s before")
     return "\n".join(lines)

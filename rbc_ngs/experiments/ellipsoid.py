@@ -215,8 +215,11 @@ def simulate(settings: Settings, out=None, *, progress: bool = False) -> Result:
                                    membrane_quadrature, volume_quadrature)
     from ..electric.solver import si_coordinates, solve_potential
     from ..geometry import ellipsoid_domain
+    from ..io import check_output_file
 
     s, mesh_sizes = settings, settings.mesh
+    if s.export_traction:  # checked before the computation, whose result it would lose
+        check_output_file(s.export_traction, "export_traction")
     order, params, field = mesh_sizes["order"], s.electrical, s.field
     exact = CoatedEllipsoid(s.semi_axes, field, params, field_axis=0)
     t0 = time.perf_counter()
