@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 # the main job: electro-deformation (paper §5.3) on the packaged default configuration
 demo: $(STAMP)
 	$(BIN)/rbc-ngs electrodeform --config rbc_ngs/data/electrodeform_default.toml \
-		--out results/demo --json results/demo/electrodeform.json
+		--out results/demo --overwrite --json results/demo/electrodeform.json
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -148,13 +148,18 @@ def _configuration(command: str, module, parser, args) -> tuple[dict, dict]:
 
 
 def _check_outputs(run: dict) -> None:
-    """The output paths of a run, checked before any computation (ValueError, one line)."""
+    """The output paths of a run, checked before any computation (ValueError, one line). The
+    folder of ``--json`` must exist, unless it is ``--out`` (which the run creates)."""
     from .io import check_output_file, check_output_folder
 
-    if run["out"] is not None:
-        check_output_folder(run["out"], "--out")
-    if run["json"] is not None:
-        check_output_file(run["json"], "--json")
+    out, report = run["out"], run["json"]
+    if out is not None:
+        check_output_folder(out, "--out")
+    if report is not None:
+        folder = Path(report).parent
+        if not (out is not None and folder.resolve() == Path(out).resolve()
+                and not folder.exists()):
+            check_output_file(report, "--json")
 
 
 def main(argv: list[str] | None = None) -> int:

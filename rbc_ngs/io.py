@@ -67,7 +67,7 @@ def _writable(folder: Path, path: Path, name: str) -> None:
                          "not permitted")
 
 
-def check_output_folder(path, name: str = "out") -> Path:
+def check_output_folder(path, name: str) -> Path:
     """`path` as a folder outputs can be written to, checked before any computation: an existing
     writable folder, or a new one whose nearest existing parent is a writable folder (nothing is
     created). ValueError naming `name` (the option) otherwise."""
@@ -83,7 +83,7 @@ def check_output_folder(path, name: str = "out") -> Path:
     return path
 
 
-def check_output_file(path, name: str = "json") -> Path:
+def check_output_file(path, name: str) -> Path:
     """`path` as a file that can be written, checked before any computation: not a folder, in an
     existing writable folder, not a read-only file. ValueError naming `name` otherwise."""
     path = Path(path)

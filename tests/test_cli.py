@@ -278,6 +278,9 @@ def test_output_paths_are_checked_before_any_computation(command, tmp_path, caps
         assert len(err) == 1 and named in err[0] and flags[0] in err[0], (flags, err)
         assert not seen                                       # nothing was computed
         assert sorted(tmp_path.rglob("*")) == before          # nothing created, no stray .tmp
+    # the --json file may be in the --out folder the run creates (`make demo`)
+    out = tmp_path / "new" / "results"
+    assert main([command, "--out", str(out), "--json", str(out / "r.json")]) == 0 and seen
 
 
 def _permissions_bind() -> bool:

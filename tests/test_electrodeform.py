@@ -337,3 +337,35 @@ def test_sigint_is_one_line_exit_130_and_keeps_the_converged_steps(tmp_path):
     table = np.loadtxt(tmp_path / "electrodeform.csv", delimiter=",", skiprows=1, ndmin=2)
     assert table[:, 0].tolist() == [0.25]
     assert (tmp_path / "fig10.png").exists() and not list(tmp_path.glob("*.tmp"))
+
+
+def test_newton_failure_is_told_in_the_terms_of_the_options():
+    """The message of a step whose Newton solve failed: the potential, the step, the splits,
+    Newton's reason; not the load factors of the inner load path nor its `.path`."""
+    from types import SimpleNamespace
+
+    from rbc_ngs import coupling
+    from rbc_ngs.mechanics.newton import ConvergenceError
+
+    path = SimpleNamespace(steps=[SimpleNamespace(load_factor=0.0), SimpleNamespace(load_factor=0.58)])
+    try:
+        try:
+            raise ArithmeticError("no convergence in 25 iterations (residual 2.4e-23)")
+        except ArithmeticError:
+            raise ConvergenceError("load step 0 -> 1 failed at load factor 0.6 after 8 sub-step "
+                                   "halvings; the last converged state is in .path", path,
+                                   0.6) from None
+    except ConvergenceError as exc:
+        failure = exc
+    schedule = coupling.voltage_schedule(2.5, 8)
+    steps = [{"scheduled": True, "voltage_V": v} for v in schedule[:4]]
+    error = electrodeform._failed(failure, Settings(), {"start": 0.625, "voltage": 0.8},
+                                  schedule, steps, None)
+    assert isinstance(error, ConvergenceError) and error.path is path
+    message = str(error)
+    assert message.startswith("no equilibrium at Ψ = 0.8 V (step 5 of 8, a split of the step "
+                              "from 0.625 V to 0.9766 V, after 4 splits): no mechanical "
+                              "equilibrium: Newton's method got through 58% of")
+    assert "(no convergence in 25 iterations (residual 2.4e-23))" in message
+    assert message.endswith("4 converged steps (to Ψ = 0.625 V) not saved (no --out)")
+    assert ".path" not in message and "load factor" not in message

@@ -357,7 +357,7 @@ def _checkpoint(out: Path, inputs: dict, steps: list, state: State, problem: Ele
     if remeshed is not None and remeshed["file"] is None:  # remeshed at this step
         remeshed["file"] = f"electric_mesh_{len(steps) - 1:03d}.vol"
         problem.domain.mesh.ngmesh.Save(str(out / remeshed["file"]))
-    data = {"inputs": inputs, "steps": steps,
+    data = {"inputs": inputs, "steps": list(steps),
             "state": {"voltage_V": state.voltage, "u_m": state.u, "load_N": state.load,
                       "history": state.history, "mesh_motion": problem.motion.state(),
                       "remeshed": remeshed},
@@ -574,7 +574,7 @@ def simulate(settings: Settings, out=None, *, progress: bool = False, resume: bo
     earlier, written = None, {}  # the run before this resume; the checkpoint last written
     if checkpoint is not None:
         written, state = checkpoint
-        steps = written["steps"]
+        steps = list(written["steps"])
         _restore(out, written, state, problem)
         earlier = {"converged_steps": len(steps), "voltage_V": state.voltage,
                    "wall_times_s": written["wall_times_s"], "counts": written["counts"]}
@@ -617,9 +617,10 @@ def simulate(settings: Settings, out=None, *, progress: bool = False, resume: bo
         result = Result(_result(problem, config.echo(settings), steps, wall_times(), earlier),
                         problem)
         if out is not None:
-            write_json(out / CHECKPOINT, dict(written, inputs=inputs,
-                                              wall_times_s=result.data["wall_times_s"],
-                                              counts=result.data["counts"]))
+            if written:  # (an interrupt may come between a step and its checkpoint)
+                write_json(out / CHECKPOINT, dict(written, inputs=inputs,
+                                                  wall_times_s=result.data["wall_times_s"],
+                                                  counts=result.data["counts"]))
             _write_outputs(out, result.data)
         return result
 
@@ -654,9 +655,11 @@ def _failed(exc: RuntimeError, settings: Settings, attempt: dict, schedule, step
     from ..mechanics.newton import ConvergenceError
 
     if isinstance(exc, ConvergenceError):
-        reached = exc.path.steps[-1].load_factor if exc.path is not None else 0.0
+        reached = exc.path.steps[-1].load_factor
+        cause = exc.__context__  # Newton's own reason (its error is raised from it)
         why = ("no mechanical equilibrium: Newton's method got through "
-               f"{reached:.0%} of the load change of a fixed-point iteration")
+               f"{reached:.0%} of the load change of a fixed-point iteration"
+               + (f" ({cause})" if cause is not None else ""))
     else:
         why = " ".join(str(exc).split())
     k = sum(s["scheduled"] for s in steps)
@@ -664,15 +667,14 @@ def _failed(exc: RuntimeError, settings: Settings, attempt: dict, schedule, step
     where = f"Ψ = {voltage:.4g} V (step {k + 1} of {len(schedule)}"
     if voltage != target:
         where += f", a split of the step from {attempt['start']:.4g} V to {target:.4g} V"
-    message = (f"no equilibrium at {where}, after {settings.max_splits} splits): {why}; ")
+    message = f"no equilibrium at {where}, after {settings.max_splits} splits): {why}; "
     if not steps:
         message += "no step converged"
     else:
-        converged = f"{len(steps)} converged step{'s' * (len(steps) > 1)} (to Ψ = " \
-                    f"{steps[-1]['voltage_V']:.4g} V)"
-        message += (f"the {converged} are written to {out}: continue with --resume, e.g. with a "
-                    "larger --max-splits or --max-iterations" if out is not None
-                    else f"{converged}, not saved (no --out)")
+        message += (f"{len(steps)} converged step{'s' * (len(steps) > 1)} (to Ψ = "
+                    f"{steps[-1]['voltage_V']:.4g} V) "
+                    + (f"kept in {out}: continue with --resume, e.g. with a larger --max-splits "
+                       "or --max-iterations" if out is not None else "not saved (no --out)"))
     if isinstance(exc, ConvergenceError):
         return ConvergenceError(message, exc.path, exc.load_factor)
     return type(exc)(message)
