@@ -60,12 +60,22 @@ def biconcave_solid(radius: float = RBC_RADIUS, coefficients=RBC_COEFFICIENTS, n
 
 
 def ellipsoid_solid(semi_axes):
-    """OCC ellipsoid (mesh units) with semi-axes (ax, ay, az) in m along x, y, z."""
-    from netgen.occ import X, Z, Axes, Ellipsoid
+    """OCC ellipsoid (mesh units) with semi-axes (ax, ay, az) in m along x, y, z.
+
+    It is the unit sphere stretched by diag(ax, ay, az). The sphere's parametrisation has two
+    poles (degenerate edges) and a seam (a meridian from pole to pole); they are placed outside
+    the closed octant x, y, z ≥ 0 (poles ±(1, −1, 1)/√3, seam through (−1, −1, 0)/√2; the
+    stretch maps each octant onto itself), so the cut of the one-eighth model meets a smooth
+    patch. With the poles on the coordinate axes and the seam in the plane y = 0 — netgen's
+    Ellipsoid along the axes — the cut planes run through both, and netgen fails on the octant
+    of e.g. semi-axes (3, 2, 1) µm or (2, 5, 1) µm.
+    """
+    from netgen.occ import Axes, Dir, Ellipsoid, gp_GTrsf
 
     ax, ay, az = _positive("semi_axes", semi_axes) / LENGTH_UNIT
-    # netgen: Ellipsoid(Axes(p, n, h), r1, r2, r3) puts r1 along n, r2 along h, r3 along n × h.
-    return Ellipsoid(Axes((0, 0, 0), n=Z, h=X), az, ax, ay)
+    # netgen: Ellipsoid(Axes(p, n, h), r, r, r) is a sphere with poles ±n and its seam towards h
+    sphere = Ellipsoid(Axes((0, 0, 0), n=Dir(1, -1, 1), h=Dir(-1, -1, 0)), 1.0, 1.0, 1.0)
+    return gp_GTrsf([ax, 0, 0, 0, ay, 0, 0, 0, az])(sphere)
 
 
 def rotated(solid, rotation):

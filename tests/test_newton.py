@@ -51,6 +51,7 @@ class SpringNetwork:
         self.l0 = np.linalg.norm(vertices[self.edges[:, 1]] - vertices[self.edges[:, 0]], axis=1)
         self.law, self.k, self.k_vol, self.s_max = law, k, k_vol, s_max
         self.V0 = self._volume(vertices)
+        self.vertices = vertices
 
     def _volume(self, x):
         a, b, c = (x[self.tri[:, i]] for i in range(3))
@@ -140,7 +141,7 @@ def pull_problem(model, force):
     return constraints, load, fixed
 
 
-QUIET = NewtonOptions(progress=False)
+QUIET = NewtonOptions()
 
 
 def test_stand_in_model_derivatives():
@@ -172,7 +173,7 @@ def test_constraints_fixed_and_tied():
 def test_quadratic_convergence_and_zero_reactions():
     model = SpringNetwork(*octasphere(2))
     constraints, load, fixed = pull_problem(model, force=0.3)
-    options = NewtonOptions(residual_tol=1e-13, displacement_tol=1e-10, progress=False)
+    options = NewtonOptions(residual_tol=1e-13, displacement_tol=1e-10)
     path = solve_load_steps(model, load, [0.0, 1.0], constraints, options=options)
     r = np.array(path.steps[-1].residuals) / path.steps[-1].residuals[0]
     assert path.steps[-1].substeps == 1 and len(r) >= 4
@@ -203,7 +204,7 @@ def test_inadmissible_trial_state_is_rejected_by_the_line_search():
 def test_substeps_are_cut_on_divergence_and_regrown():
     model = SpringNetwork(*octasphere(2), s_max=0.3)
     constraints, load, _ = pull_problem(model, force=0.25)
-    tight = NewtonOptions(max_iterations=5, easy_iterations=4, progress=False)
+    tight = NewtonOptions(max_iterations=5, easy_iterations=4)
     path = solve_load_steps(model, load, [0.0, 1.0, 1.01], constraints, options=tight)
     assert path.statistics.rejected_substeps > 0
     assert 1 < path.steps[1].substeps < 2 ** path.statistics.rejected_substeps  # regrown after cuts
@@ -213,12 +214,71 @@ def test_substeps_are_cut_on_divergence_and_regrown():
     np.testing.assert_allclose(path.steps[1].u, reference.steps[-1].u, atol=1e-7 * scale)
 
 
+def test_iterations_of_rejected_substeps_are_counted():
+    """Every Newton correction is one linear solve: the steps' counts add up to all of them."""
+    model = SpringNetwork(*octasphere(2), s_max=0.3)
+    constraints, load, _ = pull_problem(model, force=0.25)
+    tight = NewtonOptions(max_iterations=5, easy_iterations=4)
+    path = solve_load_steps(model, load, [0.0, 1.0, 1.01], constraints, options=tight)
+    assert path.steps[1].rejected_substeps == path.statistics.rejected_substeps > 0
+    assert sum(s.newton_iterations for s in path.steps) == path.statistics.linear_solves
+
+
+def linear_response(model, constraints, load):
+    """u = T (Tᵀ K(0) T)⁻¹ Tᵀ q: the equilibrium under an infinitesimal load, one linear solve."""
+    tangent = model.tangent(np.zeros_like(model.vertices))
+    return tangent.solver(transform=constraints.T)(load.ravel()).reshape(-1, 3)
+
+
+@pytest.mark.parametrize("force", [1e-10, 1e-9, 1e-8])
+def test_small_loads_converge_to_the_linear_response(force):
+    """The springs' internal force is rounded at ~1e-16 (k = 1, l0 ~ 0.4): below a load of ~1e-8
+    the relative tolerance asks for less; the absolute floor (1e-8 of the force of a 1e-4
+    dilation, ~1e-12) lets Newton stop, and the state is the linearised response (nonlinear
+    corrections are O(force), 1e-6 relative at 1e-8)."""
+    model = SpringNetwork(*octasphere(2))
+    constraints, load, _ = pull_problem(model, force=force)
+    path = solve_load_steps(model, load, [0.0, 1.0], constraints, options=QUIET)
+    expected = linear_response(model, constraints, load(1.0))
+    assert path.steps[-1].newton_iterations > 0
+    np.testing.assert_allclose(path.steps[-1].u, expected, rtol=0,
+                               atol=1e-5 * np.abs(expected).max())
+
+
+def test_without_the_floor_small_loads_cannot_converge():
+    """The 1e-10 load with the floor pushed to a strain of 1e-20 (below rounding) fails."""
+    model = SpringNetwork(*octasphere(2))
+    constraints, load, _ = pull_problem(model, force=1e-10)
+    with pytest.raises(ConvergenceError):
+        solve_load_steps(model, load, [0.0, 1.0], constraints,
+                         options=NewtonOptions(reference_strain=1e-20, max_cuts=1))
+
+
+def test_loads_below_the_floor_leave_the_state_unchanged():
+    """A 1e-14 load needs a strain of ~1e-14 < residual_tol × reference_strain: the start state
+    (here u = 0) is already in equilibrium to the tolerance."""
+    model = SpringNetwork(*octasphere(2))
+    constraints, load, _ = pull_problem(model, force=1e-14)
+    path = solve_load_steps(model, load, [0.0, 1.0], constraints, options=QUIET)
+    assert np.all(path.steps[-1].u == 0.0) and path.steps[-1].newton_iterations == 0
+    assert np.linalg.norm(constraints.T.T @ path.steps[-1].out_of_balance.ravel()) <= 1e-12
+
+
+def test_zero_load_is_the_trivial_equilibrium():
+    model = SpringNetwork(*octasphere(2))
+    constraints, load, _ = pull_problem(model, force=0.0)
+    path = solve_load_steps(model, load, [0.0, 0.5, 1.0], constraints, options=QUIET)
+    for state in path.steps:
+        assert np.all(state.u == 0.0) and state.newton_iterations == 0
+        assert np.all(np.isfinite(state.out_of_balance))
+
+
 def test_no_equilibrium_raises_with_last_converged_state():
     """Saturating springs carry at most k l0: a larger pull has no equilibrium."""
     model = SpringNetwork(*octasphere(1), law="saturating")
     constraints, load, _ = pull_problem(model, force=1.0)
     factors = np.linspace(0.0, 5.0, 6)
-    options = NewtonOptions(max_cuts=4, progress=False)
+    options = NewtonOptions(max_cuts=4)
     with pytest.raises(ConvergenceError) as info:
         solve_load_steps(model, load, factors, constraints, options=options)
     err = info.value
@@ -270,6 +330,7 @@ class DoubleWell:
     """One node, Π = k/2 (x² + z²) + y⁴/4 − y²/2: y = 0 is a saddle, y = ±1 are the minima."""
 
     k = 1.0
+    vertices = np.zeros((1, 3))
 
     def energy(self, u):
         x, y, z = u[0]

@@ -139,9 +139,38 @@ def test_result_reports_inputs_counts_and_times(coarse):
     assert r["inputs"]["force_max_N"] == 40e-12 and r["inputs"]["steps"] == 2
     assert r["elements"] == len(coarse.surface.triangles) and r["ndof"] == 3 * r["vertices"]
     assert r["newton_iterations"] == sum(s["newton_iterations"] for s in r["steps"])
-    assert r["solver"]["linear_solves"] >= r["newton_iterations"]
+    assert r["solver"]["linear_solves"] == r["newton_iterations"]  # one solve per iteration
     assert r["wall_times_s"]["solve"] > 0
     json.dumps(tweezers.summary(r))
+
+
+def test_newton_counts_include_rejected_substeps(monkeypatch):
+    """With at most 6 iterations per sub-step some sub-steps fail and are halved; the reported
+    counts still add up to every Newton correction computed (one linear solve each)."""
+    from rbc_ngs.mechanics.newton import NewtonOptions
+
+    monkeypatch.setattr(tweezers, "NewtonOptions", lambda: NewtonOptions(max_iterations=6))
+    r = tweezers.simulate(force_max=20e-12, steps=1, resolution="coarse", progress=False).result
+    assert r["solver"]["rejected_substeps"] > 0
+    assert r["newton_iterations"] == sum(s["newton_iterations"] for s in r["steps"]) \
+        == r["solver"]["linear_solves"]
+
+
+@pytest.mark.parametrize("force", [1e-16, 1e-14])
+def test_small_forces_converge_to_the_linear_response(force):
+    """Bead forces of 1e-16 N and 1e-14 N (the internal force is rounded at ~1e-22 N, the
+    relative tolerance asks for 1e-24 N): the state is the linearised response K⁻¹q at u = 0 up
+    to the geometric nonlinearity, which is O(F) (measured 3e-5 at 1e-16 N, 3e-3 at 1e-14 N)."""
+    solution = tweezers.simulate(force_max=force, steps=1, resolution="coarse", progress=False)
+    state = solution.path.steps[-1]
+    X = solution.surface.vertices
+    beads = tuple(tweezers.contact_nodes(X, [s * RBC_RADIUS, 0.0, 0.0], 1.1e-6) for s in (1, -1))
+    constraints, _ = tweezers.symmetric_constraints(X, beads)
+    tangent = solution.model.tangent(np.zeros_like(X))
+    linear = tangent.solver(transform=constraints.T)(state.external_force.ravel()).reshape(-1, 3)
+    assert state.newton_iterations > 0
+    np.testing.assert_allclose(state.u, linear, rtol=0, atol=0.05 * force / 1e-14
+                               * np.abs(linear).max())
 
 
 def test_outputs(coarse, tmp_path):

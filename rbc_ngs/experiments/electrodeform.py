@@ -214,8 +214,7 @@ class ElectroDeformation:
             return u_start, 0
         t0 = time.perf_counter()
         path = solve_load_steps(self.model, lambda lam: load_start + lam * (load - load_start),
-                                [0.0, 1.0], self.constraints, u0=u_start,
-                                options=NewtonOptions(progress=False))
+                                [0.0, 1.0], self.constraints, u0=u_start, options=NewtonOptions())
         self.timings["mechanics"] += time.perf_counter() - t0
         self.counts["mechanical_solves"] += 1
         equilibrium = path.steps[-1]

@@ -115,12 +115,14 @@ def _settings(args) -> dict:
     return chosen
 
 
-def _relative_l2(weights, numerical, exact) -> float:
+def _relative_l2(weights, numerical, exact) -> float | None:
+    """Relative L² error; None (undefined) when the exact field vanishes (zero applied field)."""
     diff = np.abs(numerical - exact) ** 2
     ref = np.abs(exact) ** 2
     if diff.ndim == 2:
         diff, ref = diff.sum(axis=1), ref.sum(axis=1)
-    return float(np.sqrt(weights @ diff / (weights @ ref)))
+    norm = weights @ ref
+    return float(np.sqrt(weights @ diff / norm)) if norm > 0 else None
 
 
 def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, order=2,
@@ -200,7 +202,8 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
         "error_jump_l2": error_jump,
         "half_force_N": force,
         "analytic_half_force_N": analytic_force,
-        "half_force_relative_error": float(force[0] / analytic_force[0] - 1.0),
+        "half_force_relative_error": (float(force[0] / analytic_force[0] - 1.0)
+                                      if analytic_force[0] != 0 else None),
         "_objects": {"domain": domain, "solution": solution, "fields": fields, "exact": exact},
     }
     return result
@@ -241,22 +244,28 @@ def run(args) -> dict:
     return result
 
 
+def _format(value, spec: str) -> str:
+    return "undefined" if value is None else format(value, spec)
+
+
 def summary(result: dict) -> str:
+    """Relative errors are 'undefined' at zero field (the exact fields vanish)."""
     inputs, t = result["inputs"], result["wall_times_s"]
     model = "one-eighth" if inputs["symmetric"] else "full"
     lines = [
         f"coated ellipsoid (paper §5.1): p = {inputs['order']}, {model} model, "
         f"bc = {inputs['bc']}, {result['ndof']} dofs, {result['solver']} solver"
         + (f" ({result['iterations']} CG iterations)" if result["iterations"] else ""),
-        f"  relative L2 error   potential {result['error_potential_l2']:.3e}   traction "
-        f"{result['error_traction_l2']:.3e} (eq. 36)   {result['error_traction_l2_direct_En']:.3e}"
+        f"  relative L2 error   potential {_format(result['error_potential_l2'], '.3e')}   "
+        f"traction {_format(result['error_traction_l2'], '.3e')} (eq. 36)   "
+        f"{_format(result['error_traction_l2_direct_En'], '.3e')}"
         " (E_n = -grad psi . n)"
         + ("\n  (bc = faces: includes the finite-box error, ~2e-5 in the potential at box factor "
            "80; --bc exact gives the discretisation error alone)" if inputs["bc"] == "faces"
            else ""),
         f"  half-cell force x > 0   {result['half_force_N'][0] * 1e12:.3f} pN   analytic "
         f"{result['analytic_half_force_N'][0] * 1e12:.3f} pN   "
-        f"(relative error {result['half_force_relative_error']:+.2e})",
+        f"(relative error {_format(result['half_force_relative_error'], '+.2e')})",
         f"  wall time (s)   mesh {t['mesh']:.2f}   assemble {t['assemble']:.2f}   solve "
         f"{t['solve']:.2f}   post {t['post']:.2f}",
     ]

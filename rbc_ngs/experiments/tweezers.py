@@ -43,6 +43,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from ..coupling import consistent_nodal_loads
 from ..geometry import (LENGTH_UNIT, RBC_RADIUS, MembraneSurface, biconcave_profile, biconcave_solid,
@@ -264,9 +265,19 @@ def simulate(*, force_max: float = 200e-12, steps: int = 16, contact_diameter: f
               "parameters": dataclasses.asdict(model.params)}
     timings = {"mesh": t_mesh, "model_setup": t_model}
     t0 = time.perf_counter()
+    factors = load_factors(steps, force_max)
+    bar = tqdm(total=factors.size - 1, disable=not progress, desc="load steps", leave=False)
+
+    def report(state):
+        if state.load_factor > factors[0]:
+            bar.set_postfix(force=f"{state.load_factor * force_max:.3g} N",
+                            newton=state.newton_iterations, substeps=state.substeps)
+            bar.update()
+
     try:
-        path = solve_load_steps(model, lambda lam: lam * pattern, load_factors(steps, force_max),
-                                constraints, options=NewtonOptions(progress=progress))
+        with bar:
+            path = solve_load_steps(model, lambda lam: lam * pattern, factors, constraints,
+                                    options=NewtonOptions(), on_step=report)
     except ConvergenceError as exc:  # hand the converged steps back with the error
         timings["solve"] = time.perf_counter() - t0
         exc.solution = TweezersSolution(_result(inputs, X, model, constraints, beads, supports,

@@ -23,7 +23,24 @@ damped by a backtracking (Armijo) line search on the total potential energy
 (``+inf`` for an inadmissible state, which is then rejected). The iterations of a sub-step start
 from the secant predictor (the last accepted sub-step extrapolated) when that state is admissible.
 A sub-step has converged when both the reduced residual and the last correction are small; it has
-failed on too many iterations, a failed line search, a growing residual or a singular tangent. A failed sub-step is halved (at most
+failed on too many iterations, a failed line search, a growing residual or a singular tangent.
+
+The residual test is ``|Tᵀ r| ≤ max(residual_tol · max(|Tᵀ q_ext|, |Tᵀ r₀|), residual_tol ·
+|Tᵀ q_int(u_ref)|)`` with ``u_ref = ε_ref (X − X̄)`` a uniform dilation of the reference mesh by
+``ε_ref = reference_strain`` (1e-4). Why the absolute floor: the internal force is a sum of terms
+of the size of the stresses times the mesh, and its rounding error is that of a strain ~1e-16
+(the positions, and with them the strains and the enclosed volume, are rounded to ~1e-16
+relative), i.e. ``|q_int(u_ref)| / ε_ref × O(1e-16)`` — about 1e-23 N on the membranes here,
+independent of the load. A purely relative test asks for less than that below ~1e-15 N of load
+and can never be met (e.g. a 4 mV step: residual 2.4e-23 N, tolerance 1.7e-28 N). The floor
+scales with the model's stiffness, not with the load: it is the residual_tol-fraction of the
+force that a strain of ε_ref needs, so a state that meets it is in equilibrium to a strain
+equivalent of residual_tol · ε_ref = 1e-12, and it lies ~1e3 above the rounding level (1e-19 against
+1e-22 N on the coarse tweezers mesh; the margin shrinks in proportion to the mesh size). Loads below
+the floor leave the start state unchanged (zero load: no iteration at all); above it the usual
+relative test governs, and the correction test still has to be met.
+
+A failed sub-step is halved (at most
 ``max_cuts`` times within one load step); a sub-step that converged in at most ``easy_iterations``
 lets the next one grow again. When a load step cannot be completed, :class:`ConvergenceError` is
 raised; it carries every converged state, so nothing non-finite is ever handed back.
@@ -36,8 +53,6 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 import scipy.sparse as sp
-from tqdm.auto import tqdm
-
 from .model import SingularTangent
 
 
@@ -114,7 +129,8 @@ class LinearConstraints:
 class NewtonOptions:
     """Tolerances and limits of :func:`solve_load_steps` (defaults suit the membrane models)."""
 
-    residual_tol: float = 1e-8      # |Tᵀ r| ≤ residual_tol · max(|Tᵀ q_ext|, first |Tᵀ r|)
+    residual_tol: float = 1e-8      # |Tᵀ r| ≤ residual_tol · max(|Tᵀ q_ext|, first |Tᵀ r|, |Tᵀ q_ref|)
+    reference_strain: float = 1e-4  # ε of the dilation whose internal force is q_ref (the floor)
     displacement_tol: float = 1e-6  # |δu|∞ ≤ displacement_tol · |u − u_start|∞ (sub-step increment)
     max_iterations: int = 20        # per sub-step
     easy_iterations: int = 4        # a sub-step converged in ≤ this many iterations lets the next grow
@@ -123,10 +139,9 @@ class NewtonOptions:
     armijo: float = 1e-4            # sufficient-decrease constant of the line search
     max_backtracks: int = 10        # step-length halvings of the line search
     divergence: float = 1e4         # a residual this many times the sub-step's first one fails
-    progress: bool = True           # tqdm bar over the load steps
 
     def __post_init__(self):
-        for name in ("residual_tol", "displacement_tol", "armijo"):
+        for name in ("residual_tol", "displacement_tol", "armijo", "reference_strain"):
             if not 0.0 < getattr(self, name) < 1.0:
                 raise ValueError(f"{name} must lie in (0, 1), got {getattr(self, name)!r}")
         for name in ("max_iterations", "easy_iterations", "max_backtracks"):
@@ -160,15 +175,17 @@ class Equilibrium:
     """A converged state at the end of a load step.
 
     `residuals`: the reduced residual norm at each Newton iteration of the step's last sub-step
-    (first entry before the first correction), for convergence-rate checks.
+    (first entry before the first correction), for convergence-rate checks. `newton_iterations`
+    counts every Newton correction computed in the step, those of rejected sub-steps included.
     """
 
     load_factor: float
     u: np.ndarray            # (n, 3) displacements, m
     external_force: np.ndarray  # (n, 3) q_ext(λ), N
     out_of_balance: np.ndarray  # (n, 3) q_int(u) − q_ext(λ): reactions of the constraints, N
-    newton_iterations: int   # summed over the step's sub-steps
+    newton_iterations: int   # summed over the step's sub-steps, the rejected ones included
     substeps: int            # accepted sub-steps
+    rejected_substeps: int   # sub-steps that failed and were halved
     residuals: tuple[float, ...]
 
 
@@ -181,7 +198,11 @@ class LoadPath:
 
 
 class _SubstepFailed(Exception):
-    pass
+    """A sub-step failed after `iterations` Newton corrections."""
+
+    def __init__(self, message: str, iterations: int = 0):
+        super().__init__(message)
+        self.iterations = iterations
 
 
 class _Solver:
@@ -192,6 +213,10 @@ class _Solver:
         self.c = constraints
         self.opt = options
         self.stats = SolverStatistics()
+        X = np.asarray(model.vertices, dtype=float)
+        dilation = options.reference_strain * (X - X.mean(axis=0))
+        self.residual_floor = options.residual_tol * float(
+            np.linalg.norm(constraints.T.T @ self.internal_force(dilation.ravel())))
 
     def internal_force(self, u):
         t = time.perf_counter()
@@ -237,7 +262,11 @@ class _Solver:
         stable state instead of being converged to.
 
         Energy differences below the rounding level of Π (relative 1e-12 of its parts) count as no
-        increase, so that the quadratic end phase of Newton is not stopped by round-off.
+        increase, so that the quadratic end phase of Newton is not stopped by round-off. If Π
+        rises even for the shortest step along this descent direction, Π cannot resolve the
+        predicted decrease (α|rᵀδu| below its rounding, e.g. under loads of 1e-10 of the
+        stiffness, where Π ~ 1e-20 J is the difference of much larger rounded terms): the full
+        step is then taken if it is admissible and lowers the reduced residual |Tᵀ r| instead.
         """
         slope = -float(r @ delta)  # dΠ/dα at α = 0
         if slope > 0.0:  # δᵀKδ = rᵀδ < 0: K is indefinite and −δ descends along negative curvature
@@ -250,7 +279,14 @@ class _Solver:
                     + 1e-12 * max(scale, scale0):
                 return alpha * delta, u, pi, scale
             alpha *= 0.5
-        raise _SubstepFailed("line search found no admissible decrease of the potential energy")
+        u = u0 + delta
+        pi, scale = self.potential(u, f_ext)
+        T = self.c.T
+        if np.isfinite(pi) and np.linalg.norm(T.T @ (f_ext - self.internal_force(u))) \
+                < np.linalg.norm(T.T @ r):
+            return delta, u, pi, scale
+        raise _SubstepFailed("line search found no admissible decrease of the potential energy "
+                             "or of the residual")
 
     def newton(self, u_start, f_ext, guess):
         """Equilibrium for the dead load `f_ext`, starting from `guess` (3n,) if it is admissible
@@ -264,26 +300,33 @@ class _Solver:
             pi, scale = self.potential(u, f_ext)
         r = f_ext - self.internal_force(u)
         history = [float(np.linalg.norm(T.T @ r))]
-        tol = self.opt.residual_tol * max(np.linalg.norm(T.T @ f_ext), history[0])
+        tol = max(self.opt.residual_tol * max(np.linalg.norm(T.T @ f_ext), history[0]),
+                  self.residual_floor)
         if history[0] <= tol:
             return u, 0, history
-        for iteration in range(1, self.opt.max_iterations + 1):
-            delta = self.correction(u, r)
-            step, u, pi, scale = self.line_search(u, delta, r, f_ext, pi, scale)
-            r = f_ext - self.internal_force(u)
-            history.append(float(np.linalg.norm(T.T @ r)))
-            if not np.isfinite(history[-1]) or history[-1] > self.opt.divergence * history[0]:
-                raise _SubstepFailed(f"residual diverged ({history[-1]:.3e})")
-            if history[-1] <= tol and np.abs(step).max() <= \
-                    self.opt.displacement_tol * np.abs(u - u_start).max():
-                return u, iteration, history
-        raise _SubstepFailed(f"no convergence in {self.opt.max_iterations} iterations "
-                             f"(residual {history[-1]:.3e}, tolerance {tol:.3e})")
+        iteration = 0
+        try:
+            while iteration < self.opt.max_iterations:
+                iteration += 1
+                delta = self.correction(u, r)
+                step, u, pi, scale = self.line_search(u, delta, r, f_ext, pi, scale)
+                r = f_ext - self.internal_force(u)
+                history.append(float(np.linalg.norm(T.T @ r)))
+                if not np.isfinite(history[-1]) or history[-1] > self.opt.divergence * history[0]:
+                    raise _SubstepFailed(f"residual diverged ({history[-1]:.3e})")
+                if history[-1] <= tol and np.abs(step).max() <= \
+                        self.opt.displacement_tol * np.abs(u - u_start).max():
+                    return u, iteration, history
+            raise _SubstepFailed(f"no convergence in {self.opt.max_iterations} iterations "
+                                 f"(residual {history[-1]:.3e}, tolerance {tol:.3e})")
+        except _SubstepFailed as exc:
+            exc.iterations = iteration  # the corrections computed, the failed one included
+            raise
 
-    def equilibrium(self, lam, u, f_ext, iterations, substeps, history):
+    def equilibrium(self, lam, u, f_ext, iterations, substeps, rejected, history):
         out = self.internal_force(u) - f_ext
         return Equilibrium(float(lam), u.reshape(-1, 3), f_ext.reshape(-1, 3), out.reshape(-1, 3),
-                           iterations, substeps, tuple(history))
+                           iterations, substeps, rejected, tuple(history))
 
 
 def solve_load_steps(model, load: Callable[[float], np.ndarray], load_factors: Sequence[float],
@@ -292,14 +335,15 @@ def solve_load_steps(model, load: Callable[[float], np.ndarray], load_factors: S
                      on_step: Callable[[Equilibrium], None] | None = None) -> LoadPath:
     """Follow the equilibrium path of `model` through increasing `load_factors` (eq. 40).
 
-    `model` provides ``energy(u)['total']`` (J, +inf if inadmissible), ``internal_force(u)`` (N) and
+    `model` provides ``vertices`` (n, 3) (reference positions, m: the dilation of the residual
+    floor), ``energy(u)['total']`` (J, +inf if inadmissible), ``internal_force(u)`` (N) and
     ``tangent(u)`` for u of shape (n, 3), the tangent with ``solver(transform=T)`` returning
     ``solve(r) -> T (Tᵀ K T)⁻¹ Tᵀ r`` and raising :class:`~rbc_ngs.mechanics.model.SingularTangent`
     on a singular constrained tangent (as :class:`rbc_ngs.mechanics.model.ShellTangent`). `load(λ)`
     returns the nodal external force q_ext(λ) (shape (n, 3) or (3n,), N). The first factor is the
     start: `u0` (default: ``constraints.u_fixed``) is taken as the equilibrium there (not solved).
     Each further factor is a load step, solved by adaptive sub-steps; `on_step` is called with each
-    converged :class:`Equilibrium`. Raises :class:`ConvergenceError` (carrying the converged path)
+    converged :class:`Equilibrium` (the caller's hook for progress reports). Raises :class:`ConvergenceError` (carrying the converged path)
     when a step fails after ``options.max_cuts`` halvings, and :class:`ValueError` on bad input.
     """
     factors = np.asarray(load_factors, dtype=float)
@@ -317,43 +361,40 @@ def solve_load_steps(model, load: Callable[[float], np.ndarray], load_factors: S
 
     u = constraints.expand(constraints.reduce(constraints.u_fixed if u0 is None else u0))
     f_ext = external_force(factors[0])
-    path = LoadPath([solver.equilibrium(factors[0], u, f_ext, 0, 0, ())], solver.stats)
+    path = LoadPath([solver.equilibrium(factors[0], u, f_ext, 0, 0, 0, ())], solver.stats)
     if on_step is not None:
         on_step(path.steps[0])
 
     size = factors[1] - factors[0]
     last_increment = (1.0, np.zeros_like(u))  # (Δλ, Δu) of the last accepted sub-step
-    with tqdm(total=factors.size - 1, disable=not options.progress, desc="load steps",
-              leave=False) as bar:
-        for lam0, lam1 in zip(factors[:-1], factors[1:]):
-            lam, iterations, substeps, cuts = lam0, 0, 0, 0
-            size = min(size, lam1 - lam0)
-            while lam < lam1:
-                target = lam1 if lam + size >= lam1 - 1e-12 * (lam1 - lam0) else lam + size
-                f_ext = external_force(target)
-                guess = u + (target - lam) / last_increment[0] * last_increment[1]  # secant predictor
-                try:
-                    u_new, its, history = solver.newton(u, f_ext, guess)
-                except _SubstepFailed as exc:
-                    solver.stats.rejected_substeps += 1
-                    cuts += 1
-                    if cuts > options.max_cuts:
-                        raise ConvergenceError(
-                            f"load step {lam0:g} -> {lam1:g} failed at load factor {target:g} after "
-                            f"{options.max_cuts} sub-step halvings: {exc}; the last converged state "
-                            f"(load factor {path.steps[-1].load_factor:g}) is in .path",
-                            path, float(target)) from None
-                    size = 0.5 * (target - lam)
-                    continue
-                last_increment = (target - lam, u_new - u)
-                u, lam = u_new, target
-                iterations += its
-                substeps += 1
-                if its <= options.easy_iterations:
-                    size *= options.growth
-            path.steps.append(solver.equilibrium(lam1, u, f_ext, iterations, substeps, history))
-            if on_step is not None:
-                on_step(path.steps[-1])
-            bar.set_postfix(load=f"{lam1:.3g}", newton=iterations, substeps=substeps)
-            bar.update()
+    for lam0, lam1 in zip(factors[:-1], factors[1:]):
+        lam, iterations, substeps, cuts = lam0, 0, 0, 0
+        size = min(size, lam1 - lam0)
+        while lam < lam1:
+            target = lam1 if lam + size >= lam1 - 1e-12 * (lam1 - lam0) else lam + size
+            f_ext = external_force(target)
+            guess = u + (target - lam) / last_increment[0] * last_increment[1]  # secant predictor
+            try:
+                u_new, its, history = solver.newton(u, f_ext, guess)
+            except _SubstepFailed as exc:
+                solver.stats.rejected_substeps += 1
+                iterations += exc.iterations
+                cuts += 1
+                if cuts > options.max_cuts:
+                    raise ConvergenceError(
+                        f"load step {lam0:g} -> {lam1:g} failed at load factor {target:g} after "
+                        f"{options.max_cuts} sub-step halvings: {exc}; the last converged state "
+                        f"(load factor {path.steps[-1].load_factor:g}) is in .path",
+                        path, float(target)) from None
+                size = 0.5 * (target - lam)
+                continue
+            last_increment = (target - lam, u_new - u)
+            u, lam = u_new, target
+            iterations += its
+            substeps += 1
+            if its <= options.easy_iterations:
+                size *= options.growth
+        path.steps.append(solver.equilibrium(lam1, u, f_ext, iterations, substeps, cuts, history))
+        if on_step is not None:
+            on_step(path.steps[-1])
     return path
