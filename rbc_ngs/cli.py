@@ -30,9 +30,10 @@ def _solver_failures() -> tuple:
     """The errors of a solver that fails on valid input (reported in one line, exit status 1)."""
     from .coupling import FixedPointError, MeshQualityError
     from .electric.solver import LinearSolverError
+    from .geometry import MeshingError
     from .mechanics.newton import ConvergenceError
 
-    return ConvergenceError, FixedPointError, MeshQualityError, LinearSolverError
+    return ConvergenceError, FixedPointError, MeshQualityError, LinearSolverError, MeshingError
 
 
 class _ArgumentParser(argparse.ArgumentParser):

@@ -99,6 +99,23 @@ def rotated(solid, rotation):
     return solid.Rotate(Axis((0, 0, 0), Dir(*map(float, axis))), math.degrees(angle))
 
 
+class MeshingError(RuntimeError):
+    """netgen could not mesh a domain; the message names the shape and the sizes used."""
+
+
+def _generate(geometry, description: str, **options):
+    """``geometry.GenerateMesh(**options)`` (sizes in mesh units), netgen's failure as
+    :class:`MeshingError` naming `description` and the options in SI."""
+    from netgen.libngpy._meshing import NgException
+
+    try:
+        return geometry.GenerateMesh(**options)
+    except NgException as exc:
+        sizes = ", ".join(f"{k}={v * LENGTH_UNIT:.3g} m" if k == "maxh" else f"{k}={v:g}"
+                          for k, v in options.items() if k != "perfstepsend")
+        raise MeshingError(f"netgen could not mesh {description} ({sizes}): {exc}") from None
+
+
 @dataclasses.dataclass
 class ElectricDomain:
     """A meshed electric domain: the NGSolve mesh (in mesh units) and what built it."""
@@ -132,7 +149,8 @@ def _outer_box(half_lengths, symmetric: bool, field_axis: int):
 def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool = False,
                     order: int = 2, membrane_h: float = 0.5e-6, far_h: float | None = None,
                     grading: float = 0.3, curvaturesafety: float = 2.0,
-                    split_axis: int | None = None, refinements: int = 0) -> ElectricDomain:
+                    split_axis: int | None = None, refinements: int = 0,
+                    shape: str = "the cell") -> ElectricDomain:
     """Mesh the cell (OCC solid in mesh units, centred at the origin) inside a box.
 
     `half_lengths` (m) are the box half extents; `membrane_h` (m) is the mesh size on the membrane,
@@ -143,7 +161,8 @@ def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool 
     the origin normal to that axis, so that no membrane element straddles it (half-cell resultants
     are then integrated exactly); the cut is the interior boundary ``cell_interior``.
     `refinements` uniform refinements (each splits every tetrahedron into 8, new boundary points on
-    the geometry) follow the generation — an exact h-family for convergence studies.
+    the geometry) follow the generation — an exact h-family for convergence studies. Raises
+    :class:`MeshingError` if netgen fails, its message naming `shape` (words) and the sizes.
     """
     from netgen.occ import Box, Glue, OCCGeometry, Pnt
     from ngsolve import Mesh
@@ -159,6 +178,9 @@ def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool 
         raise ValueError(f"refinements must be an integer ≥ 0, got {refinements!r}")
     if split_axis not in (None, 0, 1, 2):
         raise ValueError(f"split_axis must be None, 0, 1 or 2, got {split_axis!r}")
+    description = (f"the {'one-eighth' if symmetric else 'full'} domain of {shape} in a box of "
+                   f"half lengths {', '.join(f'{v:.3g}' for v in half_lengths)} m, "
+                   f"membrane_h={membrane_h:.3g} m")
     box = _outer_box(half_lengths, symmetric, field_axis)
     scale = np.max(half_lengths / LENGTH_UNIT)
     cut_axes = (0, 1, 2) if symmetric else () if split_axis is None else (split_axis,)
@@ -183,8 +205,8 @@ def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool 
                 face.name = f"symmetry_{'xyz'[k]}" if symmetric else "cell_interior"
                 face.maxh = 1e99
     geo = OCCGeometry(Glue([cell, medium]))
-    ngmesh = geo.GenerateMesh(maxh=far_h / LENGTH_UNIT, grading=grading,
-                              curvaturesafety=curvaturesafety)
+    ngmesh = _generate(geo, description, maxh=far_h / LENGTH_UNIT, grading=grading,
+                       curvaturesafety=curvaturesafety)
     for _ in range(refinements):
         ngmesh.Refine()
     mesh = Mesh(ngmesh)
@@ -199,7 +221,9 @@ def ellipsoid_domain(semi_axes, *, box_factor: float = 80.0, **kwargs) -> Electr
     box_factor = float(_positive("box_factor", box_factor))
     if box_factor <= 2.0:
         raise ValueError(f"box_factor must be > 2 (the box must enclose the cell), got {box_factor}")
-    return electric_domain(ellipsoid_solid(semi_axes), 0.5 * box_factor * semi_axes, **kwargs)
+    shape = f"the ellipsoid of semi-axes {', '.join(f'{a:.3g}' for a in semi_axes)} m"
+    return electric_domain(ellipsoid_solid(semi_axes), 0.5 * box_factor * semi_axes, shape=shape,
+                           **kwargs)
 
 
 @dataclasses.dataclass
@@ -277,8 +301,8 @@ def cell_surface(shape: str = "biconcave", *, maxh: float = 0.27e-6, semi_axes=N
         raise ValueError(f"shape must be 'biconcave' or 'ellipsoid', got {shape!r}")
     for face in solid.faces:
         face.name = "membrane"
-    ngmesh = OCCGeometry(solid).GenerateMesh(maxh=maxh / LENGTH_UNIT,
-                                             perfstepsend=nm.MeshingStep.MESHSURFACE)
+    ngmesh = _generate(OCCGeometry(solid), f"the {shape} membrane", maxh=maxh / LENGTH_UNIT,
+                       perfstepsend=nm.MeshingStep.MESHSURFACE)
     tris, _ = _surface_elements(ngmesh, "membrane")
     points = np.asarray(ngmesh.Coordinates())
     used, compact = np.unique(tris, return_inverse=True)
@@ -327,4 +351,4 @@ def chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6, rotatio
     half = np.full(3, 0.5 * electrode_size)
     half[field_axis] = 0.5 * gap
     cell = biconcave_solid() if rotation is None else rotated(biconcave_solid(), rotation)
-    return electric_domain(cell, half, field_axis=field_axis, **kwargs)
+    return electric_domain(cell, half, field_axis=field_axis, shape="the biconcave cell", **kwargs)

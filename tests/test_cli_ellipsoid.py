@@ -48,3 +48,17 @@ def test_exit_status_of_the_console_command():
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "field" in proc.stderr
+
+
+def test_mesher_failure_is_one_line_with_the_shape_and_sizes(monkeypatch, capsys):
+    """A netgen failure (forced with netgen's axis-aligned Ellipsoid, whose one-eighth model of
+    semi-axes (3, 2, 1) µm does not mesh) → `rbc-ngs: failed: ...`, exit 1, no traceback."""
+    from rbc_ngs import geometry
+    from test_geometry import aligned_ellipsoid
+
+    monkeypatch.setattr(geometry, "ellipsoid_solid", aligned_ellipsoid)
+    assert main(["ellipsoid", "--semi-axes", "3e-6", "2e-6", "1e-6"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("rbc-ngs: failed: netgen could not mesh the one-eighth domain of the "
+                          "ellipsoid of semi-axes 3e-06, 2e-06, 1e-06 m")
+    assert "membrane_h=5e-07 m" in err and "Traceback" not in err

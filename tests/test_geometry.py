@@ -84,3 +84,35 @@ def test_unknown_boundary_name():
 def test_chamber_rejects_small_gap():
     with pytest.raises(ValueError, match="gap"):
         geometry.chamber_domain(gap=5e-6)
+
+
+@pytest.mark.parametrize("semi_axes", [(3e-6, 2e-6, 1e-6), (2e-6, 5e-6, 1e-6)])
+def test_one_eighth_model_meshes_ellipsoids_with_cut_planes_through_the_axes(semi_axes):
+    """With netgen's Ellipsoid along the axes (poles and seam on the cut planes) these octants
+    fail to mesh for every size; the sphere stretched from a generic orientation meshes them,
+    and its membrane vertices lie on the exact ellipsoid."""
+    d = geometry.ellipsoid_domain(semi_axes, membrane_h=0.5e-6, order=2, symmetric=True)
+    s = geometry.membrane_surface(d.mesh)
+    assert np.all(s.vertices >= -1e-12)
+    np.testing.assert_allclose(((s.vertices / np.array(semi_axes)) ** 2).sum(axis=1), 1.0,
+                               atol=1e-7)
+    assert {"symmetry_x", "symmetry_y", "symmetry_z"} <= set(d.mesh.GetBoundaries())
+
+
+def aligned_ellipsoid(semi_axes):
+    """netgen's Ellipsoid along the axes, the construction that fails on the (3, 2, 1) octant."""
+    from netgen.occ import X, Z, Axes, Ellipsoid
+
+    ax, ay, az = np.asarray(semi_axes) / geometry.LENGTH_UNIT
+    return Ellipsoid(Axes((0, 0, 0), n=Z, h=X), az, ax, ay)
+
+
+def test_mesher_failure_is_a_meshing_error_naming_shape_and_sizes():
+    with pytest.raises(geometry.MeshingError) as info:
+        geometry.electric_domain(aligned_ellipsoid((3e-6, 2e-6, 1e-6)), (120e-6, 80e-6, 40e-6),
+                                 symmetric=True, membrane_h=0.5e-6, shape="the test ellipsoid")
+    message = str(info.value)
+    assert isinstance(info.value, RuntimeError)
+    for part in ("one-eighth domain of the test ellipsoid", "0.00012, 8e-05, 4e-05 m",
+                 "membrane_h=5e-07 m", "maxh=1.2e-05 m", "grading=0.3", "Meshing failed"):
+        assert part in message, (part, message)
