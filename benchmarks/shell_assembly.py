@@ -1,23 +1,19 @@
 """Shell assembly benchmark: time per energy / force / tangent assembly and per constrained solve, and
 the spurious reference force the paper's element-wise Gaussian term kg sum_e A_e K_e would cause.
 
-Meshes: icosphere mapped onto the biconcave cell of eq. (58) (Table 2), see tests/test_shell.py.
+Meshes: icosphere mapped onto the biconcave cell of eq. (58) (Table 2), `geometry.icosphere_cell`.
 Run: .venv/bin/python benchmarks/shell_assembly.py [--levels 3 4 5] [--gauss-level 3]
 Times are wall-clock seconds, best of `--repeat`, numba kernels already compiled.
 """
 import argparse
-import pathlib
-import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
-from test_shell import rbc_mesh  # noqa: E402
-
-from rbc_ngs import MembraneParameters  # noqa: E402
-from rbc_ngs.mechanics import ShellModel  # noqa: E402
-from rbc_ngs.mechanics import shell  # noqa: E402
+from rbc_ngs import MembraneParameters
+from rbc_ngs.geometry import icosphere_cell as rbc_mesh
+from rbc_ngs.mechanics import ShellModel
+from rbc_ngs.mechanics import shell
 
 
 def best(fun, repeat):

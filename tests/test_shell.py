@@ -7,60 +7,16 @@ import pytest
 import scipy.sparse as sp
 
 from rbc_ngs import MembraneParameters
+from rbc_ngs.geometry import (RBC_COEFFICIENTS, RBC_RADIUS, icosphere, icosphere_cell,
+                              smooth_displacement)
 from rbc_ngs.mechanics import InadmissibleState, ShellModel
 from rbc_ngs.mechanics import shell
 from rbc_ngs.mechanics.constitutive import in_plane_energy, in_plane_response, law_coefficients
 
-R_CELL = 3.91e-6                                  # Table 2
-C_CELL = (0.207161, 2.002558, -1.122762)
-
-
-def icosphere(level, radius=1.0):
-    """Icosahedron refined `level` times (edge midpoints projected on the sphere), outward."""
-    t = (1 + 5 ** 0.5) / 2
-    v = np.array([(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t),
-                  (0, 1, -t), (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)], float)
-    f = np.array([(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
-                  (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8),
-                  (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)])
-    v /= np.linalg.norm(v, axis=1)[:, None]
-    for _ in range(level):
-        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-        uniq, inv = np.unique(e, axis=0, return_inverse=True)
-        mid = v[uniq].mean(axis=1)
-        v = np.vstack([v, mid / np.linalg.norm(mid, axis=1)[:, None]])
-        ab, bc, ca = (len(v) - len(uniq) + inv.reshape(3, -1)).tolist()
-        a, b, c = f.T.tolist()
-        f = np.array([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]).transpose(0, 2, 1).reshape(-1, 3)
-    return v * radius, f
-
-
-def rbc_mesh(level):
-    """Biconcave cell, eq. (58): the unit sphere point (x, y, z) maps to (R x, R y, z R/2 (C0 + C1 r^2
-    + C2 r^4)), r^2 = x^2 + y^2 (= the profile with r/R = sin(polar angle), smooth at the rim)."""
-    v, f = icosphere(level)
-    r2 = v[:, 0] ** 2 + v[:, 1] ** 2
-    c0, c1, c2 = C_CELL
-    h = 0.5 * (c0 + c1 * r2 + c2 * r2 ** 2)
-    return np.column_stack([v[:, 0], v[:, 1], v[:, 2] * h]) * R_CELL, f
-
-
-def smooth_perturbation(X, amplitude, seed):
-    """Sum of three random plane waves of wavelength = cell diameter, max component ~ amplitude."""
-    rng = np.random.default_rng(seed)
-    u = np.zeros_like(X)
-    for _ in range(3):
-        k = rng.standard_normal(3)
-        k *= 2 * np.pi / (2 * R_CELL * np.linalg.norm(k))
-        u += np.sin(X @ k + rng.uniform(0, 2 * np.pi))[:, None] * rng.standard_normal(3)
-    return amplitude * u / np.abs(u).max()
-
-
 @pytest.fixture(scope="module")
 def rbc():
-    X, f = rbc_mesh(3)
-    return X, f, smooth_perturbation(X, 0.05 * 2 * R_CELL, seed=1)
-
+    X, f = icosphere_cell(3)
+    return X, f, smooth_displacement(X, 0.05 * 2 * RBC_RADIUS, seed=1)
 
 def element(x, args, order):
     """Kernel of one element: (in-plane, bending, J, gradient, Hessian) for order 0, 1, 2."""
@@ -69,11 +25,9 @@ def element(x, args, order):
     g, H = np.zeros(18 if order >= 1 else 0), np.zeros((18, 18) if order >= 2 else (0, 0))
     return shell.element_energy(x, *args, ws, g, H) + (g, H)
 
-
 def central(fun, h):
     """Fourth-order central difference of t -> fun(t) at t = 0 (truncation O(h^4))."""
     return (-fun(2 * h) + 8 * fun(h) - 8 * fun(-h) + fun(-2 * h)) / (12 * h)
-
 
 # ----------------------------------------------------------------------------- derivatives
 @pytest.mark.parametrize("volume_penalty", [MembraneParameters().volume_penalty, 1e-30])
@@ -84,14 +38,13 @@ def test_force_and_tangent_match_finite_differences(rbc, volume_penalty):
     force = model.internal_force(u)
     K = model.tangent(u)
     rng = np.random.default_rng(2)
-    h = 3e-4 * 2 * R_CELL  # O(h^4) stencil: measured error 1e-11..1e-12 here, x81 per 3x larger h
+    h = 3e-4 * 2 * RBC_RADIUS  # O(h^4) stencil: measured error 1e-11..1e-12 here, x81 per 3x larger h
     for _ in range(3):
-        v = smooth_perturbation(X, 1.0, rng.integers(1 << 30)) + 0.1 * rng.standard_normal(X.shape)
+        v = smooth_displacement(X, 1.0, rng.integers(1 << 30)) + 0.1 * rng.standard_normal(X.shape)
         fd = central(lambda t: model.energy(u + t * v)["total"], h)
         assert abs(fd - np.sum(force * v)) <= 1e-6 * abs(fd)
         fd = central(lambda t: model.internal_force(u + t * v).ravel(), h)
         assert np.linalg.norm(K @ v.ravel() - fd) <= 1e-6 * np.linalg.norm(fd)
-
 
 def test_kernel_matches_numpy_reference(rbc):
     """Fact (i) (strain independent of R, theta from the reference g1) and fact (ii) (curvature
@@ -130,7 +83,6 @@ def test_kernel_matches_numpy_reference(rbc):
             fd2 = (-E[0] + 16 * E[1] - 30 * E[2] + 16 * E[3] - E[4]) / (12 * h * h)
             assert abs(fd2 - d.ravel() @ H @ d.ravel()) <= 1e-6 * abs(fd2)
 
-
 # ----------------------------------------------------------------------------- invariance
 def test_rigid_motion_invariance(rbc):
     X, f, u = rbc
@@ -146,7 +98,6 @@ def test_rigid_motion_invariance(rbc):
     f0, f1 = model.internal_force(u), model.internal_force(u_moved)
     assert np.abs(f1 - f0 @ Rot.T).max() <= 1e-10 * np.abs(f0).max()
 
-
 def test_reference_state_is_stress_free(rbc):
     X, f, _ = rbc
     model = ShellModel(X, f, MembraneParameters())
@@ -155,7 +106,6 @@ def test_reference_state_is_stress_free(rbc):
     membrane = ShellModel(X, f, MembraneParameters(volume_penalty=1e-30))  # no volume force
     f_stretch = np.abs(membrane.internal_force(stretch)).max()
     assert f_ref <= 1e-8 * f_stretch
-
 
 # ----------------------------------------------------------------------------- consistency
 def test_helfrich_sphere_limit():
@@ -171,7 +121,6 @@ def test_helfrich_sphere_limit():
     assert abs(rate - 2.0) < 0.05
     assert err[-1] < 4e-3
 
-
 @pytest.mark.parametrize("eps", [0.05, 0.1, 0.2])
 def test_uniform_stretch_in_plane_energy(eps):
     params = MembraneParameters()
@@ -186,7 +135,6 @@ def test_uniform_stretch_in_plane_energy(eps):
     S = in_plane_response(np.array([E[0, 0], E[1, 1], 0.0]), law_coefficients(params))[1]
     np.testing.assert_allclose(model.element_tension(eps * v), S[0], rtol=1e-10)
 
-
 def test_volume_and_area(rbc):
     X, f, _ = rbc
     model = ShellModel(X, f, MembraneParameters())
@@ -194,16 +142,15 @@ def test_volume_and_area(rbc):
     assert model.area(2e-2 * X) == pytest.approx(1.02 ** 2 * model.reference_area, rel=1e-12)
     # eq. (58) solid: V = pi R^3 (2 C0/3 + 4 C1/15 + 16 C2/105) = 94.09 um^3; the inscribed
     # polyhedron is smaller by O(h^2) (-0.9 % at this level)
-    c0, c1, c2 = C_CELL
-    exact = math.pi * R_CELL ** 3 * (2 * c0 / 3 + 4 * c1 / 15 + 16 * c2 / 105)
+    c0, c1, c2 = RBC_COEFFICIENTS
+    exact = math.pi * RBC_RADIUS ** 3 * (2 * c0 / 3 + 4 * c1 / 15 + 16 * c2 / 105)
     assert 0 < 1 - model.reference_volume / exact < 0.015
-
 
 # ----------------------------------------------------------------------------- tangent solves
 def test_constrained_solve():
     v, f = icosphere(2, 3e-6)
     model = ShellModel(v, f, MembraneParameters())
-    u = 0.02 * v + smooth_perturbation(v, 0.1e-6, seed=3)
+    u = 0.02 * v + smooth_displacement(v, 0.1e-6, seed=3)
     K = model.tangent(u)
     Kd = K.toarray()
     rng = np.random.default_rng(4)
@@ -228,7 +175,6 @@ def test_constrained_solve():
     assert du[3 * 9] == du[3 * 5]
     assert np.linalg.norm(du - ref) <= 1e-8 * np.linalg.norm(ref)
 
-
 def test_inadmissible_state_propagates():
     v, f = icosphere(2, 3e-6)
     model = ShellModel(v, f, MembraneParameters())
@@ -236,7 +182,6 @@ def test_inadmissible_state_propagates():
     assert model.energy(u)["total"] == math.inf
     with pytest.raises(InadmissibleState):
         model.internal_force(u)
-
 
 # ----------------------------------------------------------------------------- validation
 def test_input_validation():
