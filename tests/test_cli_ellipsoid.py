@@ -62,3 +62,13 @@ def test_mesher_failure_is_one_line_with_the_shape_and_sizes(monkeypatch, capsys
     assert err.startswith("rbc-ngs: failed: netgen could not mesh the one-eighth domain of the "
                           "ellipsoid of semi-axes 3e-06, 2e-06, 1e-06 m")
     assert "membrane_h=5e-07 m" in err and "Traceback" not in err
+
+
+def test_zero_field_is_a_trivial_run_without_nan(tmp_path, capsys):
+    """E∞ = 0: zero potential and traction; the relative errors are undefined (null), not NaN."""
+    out = tmp_path / "zero.json"
+    assert main(["ellipsoid", "--field", "0", "--json", str(out)]) == 0
+    result = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert result["half_force_N"] == [0.0, 0.0, 0.0] and result["analytic_half_force_N"][0] == 0.0
+    assert result["error_traction_l2"] is None and result["half_force_relative_error"] is None
+    assert "nan" not in capsys.readouterr().out.lower()

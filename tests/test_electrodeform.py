@@ -22,6 +22,17 @@ def tiny(tmp_path_factory):
     return simulate(Settings(**TINY), out=out, progress=False), out
 
 
+def all_finite(value) -> bool:
+    """No NaN or infinity in a result (nested dicts, lists, arrays, numbers)."""
+    if isinstance(value, dict):
+        return all(all_finite(v) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return all(all_finite(v) for v in value)
+    if isinstance(value, (float, np.floating, np.ndarray)):
+        return bool(np.all(np.isfinite(value)))
+    return True
+
+
 def _table(steps):
     return np.array([[s[k] for k in NUMBERS] for s in steps], dtype=float)
 
@@ -68,6 +79,19 @@ def test_zero_voltage_leaves_the_cell_unchanged():
     assert step["half_force_N"] == 0.0 and step["newton_iterations"] == 0
     assert step["area_change"] == 0.0 and step["volume_change"] == 0.0
     assert step["fixed_point_iterations"] == 1 and step["relative_changes"] == [0.0]
+    assert all_finite(result)  # no NaN or infinity anywhere
+
+
+def test_small_voltages_converge_and_deform_as_the_square_of_the_voltage():
+    """Loads ∝ Ψ²: at 1 mV and 10 mV (loads 1e-15 N and below, under the rounding of the internal
+    force for the relative tolerance alone) the area change scales by 100; at 1 µV the load is
+    under the solver's absolute floor (a strain of 1e-12) and the cell stays as it is."""
+    results = {v: simulate(Settings(**dict(TINY, voltage_max=v, steps=1)), progress=False)
+               for v in (1e-6, 1e-3, 1e-2)}
+    assert all(all_finite(result) for result in results.values())
+    area = {v: r["steps"][0]["area_change"] for v, r in results.items()}
+    assert area[1e-3] > 0 and area[1e-2] / area[1e-3] == pytest.approx(100, rel=1e-2)
+    assert abs(area[1e-6]) <= 1e-12
 
 
 def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, monkeypatch):
