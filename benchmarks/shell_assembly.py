@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 from rbc_ngs import MembraneParameters
+from rbc_ngs.experiments.electrodeform import minimal_constraints
 from rbc_ngs.geometry import icosphere_cell as rbc_mesh
 from rbc_ngs.mechanics import ShellModel
 from rbc_ngs.mechanics import shell
@@ -25,12 +26,6 @@ def best(fun, repeat):
     return min(times), out
 
 
-def minimal_constraints(X):
-    """Six dofs that remove the rigid motions without stressing the cell (3-2-1 rule)."""
-    a, b, c = np.argmax(X[:, 0]), np.argmin(X[:, 0]), np.argmax(X[:, 1])
-    return np.array([3 * a, 3 * a + 1, 3 * a + 2, 3 * b + 1, 3 * b + 2, 3 * c + 2])
-
-
 def timing_table(levels, repeat):
     print(f"{'elements':>9} {'dofs':>7} {'setup':>7} {'energy':>8} {'force':>8} {'tangent':>8} "
           f"{'solve':>8}   (s)")
@@ -43,7 +38,7 @@ def timing_table(levels, repeat):
         t_f, _ = best(lambda: model.internal_force(u), repeat)
         t_k, K = best(lambda: model.tangent(u), repeat)
         r = model.internal_force(u).ravel()
-        t_s, _ = best(lambda: K.solve(r, fixed=minimal_constraints(X)), repeat)
+        t_s, _ = best(lambda: K.solve(r, transform=minimal_constraints(X).T), repeat)
         print(f"{len(f):9d} {3 * len(X):7d} {t_setup:7.2f} {t_e:8.4f} {t_f:8.4f} {t_k:8.4f} {t_s:8.4f}")
 
 

@@ -343,8 +343,9 @@ def solve_load_steps(model, load: Callable[[float], np.ndarray], load_factors: S
     returns the nodal external force q_ext(λ) (shape (n, 3) or (3n,), N). The first factor is the
     start: `u0` (default: ``constraints.u_fixed``) is taken as the equilibrium there (not solved).
     Each further factor is a load step, solved by adaptive sub-steps; `on_step` is called with each
-    converged :class:`Equilibrium` (the caller's hook for progress reports). Raises :class:`ConvergenceError` (carrying the converged path)
-    when a step fails after ``options.max_cuts`` halvings, and :class:`ValueError` on bad input.
+    converged :class:`Equilibrium` (the caller's hook for progress reports). Raises
+    :class:`ConvergenceError` (carrying the converged path) when a step fails after
+    ``options.max_cuts`` halvings, and :class:`ValueError` on bad input.
     """
     factors = np.asarray(load_factors, dtype=float)
     if factors.ndim != 1 or factors.size < 2 or not np.all(np.isfinite(factors)):
