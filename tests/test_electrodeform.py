@@ -105,8 +105,7 @@ def test_small_voltages_converge_and_deform_as_the_square_of_the_voltage():
     """Loads ∝ Ψ²: at 1 mV and 10 mV (loads 1e-15 N and below, under the rounding of the internal
     force for the relative tolerance alone) the area change scales by 100; at 1 µV the load is
     under the solver's absolute floor (a strain of 1e-12) and the cell stays as it is."""
-    results = {v: simulate(Settings(**dict(TINY, voltage_max=v, steps=1)), progress=False)
-               for v in (1e-6, 1e-3, 1e-2)}
+    results = {v: run(Settings(**dict(TINY, voltage_max=v, steps=1))) for v in (1e-6, 1e-3, 1e-2)}
     assert all(all_finite(result) for result in results.values())
     area = {v: r["steps"][0]["area_change"] for v, r in results.items()}
     assert area[1e-3] > 0 and area[1e-2] / area[1e-3] == pytest.approx(100, rel=1e-2)
