@@ -142,6 +142,15 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     return parser, subparsers
 
 
+def full_parser() -> argparse.ArgumentParser:
+    """`rbc-ngs` with the options of every sub-command registered (imports every experiment
+    module; `main` adds only the chosen one's). For the documentation."""
+    parser, subparsers = build_parser()
+    for name, p in subparsers.items():
+        importlib.import_module(COMMANDS[name][0]).add_arguments(p)
+    return parser
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser, subparsers = build_parser()

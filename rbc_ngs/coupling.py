@@ -51,10 +51,10 @@ class MeshMotion:
 
     - ``"harmonic"``: componentwise Laplace problem, −Δd = 0;
     - ``"stiffened"`` (default): linear elasticity (λ = μ) whose stiffness on element K is
-      |K|_min/|K|, so small elements (those near the membrane) move almost rigidly (Jacobian-based
-      stiffening, Stein, Tezduyar & Benney 2003). On the chamber mesh it keeps every element valid
-      at the paper's 2.5 V shape (axial stretch 1.8, applied affinely), where the harmonic
-      extension inverts elements of the medium.
+      ``|K|_min/|K|``, so small elements (those near the membrane) move almost rigidly
+      (Jacobian-based stiffening, Stein, Tezduyar & Benney 2003). On the chamber mesh it keeps
+      every element valid at the paper's 2.5 V shape (axial stretch 1.8, applied affinely), where
+      the harmonic extension inverts elements of the medium.
 
     `displacement` (n, 3), m: the membrane displacement the mesh already contains (a mesh made by
     :func:`remesh`); later displacements are measured from the same membrane reference.
@@ -134,7 +134,7 @@ class MeshMotion:
         """Minimum relative element quality of the currently deformed mesh (against the reference).
 
         At every quadrature point F = J_def J_ref⁻¹ is the gradient of the mesh motion; its mean
-        ratio η = det F / (|F|²_F / 3)^{3/2} is 1 for a rotation-and-scaling, tends to 0 as the
+        ratio ``η = det F / (|F|²_F / 3)^{3/2}`` is 1 for a rotation-and-scaling, tends to 0 as the
         element degenerates (flattening, shear, needle) and is negative where it is inverted.
         """
         F = self._jacobians() @ self._reference_inverse
@@ -327,7 +327,7 @@ def fixed_point(G: Callable, x0, reference, *, tol: float = 1e-3, max_iterations
 
     Convergence (the paper's test): the relative change of the nodal coordinates X = X_ref + x,
 
-        |X_new − X| / |X_new| = |G(x_k) − x_k| / |X_ref + G(x_k)| < tol,
+        ``|X_new − X| / |X_new| = |G(x_k) − x_k| / |X_ref + G(x_k)| < tol``,
 
     Euclidean norms over all vertex coordinates, X_ref measured from the reference centroid. The
     accepted state is G(x_k), the equilibrium under the loads of Γ_k. `acceleration` updates the

@@ -13,11 +13,12 @@ Membrane admittance (eq. (A.18)), ``Y = Y0 h0 / h``. On Γ (ξ = 0) the two othe
 cubic (A.17) satisfy ``η ζ = (abc)² Σ x_i²/a_i⁴`` (compare the derivatives at s = 0 of
 ``Π(a_i² + s) − Σ x_i² Π_{j≠i}(a_j² + s) = (s − ξ)(s − η)(s − ζ)``), so eq. (A.19) gives
 
-    1/h = |∇ξ| = 2 p(x),   p(x) = (Σ x_i²/a_i⁴)^(−1/2),
+    ``1/h = |∇ξ| = 2 p(x),   p(x) = (Σ x_i²/a_i⁴)^(−1/2)``,
 
 ``p`` being the support function (distance from the centre to the tangent plane); implicit
-differentiation of (A.17) at ξ = 0, ∇ξ = 2 (x_i/a_i²) / Σ x_j²/a_j⁴, gives |∇ξ| = 2p directly. Since
-``∫_Γ p dA = 3 V = 4π abc``, ``h0 = 1/(2⟨p⟩)`` with ``⟨p⟩ = 4π abc/|Γ| = 1/R_G(a⁻², b⁻², c⁻²)``
+differentiation of (A.17) at ξ = 0, ∇ξ = 2 (x_i/a_i²) / Σ x_j²/a_j⁴, gives ``|∇ξ| = 2p`` directly.
+Since ``∫_Γ p dA = 3 V = 4π abc``,
+``h0 = 1/(2⟨p⟩)`` with ``⟨p⟩ = 4π abc/|Γ| = 1/R_G(a⁻², b⁻², c⁻²)``
 (Carlson's symmetric integral; ``|Γ| = 4π abc R_G(a⁻², b⁻², c⁻²)``, DLMF 19.33.1), and
 
     Y = Y0 p(x)/⟨p⟩.
@@ -141,8 +142,8 @@ class CoatedEllipsoid:
     ``params`` supplies σ1* (cell), σ2* (medium), Y0 = ``params.membrane_admittance`` and the
     permittivities. Points are arrays of shape (..., 3) in m; results have shape (...) or (..., 3).
 
-    Attributes: ``c1, c2, c3, c4`` (eq. (A.23), complex), ``A0`` = A(0) (eq. (A.22)), ``area`` = |Γ|
-    (m²), ``mean_support`` = ⟨p⟩ = 4π abc/|Γ| (m), ``h0`` = 1/(2⟨p⟩) (m).
+    Attributes: ``c1, c2, c3, c4`` (eq. (A.23), complex), ``A0`` = A(0) (eq. (A.22)), ``area``
+    = ``|Γ|`` (m²), ``mean_support`` = ``⟨p⟩ = 4π abc/|Γ|`` (m), ``h0`` = 1/(2⟨p⟩) (m).
     """
 
     def __init__(self, semi_axes, field_strength: float, params: ElectricalParameters,
@@ -278,8 +279,8 @@ class CoatedEllipsoid:
         """Time-averaged surface force density f_Γ = [⟨T⟩ n] on Γ (N/m², real, (..., 3)).
 
         eq. (7)₂ with the time-averaged Maxwell stress of eq. (10),
-        ⟨T⟩ n = (ε/4) [E (Ē·n) + Ē (E·n) − |E|² n], using each side's field (A.26) and permittivity;
-        equivalent to eqs. (A.28)-(A.29).
+        ``⟨T⟩ n = (ε/4) [E (Ē·n) + Ē (E·n) − |E|² n]``, using each side's field (A.26) and
+        permittivity; equivalent to eqs. (A.28)-(A.29).
         """
         x = _check_points(points)
         n = self.outward_normal(x)
@@ -298,7 +299,7 @@ class CoatedEllipsoid:
 
         Parametrisation x_f = a cos θ, x_b = b sin θ cos φ, x_c = c sin θ sin φ, θ ∈ [0, π/2]
         (Gauss-Legendre, `n_theta` nodes) and φ ∈ [0, 2π) (periodic trapezoid, `n_phi` nodes),
-        area element |∂_θ x × ∂_φ x|. Both rules converge exponentially (smooth integrand).
+        area element ``|∂_θ x × ∂_φ x|``. Both rules converge exponentially (smooth integrand).
         """
         for name, value in (("n_theta", n_theta), ("n_phi", n_phi)):
             if not isinstance(value, (int, np.integer)) or value < 2:
@@ -336,8 +337,8 @@ class CoatedEllipsoid:
         Expanding the integrand of (A.22) in u = 1/s, (1+a²u)^(−3/2) (1+b²u)^(−1/2) (1+c²u)^(−1/2)
         = Σ g_k u^k (Cauchy product of binomial series), and integrating term by term gives
         d_k = (abc/2) g_k/(k + 3/2); d_0 = abc/3. The series converges for ξ > max a_i². Since
-        |g_k| ≤ binom(k+3/2, k) r0^k with r0 = max a_i², the relative truncation error is at most
-        (3/2) Σ_{k≥n} binom(k+3/2, k)/(k+3/2) r^k, r = r0/ξ. At ξ = (80 max a_i)² (r = 1/6400),
+        ``|g_k| ≤ binom(k+3/2, k) r0^k`` with r0 = max a_i², the relative truncation error is at
+        most (3/2) Σ_{k≥n} binom(k+3/2, k)/(k+3/2) r^k, r = r0/ξ. At ξ = (80 max a_i)² (r = 1/6400),
         four terms leave < 2e-15. On a box of half-sides 80 a_i the smallest ξ is 6399 min a_i²
         (face centre of the shortest axis); for the paper's ellipsoid (a/c ≈ 5.8, r ≈ 5.2e-3),
         eight terms leave < 2e-18.

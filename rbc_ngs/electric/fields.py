@@ -77,7 +77,8 @@ def _dot(u, v):
 def maxwell_traction(field, permittivity: float, normal):
     """⟨T⟩ n for the time-averaged Maxwell stress of eq. (10) (N/m², real CoefficientFunction).
 
-    ⟨T⟩ n = ¼ ε [E (Ē·n) + Ē (E·n) − |E|² n] for the field phasor E (V/m) and permittivity ε (F/m).
+    ``⟨T⟩ n = ¼ ε [E (Ē·n) + Ē (E·n) − |E|² n]`` for the field phasor E (V/m) and permittivity
+    ε (F/m).
     """
     from ngsolve import Conj
 

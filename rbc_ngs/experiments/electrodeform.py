@@ -151,7 +151,7 @@ class ElectroDeformation:
     """The coupled problem of §5.3 on one chamber mesh (Fig. 4); SI in and out.
 
     Attributes: `domain` (:class:`rbc_ngs.geometry.ElectricDomain`), `surface` (the shared
-    membrane triangulation), `model` (:class:`rbc_ngs.mechanics.ShellModel`), `motion`
+    membrane triangulation), `model` (:class:`rbc_ngs.mechanics.model.ShellModel`), `motion`
     (:class:`rbc_ngs.coupling.MeshMotion`), `timings` (accumulated wall times, s) and `counts`.
     """
 

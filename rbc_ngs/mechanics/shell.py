@@ -23,15 +23,16 @@ verified against :func:`reference_element`, which follows App. A literally):
      at V1, V2, V3 (eq. 49: z1 = z2 = z3 = 0), so it is z = sum_i alpha_i L_j L_k with barycentric
      coordinates L of the current triangle ((i, j, k) cyclic); the fit (56) at V4, V5, V6 is the 3x3
      system Phi alpha = z and chi = sum_i alpha_i (g_j g_k + g_k g_j), g_i = grad L_i, so
-     J = 2 sum_i alpha_i g_j.g_k with g_i.g_j = u_i.u_j / |a x b|^2 (u_i the edge opposite V_i).
+     J = 2 sum_i alpha_i g_j.g_k with ``g_i.g_j = u_i.u_j / |a x b|^2`` (u_i the edge opposite V_i).
 
 Hence the element energy is a function of 12 rigid-motion invariants of the patch vectors
 f_k = x_k - x1 (a = f_2, b = f_3)::
 
     pi = (a.a, a.b, b.b, a.f4, a.f5, a.f6, b.f4, b.f5, b.f6, [a b f4], [a b f5], [a b f6])
 
-([.] the triple product; the normal heights are z_m = [a b f_m] / |a x b|, the projected barycentric
-coordinates follow from the Gram system).  Invariance under rigid motions is exact by construction.
+([.] the triple product; the normal heights are ``z_m = [a b f_m] / |a x b|``, the projected
+barycentric coordinates follow from the Gram system).  Invariance under rigid motions is exact by
+construction.
 
 Differentiation.  Stage 1: pi(x) are polynomials (quadratic, cubic) with closed-form gradient
 d pi/dx (12x18) and Hessians.  Stage 2: W_e(pi) is evaluated in second-order forward-mode numbers

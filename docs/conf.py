@@ -1,0 +1,78 @@
+"""Sphinx configuration of the rbc_ngs documentation (`make docs` → docs/_build/html)."""
+import runpy
+from pathlib import Path
+
+from sphinx.util import logging
+
+import rbc_ngs
+
+logger = logging.getLogger(__name__)
+
+project = "rbc_ngs"
+copyright = "rbc_ngs contributors"
+release = version = rbc_ngs.__version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.napoleon",
+    "sphinx.ext.mathjax",
+    "sphinxarg.ext",
+    "myst_nb",
+]
+
+# tutorials/ is a link to ../tutorials; everything under it but the notebooks is output
+exclude_patterns = ["_build", "figures", "tutorials/*/**", "tutorials/*.md"]
+
+# -- API: one page per module of rbc_ngs (autosummary, recursive) --------------------------------
+autosummary_generate = True
+autosummary_imported_members = False
+autodoc_default_options = {"members": True, "show-inheritance": True}
+autodoc_member_order = "bysource"
+autodoc_typehints = "description"
+autodoc_typehints_format = "short"
+napoleon_numpy_docstring = True
+napoleon_google_docstring = False
+# A reference to a name of rbc_ngs that does not exist fails the build (-W); other libraries'
+# names in signatures are not linked (no intersphinx: the build runs offline).
+nitpicky = True
+nitpick_ignore_regex = [(r"py:.*", r"^(?!rbc_ngs\b).*")]
+
+# -- notebooks (myst-nb): executed once, cached; a failing cell fails the build ------------------
+nb_execution_mode = "cache"
+nb_execution_cache_path = str(Path(__file__).parent / "_build" / ".jupyter_cache")
+nb_execution_in_temp = True
+nb_execution_timeout = 600
+nb_execution_raise_on_error = False  # the failure is a warning: -W fails the build at its end, every notebook reported
+nb_execution_show_tb = True
+myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence"]
+myst_heading_anchors = 3
+
+# -- figures: each docs/figures/NAME.py has figure() → _build/figures/NAME.png ------------------
+def _draw_figures(app):
+    out = Path(app.srcdir) / "_build" / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    for script in sorted((Path(app.srcdir) / "figures").glob("*.py")):
+        namespace = runpy.run_path(str(script))
+        namespace["figure"]().savefig(out / f"{script.stem}.png", dpi=110)
+
+
+def _check_results_included(app):
+    """Every benchmarks/RESULTS_*.md is included by a page (docs/validation/)."""
+    pages = "".join(p.read_text() for p in Path(app.srcdir).rglob("*.md")
+                    if "_build" not in p.parts and "tutorials" not in p.parts)
+    for results in sorted((Path(app.srcdir).parent / "benchmarks").glob("RESULTS_*.md")):
+        if f"benchmarks/{results.name}" not in pages:
+            logger.warning(f"benchmarks/{results.name} is not included in the documentation: "
+                           "add a page docs/validation/NAME.md with an {include} of it")
+
+
+def setup(app):
+    app.connect("builder-inited", _draw_figures)
+    app.connect("builder-inited", _check_results_included)
+
+
+html_theme = "pydata_sphinx_theme"
+html_title = "rbc_ngs"
+html_theme_options = {"show_toc_level": 2, "navigation_with_keys": False}
+templates_path = ["_templates"]

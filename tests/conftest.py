@@ -1,0 +1,25 @@
+"""Shared fixtures."""
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+HTML = DOCS / "_build" / "html"
+NOTEBOOK_CACHE = DOCS / "_build" / ".jupyter_cache"  # nb_execution_cache_path in docs/conf.py
+
+
+@pytest.fixture(scope="session")
+def docs_build():
+    """`make docs` from scratch, once per session: every page re-read (-E) and every tutorial
+    executed anew (the notebook cache emptied first, so no output predates the code under test).
+    Returns the completed sphinx-build process (its output kept for the failure message)."""
+    shutil.rmtree(NOTEBOOK_CACHE, ignore_errors=True)
+    path = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
+    return subprocess.run([sys.executable, "-m", "sphinx", "-E", "-W", "--keep-going", "-q",
+                           "-b", "html", str(DOCS), str(HTML)], cwd=ROOT, capture_output=True,
+                          text=True, env=dict(os.environ, PYTHONPATH=path))
