@@ -41,8 +41,9 @@ def test_every_module_and_sub_command_has_a_page(docs_build):
 
 def _cdp_session(pages: list[Path], screenshots: Path) -> list[dict]:
     """Open each page in headless Chromium (DevTools protocol over a pipe), wait for its load
-    event (images included), read the title, the number of images and of those that loaded (decoded, non-zero
-    size), and save a full-window screenshot NAME.png in `screenshots`."""
+    event (images included) and for MathJax, read the title, the first heading, the number of
+    images and of those that loaded (decoded, non-zero size) and the number of typeset formulas,
+    and save a full-window screenshot NAME.png in `screenshots`."""
     read_fd, chromium_out = os.pipe()   # Chromium writes responses to its fd 4
     chromium_in, write_fd = os.pipe()   # and reads commands from its fd 3
     profile = tempfile.mkdtemp(prefix="rbc-ngs-chromium-")
@@ -92,10 +93,14 @@ def _cdp_session(pages: list[Path], screenshots: Path) -> list[dict]:
                 seen = True
         return result
 
-    probe = """({title: document.title,
-        heading: (document.querySelector('h1') || {}).textContent || '',
-        images: document.images.length,
-        loaded: Array.from(document.images).filter(i => i.complete && i.naturalWidth > 0).length})"""
+    probe = """(async () => {
+        if (window.MathJax && MathJax.startup) await MathJax.startup.promise;  // typeset
+        return {title: document.title,
+            heading: (document.querySelector('h1') || {}).textContent || '',
+            images: document.images.length,
+            loaded: Array.from(document.images).filter(i => i.complete && i.naturalWidth > 0).length,
+            math: document.querySelectorAll('mjx-container').length};
+    })()"""
     results = []
     try:
         for page in pages:
@@ -103,7 +108,7 @@ def _cdp_session(pages: list[Path], screenshots: Path) -> list[dict]:
             session = call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
             call("Page.enable", session)
             call("Page.navigate", session, url=page.as_uri(), until_event="Page.loadEventFired")
-            state = call("Runtime.evaluate", session, expression=probe,
+            state = call("Runtime.evaluate", session, expression=probe, awaitPromise=True,
                          returnByValue=True)["result"]["value"]
             shot = call("Page.captureScreenshot", session, format="png")["data"]
             (screenshots / f"{page.stem}.png").write_bytes(base64.b64decode(shot))
@@ -132,6 +137,7 @@ def test_browser_renders_index_and_a_tutorial(docs_build, tmp_path):
     assert index["loaded"] == index["images"], index
     assert page["heading"].startswith("Tutorial"), page
     assert page["loaded"] >= 1 and page["loaded"] == page["images"], page
+    assert page["math"] >= 1, page  # the tutorials' formulas, typeset by the bundled MathJax
     for name in ("index", tutorial.stem):  # a blank page compresses to almost nothing
         assert (tmp_path / f"{name}.png").stat().st_size > 20_000
     shots = os.environ.get("RBC_NGS_SCREENSHOTS")  # keep the screenshots to look at them
