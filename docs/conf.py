@@ -1,4 +1,5 @@
 """Sphinx configuration of the rbc_ngs documentation (`make docs` → docs/_build/html)."""
+import importlib
 import runpy
 from pathlib import Path
 
@@ -68,7 +69,33 @@ def _check_results_included(app):
                            "add a page docs/validation/NAME.md with an {include} of it")
 
 
+def _resolve_reexport(app, env, node, contnode):
+    """A reference to a name that a package re-exports (``rbc_ngs.electric.MembraneFields``)
+    resolves to its page in the module that defines it (``rbc_ngs.electric.fields``)."""
+    target = node.get("reftarget", "")
+    if node.get("refdomain") != "py" or not target.startswith("rbc_ngs."):
+        return None
+    parts = target.split(".")
+    for split in range(len(parts) - 1, 0, -1):  # the longest importable prefix, then attributes
+        try:
+            obj = importlib.import_module(".".join(parts[:split]))
+            break
+        except ImportError:
+            continue
+    try:
+        for name in parts[split:]:
+            obj = getattr(obj, name)
+        canonical = f"{obj.__module__}.{obj.__qualname__}"
+    except AttributeError:
+        return None
+    if canonical == target:
+        return None
+    return env.domains["py"].resolve_xref(env, node["refdoc"], app.builder, node["reftype"],
+                                          canonical, node, contnode)
+
+
 def setup(app):
+    app.connect("missing-reference", _resolve_reexport)
     app.connect("builder-inited", _draw_figures)
     app.connect("builder-inited", _check_results_included)
 

@@ -29,3 +29,5 @@ def test_python_api_examples_run():
     assert namespace["u"].shape == namespace["cell"].vertices.shape
     assert namespace["f"].shape == namespace["surf"].vertices.shape
     assert namespace["F"].shape == (3,) and namespace["F"][0] > 0  # the half x > 0 is pulled outwards
+    steps = namespace["result"]["steps"]
+    assert steps[0]["force_N"] == 0 and steps[-1]["axial_m"] > steps[0]["axial_m"]  # stretched
