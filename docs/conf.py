@@ -45,7 +45,8 @@ nb_execution_mode = "cache"
 nb_execution_cache_path = str(Path(__file__).parent / "_build" / ".jupyter_cache")
 nb_execution_in_temp = True
 nb_execution_timeout = 600
-nb_execution_raise_on_error = False  # the failure is a warning: -W fails the build at its end, every notebook reported
+# a failing notebook is a warning, so -W fails the build at its end with every failure reported
+nb_execution_raise_on_error = False
 nb_execution_show_tb = True
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence"]
 myst_heading_anchors = 3
