@@ -98,7 +98,8 @@ def _cdp_session(pages: list[Path], screenshots: Path) -> list[dict]:
         return {title: document.title,
             heading: (document.querySelector('h1') || {}).textContent || '',
             images: document.images.length,
-            loaded: Array.from(document.images).filter(i => i.complete && i.naturalWidth > 0).length,
+            loaded: Array.from(document.images)
+                .filter(i => i.complete && i.naturalWidth > 0).length,
             math: document.querySelectorAll('mjx-container').length};
     })()"""
     results = []

@@ -28,6 +28,6 @@ def test_python_api_examples_run():
     namespace = _run_python_blocks(ROOT / "docs" / "python.md", 5)
     assert namespace["u"].shape == namespace["cell"].vertices.shape
     assert namespace["f"].shape == namespace["surf"].vertices.shape
-    assert namespace["F"].shape == (3,) and namespace["F"][0] > 0  # the half x > 0 is pulled outwards
+    assert namespace["F"].shape == (3,) and namespace["F"][0] > 0  # the half x > 0 pulled outwards
     steps = namespace["result"]["steps"]
     assert steps[0]["force_N"] == 0 and steps[-1]["axial_m"] > steps[0]["axial_m"]  # stretched
