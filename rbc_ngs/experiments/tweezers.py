@@ -23,7 +23,7 @@ Symmetry (``symmetry``). The loaded problem is symmetric about the planes x = 0,
   imposed. The rigid beads already forbid rotations about y and z (they would move the contact
   nodes by different amounts along x); the four remaining rigid-body motions are removed by
   supports that the symmetric solution satisfies, at the poles P± (where the membrane crosses the z
-axis; the biconcave cell's (0, 0, ±f(0))): u_x(P+) = 0,
+  axis; the biconcave cell's (0, 0, ±f(0))): u_x(P+) = 0,
   u_y(P+) = u_y(P−) = 0, u_z(P+) = −u_z(P−). They are minimal and the loads self-equilibrated, so
   their reactions vanish. Without the symmetry, the compressed flanks of the rim (y ≈ ±2.5 µm) can
   buckle out of plane at the larger forces, which the Newton solver may not get through.
