@@ -62,12 +62,22 @@ def biconcave_solid(radius: float = RBC_RADIUS, coefficients=RBC_COEFFICIENTS, n
 
 
 def ellipsoid_solid(semi_axes):
-    """OCC ellipsoid (mesh units) with semi-axes (ax, ay, az) in m along x, y, z."""
-    from netgen.occ import X, Z, Axes, Ellipsoid
+    """OCC ellipsoid (mesh units) with semi-axes (ax, ay, az) in m along x, y, z.
+
+    It is the unit sphere stretched by diag(ax, ay, az). The sphere's parametrisation has two
+    poles (degenerate edges) and a seam (a meridian from pole to pole); they are placed outside
+    the closed octant x, y, z ≥ 0 (poles ±(1, −1, 1)/√3, seam through (−1, −1, 0)/√2; the
+    stretch maps each octant onto itself), so the cut of the one-eighth model meets a smooth
+    patch. With the poles on the coordinate axes and the seam in the plane y = 0 — netgen's
+    Ellipsoid along the axes — the cut planes run through both, and netgen fails on the octant
+    of e.g. semi-axes (3, 2, 1) µm or (2, 5, 1) µm.
+    """
+    from netgen.occ import Axes, Dir, Ellipsoid, gp_GTrsf
 
     ax, ay, az = _positive("semi_axes", semi_axes) / LENGTH_UNIT
-    # netgen: Ellipsoid(Axes(p, n, h), r1, r2, r3) puts r1 along n, r2 along h, r3 along n × h.
-    return Ellipsoid(Axes((0, 0, 0), n=Z, h=X), az, ax, ay)
+    # netgen: Ellipsoid(Axes(p, n, h), r, r, r) is a sphere with poles ±n and its seam towards h
+    sphere = Ellipsoid(Axes((0, 0, 0), n=Dir(1, -1, 1), h=Dir(-1, -1, 0)), 1.0, 1.0, 1.0)
+    return gp_GTrsf([ax, 0, 0, 0, ay, 0, 0, 0, az])(sphere)
 
 
 def check_rotation(rotation, name: str = "rotation") -> np.ndarray:
@@ -106,6 +116,23 @@ def rotated(solid, rotation):
         w = vecs[:, np.argmax(vals)]
     axis = w / np.linalg.norm(w)
     return solid.Rotate(Axis((0, 0, 0), Dir(*map(float, axis))), math.degrees(angle))
+
+
+class MeshingError(RuntimeError):
+    """netgen could not mesh a domain; the message names the shape and the sizes used."""
+
+
+def _generate(geometry, description: str, **options):
+    """``geometry.GenerateMesh(**options)`` (sizes in mesh units), netgen's failure as
+    :class:`MeshingError` naming `description` and the options in SI."""
+    from netgen.libngpy._meshing import NgException
+
+    try:
+        return geometry.GenerateMesh(**options)
+    except NgException as exc:
+        sizes = ", ".join(f"{k}={v * LENGTH_UNIT:.3g} m" if k == "maxh" else f"{k}={v:g}"
+                          for k, v in options.items() if k != "perfstepsend")
+        raise MeshingError(f"netgen could not mesh {description} ({sizes}): {exc}") from None
 
 
 CELL_SHAPES = ("biconcave", "ellipsoid", "sphere")
@@ -205,7 +232,8 @@ def _outer_box(half_lengths, symmetric: bool, field_axis: int):
 def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool = False,
                     order: int = 2, membrane_h: float = 0.5e-6, far_h: float | None = None,
                     grading: float = 0.3, curvaturesafety: float = 2.0,
-                    split_axis: int | None = None, refinements: int = 0) -> ElectricDomain:
+                    split_axis: int | None = None, refinements: int = 0,
+                    shape: str = "the cell") -> ElectricDomain:
     """Mesh the cell (OCC solid in mesh units, centred at the origin) inside a box.
 
     `half_lengths` (m) are the box half extents; `membrane_h` (m) is the mesh size on the membrane,
@@ -216,7 +244,8 @@ def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool 
     the origin normal to that axis, so that no membrane element straddles it (half-cell resultants
     are then integrated exactly); the cut is the interior boundary ``cell_interior``.
     `refinements` uniform refinements (each splits every tetrahedron into 8, new boundary points on
-    the geometry) follow the generation — an exact h-family for convergence studies.
+    the geometry) follow the generation — an exact h-family for convergence studies. Raises
+    :class:`MeshingError` if netgen fails, its message naming `shape` (words) and the sizes.
     """
     from netgen.occ import Box, Glue, OCCGeometry, Pnt
     from ngsolve import Mesh
@@ -232,6 +261,9 @@ def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool 
         raise ValueError(f"refinements must be an integer ≥ 0, got {refinements!r}")
     if split_axis not in (None, 0, 1, 2):
         raise ValueError(f"split_axis must be None, 0, 1 or 2, got {split_axis!r}")
+    description = (f"the {'one-eighth' if symmetric else 'full'} domain of {shape} in a box of "
+                   f"half lengths {', '.join(f'{v:.3g}' for v in half_lengths)} m, "
+                   f"membrane_h={membrane_h:.3g} m")
     box = _outer_box(half_lengths, symmetric, field_axis)
     scale = np.max(half_lengths / LENGTH_UNIT)
     cut_axes = (0, 1, 2) if symmetric else () if split_axis is None else (split_axis,)
@@ -256,8 +288,8 @@ def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool 
                 face.name = f"symmetry_{'xyz'[k]}" if symmetric else "cell_interior"
                 face.maxh = 1e99
     geo = OCCGeometry(Glue([cell, medium]))
-    ngmesh = geo.GenerateMesh(maxh=far_h / LENGTH_UNIT, grading=grading,
-                              curvaturesafety=curvaturesafety)
+    ngmesh = _generate(geo, description, maxh=far_h / LENGTH_UNIT, grading=grading,
+                       curvaturesafety=curvaturesafety)
     for _ in range(refinements):
         ngmesh.Refine()
     mesh = Mesh(ngmesh)
@@ -272,7 +304,55 @@ def ellipsoid_domain(semi_axes, *, box_factor: float = 80.0, **kwargs) -> Electr
     box_factor = float(_positive("box_factor", box_factor))
     if box_factor <= 2.0:
         raise ValueError(f"box_factor must be > 2 (the box must enclose the cell), got {box_factor}")
-    return electric_domain(ellipsoid_solid(semi_axes), 0.5 * box_factor * semi_axes, **kwargs)
+    shape = f"the ellipsoid of semi-axes {', '.join(f'{a:.3g}' for a in semi_axes)} m"
+    return electric_domain(ellipsoid_solid(semi_axes), 0.5 * box_factor * semi_axes, shape=shape,
+                           **kwargs)
+
+
+def icosphere(level: int, radius: float = 1.0):
+    """Icosahedron refined `level` times (edge midpoints projected on the sphere): vertices (n, 3)
+    (units of `radius`) and outward triangles; 20 · 4^level triangles, no netgen."""
+    t = (1 + 5 ** 0.5) / 2
+    v = np.array([(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t),
+                  (0, 1, -t), (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)], float)
+    f = np.array([(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
+                  (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8),
+                  (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)])
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    for _ in range(level):
+        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        uniq, inv = np.unique(e, axis=0, return_inverse=True)
+        mid = v[uniq].mean(axis=1)
+        v = np.vstack([v, mid / np.linalg.norm(mid, axis=1)[:, None]])
+        ab, bc, ca = (len(v) - len(uniq) + inv.reshape(3, -1)).tolist()
+        a, b, c = f.T.tolist()
+        f = np.array([[a, ab, ca], [ab, b, bc], [ca, bc, c],
+                      [ab, bc, ca]]).transpose(0, 2, 1).reshape(-1, 3)
+    return v * radius, f
+
+
+def icosphere_cell(level: int):
+    """Biconcave cell of eq. (58) meshed without netgen (verification meshes of the shell): the
+    unit-sphere point (x, y, z) of :func:`icosphere` maps to (R x, R y, z R/2 (C0 + C1 r² + C2 r⁴)),
+    r² = x² + y² (the profile with r/R = sin(polar angle), smooth at the rim). Vertices in m."""
+    v, f = icosphere(level)
+    r2 = v[:, 0] ** 2 + v[:, 1] ** 2
+    c0, c1, c2 = RBC_COEFFICIENTS
+    h = 0.5 * (c0 + c1 * r2 + c2 * r2 ** 2)
+    return np.column_stack([v[:, 0], v[:, 1], v[:, 2] * h]) * RBC_RADIUS, f
+
+
+def smooth_displacement(vertices, amplitude: float, seed: int):
+    """A smooth random field on `vertices` (verification of the shell): the sum of three plane
+    waves of wavelength = the cell diameter with random directions, phases and polarisations,
+    scaled so that its largest component is `amplitude`."""
+    rng = np.random.default_rng(seed)
+    u = np.zeros_like(vertices)
+    for _ in range(3):
+        k = rng.standard_normal(3)
+        k *= 2 * np.pi / (2 * RBC_RADIUS * np.linalg.norm(k))
+        u += np.sin(vertices @ k + rng.uniform(0, 2 * np.pi))[:, None] * rng.standard_normal(3)
+    return amplitude * u / np.abs(u).max()
 
 
 @dataclasses.dataclass
@@ -344,8 +424,8 @@ def cell_surface(cell: CellShape | str | None = None, *, maxh: float = 0.27e-6) 
     solid = cell.solid()
     for face in solid.faces:
         face.name = "membrane"
-    ngmesh = OCCGeometry(solid).GenerateMesh(maxh=maxh / LENGTH_UNIT,
-                                             perfstepsend=nm.MeshingStep.MESHSURFACE)
+    ngmesh = _generate(OCCGeometry(solid), f"the {cell.shape} membrane", maxh=maxh / LENGTH_UNIT,
+                       perfstepsend=nm.MeshingStep.MESHSURFACE)
     tris, _ = _surface_elements(ngmesh, "membrane")
     points = np.asarray(ngmesh.Coordinates())
     used, compact = np.unique(tris, return_inverse=True)
@@ -396,4 +476,5 @@ def chamber_domain(*, cell: CellShape | None = None, electrode_size: float = 50e
     half = np.full(3, 0.5 * electrode_size)
     half[field_axis] = 0.5 * gap
     solid = cell.solid() if rotation is None else rotated(cell.solid(), rotation)
-    return electric_domain(solid, half, field_axis=field_axis, **kwargs)
+    return electric_domain(solid, half, field_axis=field_axis, shape=f"the {cell.shape} cell",
+                           **kwargs)
