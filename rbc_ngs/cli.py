@@ -139,11 +139,14 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
         p.add_argument("--out", metavar="DIR", help="write VTK/CSV/PNG output to DIR")
         p.set_defaults(_module=module_name)
         subparsers[name] = p
+    sub.add_parser("study", help="parameter study on Dask (see rbc-ngs study --help)", add_help=False)
     return parser, subparsers
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["study"]:  # drives the experiments, with its own options (rbc_ngs.study)
+        return importlib.import_module("rbc_ngs.study").main(argv[1:])
     parser, subparsers = build_parser()
     # Options of a sub-command are added only when it is chosen (its module imports ngsolve).
     command = next((a for a in argv if not a.startswith("-")), None)

@@ -9,7 +9,9 @@ when the cell is split by a plane (``split_axis``), ``cell_interior`` (the cut, 
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -183,6 +185,58 @@ def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool 
                           half_lengths=half_lengths)
 
 
+# Mesh reuse within one process (parameter studies): points that differ only in electrical
+# parameters or frequency mesh the same domain; ngsolve.Mesh objects are not sent between processes
+# (an unpickled curved mesh can lose its geometry), so each worker keeps its own.
+_reuse = {"size": 0, "domains": collections.OrderedDict()}
+
+
+def reuse_meshes(size: int = 4) -> None:
+    """Keep the last `size` domains built by :func:`ellipsoid_domain` and :func:`chamber_domain`
+    in this process and return them again for identical arguments, undeformed
+    (``UnsetDeformation``: a caller may have moved the mesh). ``size = 0`` turns reuse off and
+    empties the cache (the default: every call meshes anew). A reused domain shares its mesh
+    with earlier callers: they must not keep using it, as a parameter-study worker does not."""
+    if int(size) != size or size < 0:
+        raise ValueError(f"size must be an integer ≥ 0, got {size!r}")
+    _reuse["size"] = int(size)
+    domains = _reuse["domains"]
+    while len(domains) > size:
+        domains.popitem(last=False)
+
+
+def _plain(value):
+    """`value` with arrays as nested lists, for a cache key that is its exact repr."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return sorted((k, _plain(v)) for k, v in value.items())
+    return value
+
+
+def _reusable(build):
+    """`build` (returns an ElectricDomain) served from the cache of :func:`reuse_meshes`."""
+    @functools.wraps(build)
+    def cached(*args, **kwargs):
+        if _reuse["size"] == 0:
+            return build(*args, **kwargs)
+        key = repr((build.__name__, _plain(args), _plain(kwargs)))
+        domains = _reuse["domains"]
+        if key in domains:
+            domains.move_to_end(key)
+        else:
+            domains[key] = build(*args, **kwargs)
+            if len(domains) > _reuse["size"]:
+                domains.popitem(last=False)
+        domain = domains[key]
+        domain.mesh.UnsetDeformation()
+        return dataclasses.replace(domain)  # callers may rebind its fields, not the cache's
+    return cached
+
+
+@_reusable
 def ellipsoid_domain(semi_axes, *, box_factor: float = 80.0, **kwargs) -> ElectricDomain:
     """Ellipsoid (semi-axes in m along x, y, z) in a box whose sides are `box_factor` × the semi-axes."""
     semi_axes = _positive("semi_axes", semi_axes)
@@ -298,6 +352,7 @@ def diameters(vertices, axial_axis, polar_axis) -> tuple[float, float, float]:
     return tuple(float(np.ptp(x @ e)) for e in (a, t, p))
 
 
+@_reusable
 def chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6, rotation=None,
                    field_axis: int = 0, **kwargs) -> ElectricDomain:
     """The electro-deformation chamber of §5.3 (Fig. 8) with the biconcave cell at its centre.

@@ -1,0 +1,622 @@
+"""Parameter studies: a grid of settings → one Dask task per point → an xarray Dataset (NetCDF, CSV).
+
+A study (TOML file or the same nested mapping) names an ``experiment`` (``"ellipsoid"``,
+``"tweezers"`` or ``"electrodeform"``), its ``[base]`` configuration (exactly what that
+experiment's ``--config`` accepts: option keys, sections ``[base.electrical]``, ``[base.membrane]``,
+``[base.cell]``), a ``[grid]`` of key → list of values whose Cartesian product is run (keys as in
+``--set``: ``frequency``, ``electrical.sigma_medium``, ``cell.radius``, ``voltage_max``, written as a
+nested table or quoted, both mean the same), optional ``[[points]]`` tables (an explicit list of
+overrides, crossed with the grid along the dimension ``point``) and ``outputs``, the result names
+collected (default :data:`DEFAULT_OUTPUTS`)::
+
+    experiment = "ellipsoid"
+    outputs = ["half_force_N", "analytic_half_force_N"]
+    [base]
+    resolution = "coarse"
+    [grid]
+    frequency = [1e5, 1e6, 1e7]
+    electrical.sigma_medium = [0.01, 0.05]
+
+Each point is exactly a configuration a single run accepts; it runs as one task on a worker, which
+builds its own mesh (settings are sent, never NGSolve objects: an unpickled curved mesh can lose
+its geometry) and keeps the last meshes of the process (:func:`rbc_ngs.geometry.reuse_meshes`), so
+points differing only in electrical parameters or frequency mesh once per worker. As a point
+completes its record is written atomically to ``OUT/points/<hash>.json`` (the hash of the
+experiment and the point's configuration: inputs, status, error, seconds, the full result); a
+re-run of the study skips every point whose record says ``ok`` (an interrupted study resumes),
+failed points are run again. A failing point (bad input, solver failure, a lost worker) records
+its error message and the study goes on. Results:
+
+- ``OUT/study.nc`` (h5netcdf): one dimension per grid key (coordinate with a ``units`` attribute),
+  ``point`` for ``[[points]]``, ``component`` (x, y, z) for vector outputs, ``force_N`` for the
+  per-load-step outputs of tweezers; one variable per output (``units`` attribute), ``status``
+  (``ok``/``failed``), ``error`` and ``seconds`` (the point's own wall time on its worker);
+- ``OUT/study.csv``: one row per point (per point and load step for tweezers): the grid keys, the
+  outputs (vectors as ``NAME_x``, ``NAME_y``, ``NAME_z``), ``status``, ``error``, ``seconds``;
+- ``OUT/figures/NAME[_c]__vs__KEY[__KEY2].png``: each output against a 1-D grid, or against the
+  first key of a 2-D grid with one line per value of the second (:func:`rbc_ngs.io.plot_study`).
+
+Command line: ``rbc-ngs study STUDY.toml --out DIR [--workers N] [--threads-per-worker T]
+[--scheduler ADDRESS]``; exit status 1 if a point failed, 2 for a bad study file. Python:
+:func:`run`. Shipped studies: ``rbc_ngs/data/studies/`` (:func:`shipped`).
+
+Engine: Dask distributed. Without a client or scheduler address, a ``LocalCluster`` of `workers`
+processes (default: the machine's cores) with `threads_per_worker` threads (default 1) is started
+and closed; ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` and
+``NUMBA_NUM_THREADS`` are set to T in each worker's environment before it starts (so before
+numpy, numba or NGSolve are imported), and every task sets NGSolve's (ngcore's) thread count,
+which the TaskManager and netgen's parallel meshing use, to T. Keep workers × T ≤ cores.
+
+HPC: any Dask cluster serves. With `dask-jobqueue <https://jobqueue.dask.org>`_ (SLURM, PBS, …)::
+
+    from dask_jobqueue import SLURMCluster
+    from distributed import Client
+    cluster = SLURMCluster(cores=1, processes=1, memory="4GB", walltime="02:00:00",
+                           job_script_prologue=["export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 "
+                                                "MKL_NUM_THREADS=1 NUMBA_NUM_THREADS=1"])
+    cluster.scale(jobs=32)
+    rbc_ngs.study.run("study.toml", Client(cluster), out="results")
+
+(``cores`` = T; the thread variables must be exported in the job script because those workers are
+not started by this module), or with `dask-mpi <https://mpi.dask.org>`_ — rank 0 the scheduler,
+rank 1 the client, the others workers: ``mpirun -np 34 dask-mpi --scheduler-file sched.json
+--nthreads 1 &`` and ``rbc-ngs study study.toml --scheduler $(jq -r .address sched.json) --out
+results`` (or ``dask_mpi.initialize()`` and ``Client()`` inside one ``mpirun``'d script).
+``--scheduler ADDRESS`` submits to such a running scheduler and leaves it running. Workers need
+rbc_ngs importable; OUT is written by the submitting process only.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import os
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+EXPERIMENTS = ("ellipsoid", "tweezers", "electrodeform")
+DEFAULT_OUTPUTS = {
+    "ellipsoid": ("half_force_N", "analytic_half_force_N", "error_traction_l2"),
+    "electrodeform": ("half_force_N", "applied_half_force_N", "axial_m", "transverse_m",
+                      "polar_m", "axial_stretch", "deformation_index"),
+    "tweezers": ("axial_m", "transverse_m", "polar_m"),
+}
+# outputs read at every load step of the result's ``steps``, along this dimension (its step key)
+STEP_DIMENSION = {"tweezers": "force_N"}
+STUDY_KEYS = ("experiment", "base", "grid", "points", "outputs", "description")
+COMPONENTS = ("x", "y", "z")
+# units of grid keys (their last dotted part); result names carry theirs as a suffix
+KEY_UNITS = {
+    "frequency": "Hz", "sigma_cell": "S/m", "sigma_medium": "S/m", "eps_cell": "1",
+    "eps_medium": "1", "membrane_capacitance": "F/m^2", "membrane_conductance": "S/m^2",
+    "electrode_capacitance": "F/m^2", "electrode_conductance": "S/m^2", "voltage_max": "V",
+    "field": "V/m", "gap": "m", "electrode_size": "m", "radius": "m", "semi_axes": "m",
+    "membrane_h": "m", "far_h": "m", "force_max": "N", "contact_diameter": "m", "maxh": "m",
+    "contour_length": "m", "rest_length": "m", "persistence_length": "m", "temperature": "K",
+    "bending_modulus": "J", "gaussian_modulus": "J", "area_penalty": "N/m",
+    "volume_penalty": "Pa", "spontaneous_curvature": "1/m",
+}
+NAME_UNITS = {"_N": "N", "_m": "m", "_m2": "m^2", "_m3": "m^3", "_V": "V", "_Hz": "Hz", "_s": "s",
+              "_V_per_m": "V/m", "_N_per_m2": "N/m^2"}
+
+
+# ---------------------------------------------------------------------------------------------
+# the study: reading, grid expansion, hashing
+# ---------------------------------------------------------------------------------------------
+
+def shipped(name: str) -> Path:
+    """Path of a shipped study, e.g. ``shipped("ellipsoid_spectrum")`` (``rbc_ngs/data/studies/``)."""
+    path = Path(__file__).parent / "data" / "studies" / f"{name}.toml"
+    if not path.is_file():
+        names = sorted(p.stem for p in path.parent.glob("*.toml"))
+        raise ValueError(f"study {name!r} is not shipped; shipped: {', '.join(names)}")
+    return path
+
+
+def _flatten(table: dict, prefix: str = "") -> dict:
+    """Nested tables → dotted keys (``{"electrical": {"sigma_medium": v}}`` → ``electrical.sigma_medium``)."""
+    flat = {}
+    for key, value in table.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, dotted + "."))
+        elif dotted in flat:
+            raise ValueError(f"study: key {dotted} given twice")
+        else:
+            flat[dotted] = value
+    return flat
+
+
+def _nest(flat: dict) -> dict:
+    """Dotted keys → nested tables (the inverse of :func:`_flatten`)."""
+    nested = {}
+    for key, value in flat.items():
+        *sections, last = key.split(".")
+        table = nested
+        for section in sections:
+            table = table.setdefault(section, {})
+        table[last] = value
+    return nested
+
+
+def load(study) -> dict:
+    """The study (mapping or TOML path) checked and normalised: ``experiment``, ``base`` and
+    ``grid`` with dotted keys (flat), ``points`` (list of flat dicts), ``outputs`` (tuple)."""
+    if isinstance(study, (str, Path)):
+        try:
+            with open(study, "rb") as f:
+                study = tomllib.load(f)
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise ValueError(f"study: cannot read {study}: {exc}") from None
+    if not isinstance(study, dict):
+        raise ValueError(f"study must be a mapping or a TOML file path, got {type(study).__name__}")
+    unknown = sorted(set(study) - set(STUDY_KEYS))
+    if unknown:
+        raise ValueError(f"study: unknown key(s) {', '.join(unknown)}; accepted: "
+                         f"{', '.join(STUDY_KEYS)}")
+    experiment = study.get("experiment")
+    if experiment not in EXPERIMENTS:
+        raise ValueError(f"study: experiment must be one of {', '.join(EXPERIMENTS)}, "
+                         f"got {experiment!r}")
+    base = _flatten(study.get("base", {}))
+    grid = _flatten(study.get("grid", {}))
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise ValueError(f"study: grid.{key} must be a non-empty list of values, got {values!r}")
+        if len(set(map(_canonical, values))) != len(values):
+            raise ValueError(f"study: grid.{key} repeats a value: {values!r}")
+    points = study.get("points", [])
+    if not isinstance(points, list) or not all(isinstance(p, dict) for p in points):
+        raise ValueError("study: points must be a list of tables ([[points]])")
+    points = [_flatten(p) for p in points]
+    if points and any(set(p) != set(points[0]) for p in points):
+        raise ValueError("study: every [[points]] table must set the same keys")
+    if points and set(points[0]) & set(grid):
+        raise ValueError(f"study: key(s) {', '.join(sorted(set(points[0]) & set(grid)))} "
+                         "both in [grid] and [[points]]")
+    outputs = study.get("outputs", DEFAULT_OUTPUTS[experiment])
+    if isinstance(outputs, str) or not all(isinstance(o, str) for o in outputs) or not outputs:
+        raise ValueError(f"study: outputs must be a non-empty list of result names, got {outputs!r}")
+    if experiment in STEP_DIMENSION and STEP_DIMENSION[experiment] in grid:
+        raise ValueError(f"study: {STEP_DIMENSION[experiment]} is the load-step dimension of "
+                         f"{experiment}, not a grid key")
+    return {"experiment": experiment, "base": base, "grid": grid, "points": points,
+            "outputs": tuple(outputs), "description": study.get("description", "")}
+
+
+def expand(study: dict) -> list[dict]:
+    """The points of a :func:`load`-ed study in grid order (last grid key fastest, then
+    ``[[points]]``): each ``{"index": its multi-index, "coords": {key: value}, "config": nested
+    configuration, "hash": its point hash}``."""
+    keys = list(study["grid"])
+    shape = [len(study["grid"][k]) for k in keys]
+    extra = study["points"] or [{}]
+    points = []
+    for index in itertools.product(*(range(n) for n in shape)):
+        for p, overrides in enumerate(extra):
+            coords = {k: study["grid"][k][i] for k, i in zip(keys, index)} | overrides
+            flat = study["base"] | coords
+            points.append({"index": index + ((p,) if study["points"] else ()), "coords": coords,
+                           "config": _nest(flat),
+                           "hash": point_hash(study["experiment"], flat)})
+    return points
+
+
+def _canonical(value):
+    """Numbers as floats (1 and 1.0 are one setting), recursively; for hashing and comparing."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return float(value)
+    if isinstance(value, (list, tuple)):
+        return tuple(_canonical(v) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((k, _canonical(v)) for k, v in value.items()))
+    raise ValueError(f"study: value {value!r} is not a TOML value")
+
+
+def point_hash(experiment: str, config: dict) -> str:
+    """Hash of a point's settings: the experiment and the configuration (nested or dotted keys
+    alike, numbers as floats), 16 hex digits of SHA-256."""
+    text = json.dumps([experiment, _canonical(_flatten(config))], separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------------------------------------
+# one point, on a worker
+# ---------------------------------------------------------------------------------------------
+
+def run_config(experiment: str, config: dict) -> dict:
+    """The default point runner: :func:`rbc_ngs.config.run` (the experiment's JSON result)."""
+    from . import config as configuration
+
+    return configuration.run(experiment, config, out=None, progress=False)
+
+
+def solve_ellipsoid(experiment: str, config: dict) -> dict:
+    """Interim point runner until :mod:`rbc_ngs.config` exists: ellipsoid points only, top-level
+    keys of :func:`rbc_ngs.experiments.ellipsoid.solve` plus ``resolution``."""
+    import inspect
+
+    from .experiments import ellipsoid
+
+    if experiment != "ellipsoid":
+        raise ValueError(f"experiment {experiment!r}: only ellipsoid points run without rbc_ngs.config")
+    config = dict(config)
+    preset = dict(ellipsoid.RESOLUTIONS[config.pop("resolution", "coarse")])
+    accepted = set(inspect.signature(ellipsoid.solve).parameters)
+    unknown = sorted(set(config) - accepted)
+    if unknown:
+        raise ValueError(f"config: unknown key(s) {', '.join(unknown)}; accepted: "
+                         f"{', '.join(sorted(accepted))}")
+    result = ellipsoid.solve(**(preset | config))
+    del result["_objects"]
+    return result
+
+
+def _limit_threads(threads: int) -> None:
+    import ngsolve
+
+    ngsolve.SetNumThreads(int(threads))
+
+
+def run_point(experiment: str, config: dict, *, runner=run_config, threads: int = 1,
+              reuse: bool = True) -> dict:
+    """One point (the task a worker runs): ``{"status": "ok" | "failed", "error": message,
+    "seconds": the runner's wall time, "result": the JSON-ready result or None}``. Every
+    exception becomes a failed point (``"TypeName: message"``)."""
+    from .geometry import reuse_meshes
+    from .io import _jsonable
+
+    _limit_threads(threads)
+    reuse_meshes(4 if reuse else 0)
+    start = time.perf_counter()
+    try:
+        result, status, error = _jsonable(runner(experiment, copy.deepcopy(config))), "ok", ""
+    except Exception as exc:  # a failing point is reported, the study goes on
+        message = " ".join(str(exc).split())
+        result, status, error = None, "failed", f"{type(exc).__name__}: {message}"
+    return {"status": status, "error": error, "seconds": time.perf_counter() - start,
+            "result": result}
+
+
+# ---------------------------------------------------------------------------------------------
+# the engine
+# ---------------------------------------------------------------------------------------------
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _read_record(path: Path, point: dict, experiment: str) -> dict | None:
+    """The stored record of `point` if it finished ok (and is the same point), else None."""
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    same = record.get("experiment") == experiment and \
+        _canonical(record.get("config", {})) == _canonical(point["config"])
+    return record if same and record.get("status") == "ok" else None
+
+
+def _cluster(workers, threads_per_worker):
+    """A LocalCluster of `workers` processes × `threads_per_worker` threads, the thread variables
+    of numerical libraries set in each worker's environment before it starts."""
+    import dask
+    from distributed import LocalCluster
+
+    threads = str(int(threads_per_worker))
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.update({name: threads for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                               "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")})
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+        return LocalCluster(n_workers=int(workers), threads_per_worker=int(threads_per_worker),
+                            processes=True, dashboard_address=None)
+
+
+def run(study, client=None, *, out=None, workers: int | None = None, threads_per_worker: int = 1,
+        scheduler: str | None = None, progress: bool = False, reuse_meshes: bool = True,
+        runner=None):
+    """Run a study (mapping or TOML path, see the module docstring); returns the xarray Dataset.
+
+    `client`: a ``distributed.Client`` to submit to; else `scheduler` (an address, e.g.
+    ``tcp://host:8786``) is connected to, else a LocalCluster of `workers` (default: the cores)
+    processes × `threads_per_worker` is started for this call. `out`: directory of the point
+    records (resume), ``study.nc``, ``study.csv`` and figures; None keeps nothing on disk.
+    `progress`: a progress bar with ETA on stderr. `reuse_meshes`: False meshes every point anew
+    (for measuring). `runner(experiment, config) -> result dict` replaces :func:`run_config`
+    (tests; it must be importable on the workers). The Dataset's ``attrs`` hold ``failed`` (the
+    number of failed points), ``skipped`` (points resumed from `out`) and ``wall_time_s``.
+    """
+    from distributed import Client, as_completed
+    from tqdm.auto import tqdm
+
+    from .io import write_json
+
+    start = time.perf_counter()
+    study = load(study)
+    points = expand(study)
+    runner = runner or run_config
+    records = [None] * len(points)
+    if out is not None:
+        out = Path(out)
+        (out / "points").mkdir(parents=True, exist_ok=True)
+        for i, point in enumerate(points):
+            records[i] = _read_record(out / "points" / f"{point['hash']}.json", point,
+                                      study["experiment"])
+    todo = [i for i, r in enumerate(records) if r is None]
+    skipped = len(points) - len(todo)
+    owned = []  # what this call starts, it closes
+    if todo and client is None:
+        if scheduler is not None:
+            client = Client(scheduler)
+        else:
+            cluster = _cluster(workers or os.cpu_count() or 1, threads_per_worker)
+            owned.append(cluster)
+            client = Client(cluster)
+        owned.insert(0, client)
+    try:
+        futures = {client.submit(run_point, study["experiment"], points[i]["config"],
+                                 runner=runner, threads=threads_per_worker, reuse=reuse_meshes,
+                                 key=f"point-{points[i]['hash']}", pure=False): i for i in todo}
+        with tqdm(total=len(points), initial=skipped, desc="study points", unit="point",
+                  disable=not progress) as bar:
+            for future in as_completed(futures):
+                i = futures[future]
+                try:
+                    outcome = future.result()
+                except Exception as exc:  # the task itself was lost (e.g. its worker died)
+                    outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                               "seconds": math.nan, "result": None}
+                record = {"experiment": study["experiment"], "coords": points[i]["coords"],
+                          "config": points[i]["config"], **outcome}
+                if out is not None:
+                    write_json(out / "points" / f"{points[i]['hash']}.json", record)
+                records[i] = record
+                bar.update()
+                future.release()
+    finally:
+        for resource in owned:
+            resource.close()
+    dataset = assemble(study, points, records)
+    dataset.attrs.update(skipped=skipped, wall_time_s=time.perf_counter() - start)
+    if out is not None:
+        write_outputs(dataset, out)
+    return dataset
+
+
+# ---------------------------------------------------------------------------------------------
+# results: Dataset, CSV
+# ---------------------------------------------------------------------------------------------
+
+def units(name: str) -> str:
+    """Units of a result name (by its suffix, e.g. ``half_force_N`` → N) or grid key."""
+    last = name.split(".")[-1]
+    if last in KEY_UNITS:
+        return KEY_UNITS[last]
+    for suffix in sorted(NAME_UNITS, key=len, reverse=True):
+        if last.endswith(suffix):
+            return NAME_UNITS[suffix]
+    return "1"
+
+
+def output_value(experiment: str, result: dict, name: str):
+    """Output `name` of a point's result: a top-level entry, else the last step's entry, else a
+    derived quantity of the last step — ``axial_stretch`` (axial diameter / the reference's) and
+    ``deformation_index`` ((axial − transverse)/(axial + transverse)); for an experiment with a
+    load-step dimension, the list over its ``steps``. None if the result has no such entry."""
+    steps = result.get("steps") or []
+    if experiment in STEP_DIMENSION:
+        if not steps or name not in steps[0]:
+            return None
+        return [step[name] for step in steps]
+    if name in result:
+        return result[name]
+    last = steps[-1] if steps else {}
+    if name in last:
+        return last[name]
+    if name == "axial_stretch" and "axial_m" in last and "reference_diameters_m" in result:
+        return last["axial_m"] / result["reference_diameters_m"][0]
+    if name == "deformation_index" and "axial_m" in last and "transverse_m" in last:
+        return (last["axial_m"] - last["transverse_m"]) / (last["axial_m"] + last["transverse_m"])
+    return None
+
+
+def _coordinate(values: list):
+    """Grid values as a coordinate array: numbers or strings as they are, others (e.g. semi-axes
+    triples) as their JSON text."""
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return np.asarray(values, dtype=float)
+    if all(isinstance(v, (str, bool)) for v in values):
+        return np.asarray([str(v) for v in values], dtype=object)
+    return np.asarray([json.dumps(v) for v in values], dtype=object)
+
+
+def assemble(study: dict, points: list, records: list):
+    """The xarray Dataset of a study's point records (see the module docstring)."""
+    import xarray as xr
+
+    experiment = study["experiment"]
+    keys = list(study["grid"])
+    dims = keys + (["point"] if study["points"] else [])
+    shape = tuple(len(study["grid"][k]) for k in keys) + \
+        ((len(study["points"]),) if study["points"] else ())
+    coords = {k: (k, _coordinate(study["grid"][k]), {"units": units(k)}) for k in keys}
+    if study["points"]:
+        for key in study["points"][0]:
+            coords[key] = ("point", _coordinate([p[key] for p in study["points"]]),
+                           {"units": units(key)})
+    status = np.full(shape, "failed", dtype=object)
+    error = np.full(shape, "", dtype=object)
+    seconds = np.full(shape, np.nan)
+    values = {name: {} for name in study["outputs"]}
+    for point, record in zip(points, records):
+        index = point["index"]
+        status[index], error[index] = record["status"], record["error"]
+        seconds[index] = record["seconds"]
+        if record["status"] == "ok":
+            for name in study["outputs"]:
+                value = output_value(experiment, record["result"], name)
+                if value is not None:
+                    values[name][index] = (np.asarray(value, dtype=float), record["result"])
+    data = {"status": (dims, status), "error": (dims, error),
+            "seconds": (dims, seconds, {"units": "s"})}
+    step = STEP_DIMENSION.get(experiment)
+    if step is not None:  # the union of the points' load steps
+        steps = sorted({s[step] for _, result in itertools.chain(*(v.values() for v in
+                        values.values())) for s in result["steps"]})
+        coords[step] = (step, np.asarray(steps, dtype=float), {"units": units(step)})
+    absent = []
+    for name, per_point in values.items():
+        if not per_point:
+            absent.append(name)
+            continue
+        sample = next(iter(per_point.values()))[0]
+        extra_dims = [step] if step is not None else []
+        vector = sample.shape[-1:] == (3,) and sample.ndim == len(extra_dims) + 1
+        extra_dims += ["component"] if vector else []
+        extra_shape = tuple(len(coords[step][1]) if d == step else 3 for d in extra_dims)
+        array = np.full(shape + extra_shape, np.nan)
+        for index, (value, result) in per_point.items():
+            if step is not None:
+                where = np.searchsorted(coords[step][1], [s[step] for s in result["steps"]])
+                array[index][where] = value
+            else:
+                array[index] = value
+        data[name] = (dims + extra_dims, array, {"units": units(name)})
+    if any("component" in v[0] for v in data.values()):
+        coords["component"] = ("component", np.asarray(COMPONENTS, dtype=object))
+    failed = int((status != "ok").sum())
+    attrs = {"experiment": experiment, "description": study["description"],
+             "base": json.dumps(_nest(study["base"])), "failed": failed,
+             "absent_outputs": ", ".join(absent)}
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def write_csv(dataset, path) -> None:
+    """``study.csv``: one row per point (and load step): grid keys, outputs (vectors as NAME_x,
+    NAME_y, NAME_z), status, error, seconds."""
+    import csv
+
+    point_dims = [d for d in dataset["status"].dims]
+    step = STEP_DIMENSION.get(dataset.attrs["experiment"])
+    outputs = [n for n in dataset.data_vars if n not in ("status", "error", "seconds")]
+    header = [d for d in point_dims if d != "point"] + \
+        [c for c in dataset.coords if dataset.coords[c].dims == ("point",)] + \
+        ([step] if step in dataset.dims else [])
+    columns = []
+    for name in outputs:
+        if "component" in dataset[name].dims:
+            columns += [(name, c) for c in COMPONENTS]
+        else:
+            columns.append((name, None))
+    rows = []
+    steps = dataset[step].values if step in dataset.dims else [None]
+    for index in np.ndindex(dataset["status"].shape):
+        where = dict(zip(point_dims, index))
+        point = dataset.isel(where)
+        for s in steps:
+            here = point if s is None else point.sel({step: s})
+            row = [here[c].item() for c in header]
+            for name, component in columns:
+                v = here[name] if component is None else here[name].sel(component=component)
+                row.append(float(v))
+            rows.append(row + [here["status"].item(), here["error"].item(),
+                               float(here["seconds"])])
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(header + [n if c is None else f"{n}_{c}" for n, c in columns]
+                        + ["status", "error", "seconds"])
+        writer.writerows(rows)
+
+
+def write_outputs(dataset, out) -> dict:
+    """``study.nc``, ``study.csv`` and the figures in `out`; returns their paths."""
+    from .io import plot_study
+
+    out = Path(out)
+    paths = {"netcdf": out / "study.nc", "csv": out / "study.csv"}
+    tmp = out / ".study.nc.tmp"
+    dataset.to_netcdf(tmp, engine="h5netcdf", invalid_netcdf=False)
+    tmp.replace(paths["netcdf"])
+    write_csv(dataset, paths["csv"])
+    paths["figures"] = plot_study(dataset, out / "figures")
+    return paths
+
+
+def crossovers(values, coordinate, log: bool = True) -> np.ndarray:
+    """Where `values` (1-D, along the increasing `coordinate`) changes sign, by linear
+    interpolation in log(coordinate) (or the coordinate itself, `log` False)."""
+    y = np.asarray(values, dtype=float)
+    x = np.log(coordinate) if log else np.asarray(coordinate, dtype=float)
+    found = []
+    for k in np.flatnonzero(np.sign(y[:-1]) * np.sign(y[1:]) < 0):
+        t = y[k] / (y[k] - y[k + 1])
+        found.append(x[k] + t * (x[k + 1] - x[k]))
+    found = np.asarray(found)
+    return np.exp(found) if log else found
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI: `rbc-ngs study STUDY.toml --out DIR`
+# ---------------------------------------------------------------------------------------------
+
+def add_arguments(parser) -> None:
+    parser.add_argument("study", metavar="STUDY.toml", help="the study file")
+    parser.add_argument("--out", required=True, metavar="DIR",
+                        help="directory of the point records, study.nc, study.csv, figures")
+    parser.add_argument("--workers", type=int, help="LocalCluster worker processes "
+                        "(default: the machine's cores)")
+    parser.add_argument("--threads-per-worker", type=int, default=1,
+                        help="threads of each worker (NGSolve, BLAS, numba)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="submit to this running Dask scheduler instead of a LocalCluster")
+    parser.add_argument("--no-progress", "--quiet", dest="progress", action="store_false",
+                        help="no progress bar")
+
+
+def main(argv: list[str]) -> int:
+    """``rbc-ngs study``: run the study, print a summary; 1 if a point failed, 2 on bad input."""
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(prog="rbc-ngs study", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    for name in ("workers", "threads_per_worker"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            parser.error(f"--{name.replace('_', '-')} must be ≥ 1, got {value}")
+    try:
+        dataset = run(args.study, out=args.out, workers=args.workers,
+                      threads_per_worker=args.threads_per_worker, scheduler=args.scheduler,
+                      progress=args.progress)
+    except ValueError as exc:
+        print(f"rbc-ngs: error: {exc}", file=sys.stderr)
+        return 2
+    print(summary(dataset, args.out))
+    return 1 if dataset.attrs["failed"] else 0
+
+
+def summary(dataset, out) -> str:
+    status = dataset["status"].values.ravel()
+    lines = [f"study ({dataset.attrs['experiment']}): {status.size} points, "
+             f"{int((status == 'ok').sum())} ok, {dataset.attrs['failed']} failed, "
+             f"{dataset.attrs['skipped']} resumed; {dataset.attrs['wall_time_s']:.1f} s; "
+             f"results in {Path(out) / 'study.nc'}, {Path(out) / 'study.csv'}"]
+    if dataset.attrs["absent_outputs"]:
+        lines.append(f"  not in any result: {dataset.attrs['absent_outputs']}")
+    errors = dataset["error"].values.ravel()
+    for k in np.flatnonzero(status != "ok")[:10]:
+        where = np.unravel_index(k, dataset["status"].shape)
+        point = ", ".join(f"{d}={dataset[d].values[i]}" for d, i in
+                          zip(dataset["status"].dims, where) if d in dataset.coords)
+        lines.append(f"  failed: {point}: {errors[k]}")
+    return "\n".join(lines)
