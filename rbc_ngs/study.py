@@ -233,6 +233,10 @@ def point_hash(experiment: str, config: dict) -> str:
 
 def run_config(experiment: str, config: dict) -> dict:
     """The default point runner: :func:`rbc_ngs.config.run` (the experiment's JSON result)."""
+    import importlib.util
+
+    if importlib.util.find_spec("rbc_ngs.config") is None:  # interim, until it lands
+        return solve_ellipsoid(experiment, config)
     from . import config as configuration
 
     return configuration.run(experiment, config, out=None, progress=False)

@@ -1,0 +1,248 @@
+"""Parameter studies (rbc_ngs.study): grid expansion and hashing, the engine on a stand-in runner
+(point records, resume, failures, Dataset/CSV/figures), mesh reuse (an undeformed mesh each time),
+the ellipsoid spectrum against Appendix B, and the CLI on an external LocalCluster."""
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from rbc_ngs import cli, geometry, study
+from rbc_ngs.electric.analytic import CoatedEllipsoid
+from rbc_ngs.experiments.ellipsoid import PAPER_FIELD, PAPER_SEMI_AXES
+from rbc_ngs.params import ElectricalParameters
+
+
+# ---------------------------------------------------------------------------------------------
+# the study: grid, points, hash
+# ---------------------------------------------------------------------------------------------
+
+def test_nested_and_quoted_grid_keys_mean_the_same():
+    nested = study.load({"experiment": "ellipsoid", "grid": {
+        "frequency": [1e5, 1e6], "electrical": {"sigma_medium": [0.01, 0.05, 0.1]}}})
+    quoted = study.load({"experiment": "ellipsoid", "grid": {
+        "frequency": [1e5, 1e6], "electrical.sigma_medium": [0.01, 0.05, 0.1]}})
+    assert nested == quoted
+    points = study.expand(nested)
+    assert len(points) == 6
+    assert points[1]["coords"] == {"frequency": 1e5, "electrical.sigma_medium": 0.05}
+    assert points[1]["config"] == {"frequency": 1e5, "electrical": {"sigma_medium": 0.05}}
+    assert points[4]["index"] == (1, 1)
+    assert len({p["hash"] for p in points}) == 6
+
+
+def test_point_hash_is_the_settings_not_their_spelling():
+    h = study.point_hash("ellipsoid", {"electrical": {"sigma_medium": 0.05}, "order": 2})
+    assert h == study.point_hash("ellipsoid", {"order": 2.0, "electrical.sigma_medium": 0.05})
+    assert h != study.point_hash("ellipsoid", {"electrical": {"sigma_medium": 0.1}, "order": 2})
+    assert h != study.point_hash("electrodeform", {"electrical": {"sigma_medium": 0.05},
+                                                   "order": 2})
+
+
+def test_explicit_points_cross_the_grid():
+    s = study.load({"experiment": "ellipsoid", "base": {"resolution": "coarse"},
+                    "grid": {"frequency": [1e5, 1e6]},
+                    "points": [{"field": 1e5}, {"field": 2e5}, {"field": 3e5}]})
+    points = study.expand(s)
+    assert len(points) == 6
+    assert points[5]["index"] == (1, 2)
+    assert points[5]["config"] == {"resolution": "coarse", "frequency": 1e6, "field": 3e5}
+
+
+@pytest.mark.parametrize("bad, word", [
+    ({"experiment": "nothing"}, "experiment"),
+    ({"experiment": "ellipsoid", "grids": {}}, "grids"),
+    ({"experiment": "ellipsoid", "grid": {"frequency": 1e5}}, "grid.frequency"),
+    ({"experiment": "ellipsoid", "grid": {"frequency": []}}, "grid.frequency"),
+    ({"experiment": "ellipsoid", "grid": {"frequency": [1e5, 1e5]}}, "repeats"),
+    ({"experiment": "ellipsoid", "grid": {"field": [1e5]}, "points": [{"field": 2e5}]}, "field"),
+    ({"experiment": "ellipsoid", "outputs": "half_force_N"}, "outputs"),
+])
+def test_bad_studies_name_the_key(bad, word):
+    with pytest.raises(ValueError, match=word):
+        study.load(bad)
+
+
+# ---------------------------------------------------------------------------------------------
+# the engine, on a stand-in runner (in-process workers: the runner needs no pickling by value)
+# ---------------------------------------------------------------------------------------------
+
+def dipole_runner(experiment, config):
+    """A stand-in experiment: a 'force' f = (log10 frequency − 6) · σ, a scalar f², bad input
+    rejected as a real experiment does."""
+    frequency = config["frequency"]
+    if frequency <= 0:
+        raise ValueError(f"frequency must lie in (0, inf], got {frequency!r}")
+    sigma = config.get("electrical", {}).get("sigma_medium", 0.05)
+    force = (math.log10(frequency) - 6.0) * sigma
+    return {"half_force_N": np.array([force, 0.0, 0.0]),
+            "analytic_half_force_N": [force, 0.0, 0.0], "error_traction_l2": force**2}
+
+
+@pytest.fixture(scope="module")
+def client():
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as c:
+        yield c
+
+
+SPECTRUM = {"experiment": "ellipsoid", "base": {"resolution": "coarse"},
+            "grid": {"frequency": [1e4, 1e5, -1.0, 1e7],
+                     "electrical": {"sigma_medium": [0.01, 0.1]}}}
+
+
+def test_records_dataset_csv_and_figures(client, tmp_path):
+    ds = study.run(SPECTRUM, client, out=tmp_path, runner=dipole_runner)
+    assert ds.attrs["failed"] == 2 and ds.attrs["skipped"] == 0
+    assert ds["frequency"].attrs["units"] == "Hz"
+    assert ds["electrical.sigma_medium"].attrs["units"] == "S/m"
+    assert ds["half_force_N"].dims == ("frequency", "electrical.sigma_medium", "component")
+    assert ds["half_force_N"].attrs["units"] == "N"
+    f = ds["half_force_N"].sel(component="x")
+    assert float(f.sel(frequency=1e7, **{"electrical.sigma_medium": 0.1})) == pytest.approx(0.1)
+    assert float(f.sel(frequency=1e4, **{"electrical.sigma_medium": 0.01})) == pytest.approx(-0.02)
+    bad = ds.sel(frequency=-1.0)
+    assert list(bad["status"].values) == ["failed", "failed"]
+    assert all("frequency must lie in (0, inf], got -1.0" in e for e in bad["error"].values)
+    assert np.all(np.isnan(bad["half_force_N"].values))
+    assert (ds["status"] == "ok").sum() == 6
+
+    records = sorted((tmp_path / "points").glob("*.json"))
+    assert len(records) == 8
+    record = json.loads(records[0].read_text())
+    assert set(record) >= {"experiment", "config", "coords", "status", "error", "seconds", "result"}
+
+    stored = xr.open_dataset(tmp_path / "study.nc", engine="h5netcdf")
+    assert stored["half_force_N"].attrs["units"] == "N"
+    np.testing.assert_array_equal(stored["half_force_N"].values, ds["half_force_N"].values)
+    with open(tmp_path / "study.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 8
+    assert list(rows[0])[:5] == ["frequency", "electrical.sigma_medium", "half_force_N_x",
+                                 "half_force_N_y", "half_force_N_z"]
+    assert list(rows[0])[-3:] == ["status", "error", "seconds"]
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert len(failed) == 2 and "frequency must lie" in failed[0]["error"]
+    figures = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
+    # y and z components are zero: one figure per output (x components) over the 2-D grid
+    assert figures == [f"{n}__vs__frequency__electrical.sigma_medium.png" for n in
+                       ("analytic_half_force_N_x", "error_traction_l2", "half_force_N_x")]
+
+
+def test_resume_skips_finished_points_and_returns_the_same(client, tmp_path):
+    first = study.run(SPECTRUM, client, out=tmp_path, runner=dipole_runner)
+    records = {p: p.stat().st_mtime_ns for p in (tmp_path / "points").glob("*.json")}
+    damaged = next(p for p in sorted(records)  # an unreadable record is run again
+                   if json.loads(p.read_text())["status"] == "ok")
+    damaged.write_text("{")
+    second = study.run(SPECTRUM, client, out=tmp_path, runner=dipole_runner)
+    assert second.attrs["skipped"] == 5  # 6 ok minus the damaged; the 2 failed run again
+    xr.testing.assert_identical(first.drop_attrs().drop_vars("seconds"),
+                                second.drop_attrs().drop_vars("seconds"))
+    # the resumed points keep their recorded seconds; their records were left alone
+    assert int((first["seconds"] == second["seconds"]).sum()) == 5
+    rewritten = {p for p, t in records.items() if p.stat().st_mtime_ns != t}
+    assert damaged in rewritten and len(rewritten) == 3
+    assert not list((tmp_path / "points").glob(".*tmp"))  # no leftovers of atomic writes
+
+
+def test_changed_base_is_a_new_point(client, tmp_path):
+    study.run(SPECTRUM, client, out=tmp_path, runner=dipole_runner)
+    changed = dict(SPECTRUM, base={"resolution": "medium"})
+    assert study.run(changed, client, out=tmp_path, runner=dipole_runner).attrs["skipped"] == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# mesh reuse
+# ---------------------------------------------------------------------------------------------
+
+@pytest.fixture
+def reuse():
+    geometry.reuse_meshes(4)
+    yield
+    geometry.reuse_meshes(0)
+
+
+def _volume(mesh):
+    from ngsolve import Integrate
+
+    return Integrate(1.0, mesh)
+
+
+def test_reuse_returns_the_same_mesh_for_the_same_arguments_only(reuse):
+    small = dict(box_factor=8.0, order=1, membrane_h=1e-6)
+    a = geometry.ellipsoid_domain((2e-6, 1.5e-6, 1e-6), **small)
+    b = geometry.ellipsoid_domain(np.array([2e-6, 1.5e-6, 1e-6]), **small)
+    c = geometry.ellipsoid_domain((2e-6, 1.5e-6, 1.1e-6), **small)
+    assert a.mesh is b.mesh and c.mesh is not a.mesh
+    geometry.reuse_meshes(0)
+    assert geometry.ellipsoid_domain((2e-6, 1.5e-6, 1e-6), **small).mesh is not a.mesh
+
+
+def test_a_reused_chamber_mesh_starts_undeformed(reuse):
+    from rbc_ngs.coupling import MeshMotion
+
+    tiny = dict(order=1, membrane_h=1.5e-6, far_h=8e-6, split_axis=0)
+    domain = geometry.chamber_domain(**tiny)
+    surface = geometry.membrane_surface(domain.mesh)
+    volume = _volume(domain.mesh)
+    # the electro-deformation moves the membrane (and the electric mesh with it)
+    stretch = surface.vertices * np.array([0.1, -0.05, -0.05])
+    MeshMotion(domain.mesh, surface.vertex_numbers).apply(stretch)
+    assert abs(_volume(domain.mesh) / volume - 1.0) > 1e-3  # the cell volume changed
+    again = geometry.chamber_domain(**tiny)
+    assert again.mesh is domain.mesh
+    assert _volume(again.mesh) == pytest.approx(volume, rel=1e-12)
+    np.testing.assert_array_equal(geometry.membrane_surface(again.mesh).vertices,
+                                  surface.vertices)
+
+
+# ---------------------------------------------------------------------------------------------
+# the real experiment
+# ---------------------------------------------------------------------------------------------
+
+def test_ellipsoid_spectrum_agrees_with_appendix_b(tmp_path):
+    """Half force at `medium` against Appendix B, away from the crossover (where the force
+    vanishes and a relative error says nothing): below it (negative force) and above."""
+    frequencies = [3e4, 2e6, 3e7]
+    spectrum = {"experiment": "ellipsoid", "base": {"resolution": "medium"},
+                "grid": {"frequency": frequencies}}
+    ds = study.run(spectrum, out=tmp_path, workers=2)
+    assert list(ds["status"].values) == ["ok"] * 3
+    numerical = ds["half_force_N"].sel(component="x").values
+    for f, value in zip(frequencies, numerical):
+        params = ElectricalParameters(frequency=f, electrode_capacitance=math.inf)
+        exact = CoatedEllipsoid(PAPER_SEMI_AXES, PAPER_FIELD, params).half_force()[0]
+        assert value == pytest.approx(exact, rel=5e-3)
+    assert numerical[0] < 0 < numerical[1]  # the crossover lies between
+
+
+def test_cli_on_an_external_cluster_reports_the_bad_point(tmp_path, capsys):
+    from distributed import LocalCluster
+
+    path = tmp_path / "tiny.toml"
+    path.write_text('experiment = "ellipsoid"\noutputs = ["half_force_N"]\n'
+                    '[base]\nresolution = "coarse"\nbox_factor = 20.0\n'
+                    '[grid]\nfrequency = [1e6, -1.0]\n')
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        status = cli.main(["study", str(path), "--scheduler", cluster.scheduler_address,
+                           "--out", str(tmp_path / "out"), "--no-progress"])
+        assert cluster.scheduler.workers  # the cluster was left running
+    assert status == 1
+    text = capsys.readouterr().out
+    assert "1 ok, 1 failed" in text and "frequency must lie in (0, inf], got -1.0" in text
+    ds = xr.open_dataset(tmp_path / "out" / "study.nc", engine="h5netcdf")
+    assert list(ds["status"].values) == ["ok", "failed"]
+    assert float(ds["half_force_N"].sel(frequency=1e6, component="x")) > 0
+
+
+def test_cli_bad_study_is_exit_2(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text('experiment = "ellipse"\n')
+    assert cli.main(["study", str(path), "--out", str(tmp_path)]) == 2
+    assert "experiment must be one of" in capsys.readouterr().err
