@@ -369,10 +369,11 @@ def run(study, client=None, *, out=None, workers: int | None = None, threads_per
     try:
         futures = {client.submit(run_point, study["experiment"], points[i]["config"],
                                  runner=runner, threads=threads_per_worker, reuse=reuse_meshes,
-                                 key=f"point-{points[i]['hash']}", pure=False): i for i in todo}
+                                 key=f"point-{points[i]['hash']}", pure=False): i
+                   for i in todo} if todo else {}
         with tqdm(total=len(points), initial=skipped, desc="study points", unit="point",
                   disable=not progress) as bar:
-            for future in as_completed(futures):
+            for future in as_completed(futures) if futures else ():
                 i = futures[future]
                 try:
                     outcome = future.result()
