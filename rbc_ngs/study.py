@@ -185,6 +185,13 @@ def load(study) -> dict:
     if experiment in STEP_DIMENSION and STEP_DIMENSION[experiment] in grid:
         raise ValueError(f"study: {STEP_DIMENSION[experiment]} is the load-step dimension of "
                          f"{experiment}, not a grid key")
+    from . import config as configuration
+
+    sample = base | {k: v[0] for k, v in grid.items()} | (points[0] if points else {})
+    try:  # the keys (values are checked per point: a bad value is a failed point)
+        configuration.normalise(_nest(sample), experiment)
+    except ValueError as exc:
+        raise ValueError(f"study: {exc}") from None
     return {"experiment": experiment, "base": base, "grid": grid, "points": points,
             "outputs": tuple(outputs), "description": study.get("description", "")}
 
@@ -233,34 +240,9 @@ def point_hash(experiment: str, config: dict) -> str:
 
 def run_config(experiment: str, config: dict) -> dict:
     """The default point runner: :func:`rbc_ngs.config.run` (the experiment's JSON result)."""
-    import importlib.util
-
-    if importlib.util.find_spec("rbc_ngs.config") is None:  # interim, until it lands
-        return solve_ellipsoid(experiment, config)
     from . import config as configuration
 
     return configuration.run(experiment, config, out=None, progress=False)
-
-
-def solve_ellipsoid(experiment: str, config: dict) -> dict:
-    """Interim point runner until :mod:`rbc_ngs.config` exists: ellipsoid points only, top-level
-    keys of :func:`rbc_ngs.experiments.ellipsoid.solve` plus ``resolution``."""
-    import inspect
-
-    from .experiments import ellipsoid
-
-    if experiment != "ellipsoid":
-        raise ValueError(f"experiment {experiment!r}: only ellipsoid points run without rbc_ngs.config")
-    config = dict(config)
-    preset = dict(ellipsoid.RESOLUTIONS[config.pop("resolution", "coarse")])
-    accepted = set(inspect.signature(ellipsoid.solve).parameters)
-    unknown = sorted(set(config) - accepted)
-    if unknown:
-        raise ValueError(f"config: unknown key(s) {', '.join(unknown)}; accepted: "
-                         f"{', '.join(sorted(accepted))}")
-    result = ellipsoid.solve(**(preset | config))
-    del result["_objects"]
-    return result
 
 
 def _limit_threads(threads: int) -> None:

@@ -246,3 +246,8 @@ def test_cli_bad_study_is_exit_2(tmp_path, capsys):
     path.write_text('experiment = "ellipse"\n')
     assert cli.main(["study", str(path), "--out", str(tmp_path)]) == 2
     assert "experiment must be one of" in capsys.readouterr().err
+
+
+def test_an_unknown_key_is_a_bad_study_not_failed_points():
+    with pytest.raises(ValueError, match="electrical.sigma_medum"):
+        study.load({"experiment": "ellipsoid", "grid": {"electrical.sigma_medum": [0.1]}})
