@@ -167,10 +167,10 @@ def reuse():
     geometry.reuse_meshes(0)
 
 
-def _volume(mesh):
+def _cell_volume(mesh):
     from ngsolve import Integrate
 
-    return Integrate(1.0, mesh)
+    return Integrate(1.0, mesh, definedon=mesh.Materials("cell"))
 
 
 def test_reuse_returns_the_same_mesh_for_the_same_arguments_only(reuse):
@@ -189,14 +189,14 @@ def test_a_reused_chamber_mesh_starts_undeformed(reuse):
     tiny = dict(order=1, membrane_h=1.5e-6, far_h=8e-6, split_axis=0)
     domain = geometry.chamber_domain(**tiny)
     surface = geometry.membrane_surface(domain.mesh)
-    volume = _volume(domain.mesh)
+    volume = _cell_volume(domain.mesh)
     # the electro-deformation moves the membrane (and the electric mesh with it)
     stretch = surface.vertices * np.array([0.1, -0.05, -0.05])
     MeshMotion(domain.mesh, surface.vertex_numbers).apply(stretch)
-    assert abs(_volume(domain.mesh) / volume - 1.0) > 1e-3  # the cell volume changed
+    assert abs(_cell_volume(domain.mesh) / volume - 1.0) > 1e-3  # the cell volume changed
     again = geometry.chamber_domain(**tiny)
     assert again.mesh is domain.mesh
-    assert _volume(again.mesh) == pytest.approx(volume, rel=1e-12)
+    assert _cell_volume(again.mesh) == pytest.approx(volume, rel=1e-12)
     np.testing.assert_array_equal(geometry.membrane_surface(again.mesh).vertices,
                                   surface.vertices)
 
@@ -235,7 +235,7 @@ def test_cli_on_an_external_cluster_reports_the_bad_point(tmp_path, capsys):
         assert cluster.scheduler.workers  # the cluster was left running
     assert status == 1
     text = capsys.readouterr().out
-    assert "1 ok, 1 failed" in text and "frequency must lie in (0, inf], got -1.0" in text
+    assert "1 ok, 1 failed" in text and "electrical.frequency must be" in text and "got -1.0" in text
     ds = xr.open_dataset(tmp_path / "out" / "study.nc", engine="h5netcdf")
     assert list(ds["status"].values) == ["ok", "failed"]
     assert float(ds["half_force_N"].sel(frequency=1e6, component="x")) > 0
