@@ -45,7 +45,8 @@ processes (default: the machine's cores) with `threads_per_worker` threads (defa
 and closed; ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` and
 ``NUMBA_NUM_THREADS`` are set to T in each worker's environment before it starts (so before
 numpy, numba or NGSolve are imported), and every task sets NGSolve's (ngcore's) thread count,
-which the TaskManager and netgen's parallel meshing use, to T. Keep workers × T ≤ cores.
+used by every TaskManager, to T (netgen's MeshingParameters offer no thread option in this
+version). Keep workers × T ≤ cores.
 
 HPC: any Dask cluster serves. With `dask-jobqueue <https://jobqueue.dask.org>`_ (SLURM, PBS, …)::
 
@@ -274,12 +275,6 @@ def run_point(experiment: str, config: dict, *, runner=run_config, threads: int 
 # ---------------------------------------------------------------------------------------------
 # the engine
 # ---------------------------------------------------------------------------------------------
-
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
 
 def _read_record(path: Path, point: dict, experiment: str) -> dict | None:
     """The stored record of `point` if it finished ok (and is the same point), else None."""

@@ -147,7 +147,7 @@ def test_resume_skips_finished_points_and_returns_the_same(client, tmp_path):
     assert int((first["seconds"] == second["seconds"]).sum()) == 5
     rewritten = {p for p, t in records.items() if p.stat().st_mtime_ns != t}
     assert damaged in rewritten and len(rewritten) == 3
-    assert not list((tmp_path / "points").glob(".*tmp"))  # no leftovers of atomic writes
+    assert not list((tmp_path / "points").glob("*.tmp"))  # no leftovers of atomic writes
 
 
 def test_changed_base_is_a_new_point(client, tmp_path):
