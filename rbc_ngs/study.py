@@ -554,9 +554,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("study", metavar="STUDY.toml", help="the study file")
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="directory of the point records, study.nc, study.csv, figures")
-    parser.add_argument("--workers", type=int, help="LocalCluster worker processes "
+    parser.add_argument("--workers", type=int, metavar="N", help="LocalCluster worker processes "
                         "(default: the machine's cores)")
-    parser.add_argument("--threads-per-worker", type=int, default=1,
+    parser.add_argument("--threads-per-worker", type=int, default=1, metavar="T",
                         help="threads of each worker (NGSolve, BLAS, numba)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="submit to this running Dask scheduler instead of a LocalCluster")

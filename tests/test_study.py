@@ -156,6 +156,40 @@ def test_changed_base_is_a_new_point(client, tmp_path):
     assert study.run(changed, client, out=tmp_path, runner=dipole_runner).attrs["skipped"] == 0
 
 
+def stretch_runner(experiment, config):
+    """A stand-in tweezers or electrodeform result: diameters growing with the load or voltage."""
+    scale = config["membrane"]["persistence_length"] / 20e-9
+    loads = (0.0, 1e-11, 2e-11) if experiment == "tweezers" else (1.0, 2.0)
+    steps = [{"force_N" if experiment == "tweezers" else "voltage_V": x,
+              "axial_m": 8e-6 * (1 + scale * x / loads[-1]), "transverse_m": 7e-6,
+              "polar_m": 2e-6, "half_force_N": 1e-10 * x} for x in loads]
+    return {"steps": steps, "reference_diameters_m": [8e-6, 7e-6, 2e-6]}
+
+
+def test_tweezers_outputs_have_the_force_as_a_dimension(client, tmp_path):
+    s = {"experiment": "tweezers", "grid": {"membrane": {"persistence_length": [10e-9, 20e-9]}}}
+    ds = study.run(s, client, out=tmp_path, runner=stretch_runner)
+    assert ds["axial_m"].dims == ("membrane.persistence_length", "force_N")
+    np.testing.assert_allclose(ds["force_N"].values, [0.0, 1e-11, 2e-11])
+    np.testing.assert_allclose(ds["axial_m"].sel(force_N=2e-11).values, [12e-6, 16e-6])
+    with open(tmp_path / "study.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 6 and list(rows[0])[:2] == ["membrane.persistence_length", "force_N"]
+    assert sorted(p.name for p in (tmp_path / "figures").glob("*.png")) == [
+        f"{n}__vs__membrane.persistence_length.png" for n in ("axial_m", "polar_m",
+                                                              "transverse_m")]
+
+
+def test_electrodeform_outputs_are_the_last_step_and_derived(client):
+    s = {"experiment": "electrodeform", "grid": {"membrane.persistence_length": [20e-9]}}
+    ds = study.run(s, client, runner=stretch_runner).isel({"membrane.persistence_length": 0})
+    assert float(ds["axial_m"]) == pytest.approx(16e-6)
+    assert float(ds["half_force_N"]) == pytest.approx(2e-10)
+    assert float(ds["axial_stretch"]) == pytest.approx(2.0)
+    assert float(ds["deformation_index"]) == pytest.approx((16 - 7) / (16 + 7))
+    assert ds.attrs["absent_outputs"] == "applied_half_force_N"  # not in this result
+
+
 # ---------------------------------------------------------------------------------------------
 # mesh reuse
 # ---------------------------------------------------------------------------------------------
