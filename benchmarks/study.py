@@ -9,6 +9,9 @@
 4. resume: the 2-worker study run again on its finished output directory, against its first run
    (identical results checked).
 
+Overhead includes writing study.nc, study.csv and the figures (timed again apart: the column
+"writing"); the overhead of a resumed run is not defined (its point seconds are the first run's).
+
 The spectrum: `--points` log-spaced frequencies 10 kHz–100 MHz, the paper's ellipsoid, σ_medium
 0.05 S/m, `--resolution`. The cluster start (spawning and warming the workers) is reported
 apart. Prints a Markdown table, appended with the command line to benchmarks/RESULTS_study.md
@@ -17,6 +20,7 @@ apart. Prints a Markdown table, appended with the command line to benchmarks/RES
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -56,10 +60,14 @@ def timed(spec, client, out, workers, **kwargs):
     ds = study.run(spec, client, out=out, **kwargs)
     total = time.perf_counter() - start
     seconds = float(np.nansum(ds["seconds"].values))
+    fresh = ds.attrs["skipped"] == 0  # a resumed run's seconds are the first run's
     row = {"workers": workers, "total": total, "sum_points": seconds,
            "mean_point": seconds / ds["seconds"].size,
-           "overhead": (total - seconds / workers) / total, "failed": ds.attrs["failed"],
-           "skipped": ds.attrs["skipped"]}
+           "overhead": (total - seconds / workers) / total if fresh else math.nan,
+           "failed": ds.attrs["failed"], "skipped": ds.attrs["skipped"]}
+    start = time.perf_counter()
+    study.write_outputs(ds, Path(out) / "again")
+    row["outputs"] = time.perf_counter() - start
     return ds, row
 
 
@@ -91,11 +99,12 @@ def main(argv=None) -> int:
         f"({time.strftime('%Y-%m-%d %H:%M')}, load average before: "
         f"{' / '.join(f'{x:.1f}' for x in os.getloadavg())})",
         "",
-        "| run | workers | total (s) | Σ point s | mean point s | overhead | failed | resumed |",
-        "|---|---|---|---|---|---|---|---|",
+        "| run | workers | total (s) | Σ point s | mean point s | overhead | of which: writing "
+        "nc/csv/figures (s) | failed | resumed |",
+        "|---|---|---|---|---|---|---|---|---|",
         *[f"| {name} | {r['workers']} | {r['total']:.1f} | {r['sum_points']:.1f} | "
-          f"{r['mean_point']:.2f} | {100 * r['overhead']:.1f} % | {r['failed']} | "
-          f"{r['skipped']} |" for name, r in rows.items()],
+          f"{r['mean_point']:.2f} | {100 * r['overhead']:.1f} % | {r['outputs']:.1f} | "
+          f"{r['failed']} | {r['skipped']} |" for name, r in rows.items()],
         "",
         f"- speed-up 2 vs 1 worker: {one['total'] / two['total']:.2f}× (cluster start, "
         f"not included: {starts[1]:.1f} s for 1 worker, {starts[2]:.1f} s for 2)",

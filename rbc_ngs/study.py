@@ -282,8 +282,11 @@ def _read_record(path: Path, point: dict, experiment: str) -> dict | None:
         record = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return None
+    from .io import _jsonable
+
+    stored = json.loads(json.dumps(_jsonable(point["config"])))  # e.g. inf as JSON stores it
     same = record.get("experiment") == experiment and \
-        _canonical(record.get("config", {})) == _canonical(point["config"])
+        _canonical(record.get("config", {})) == _canonical(stored)
     return record if same and record.get("status") == "ok" else None
 
 
