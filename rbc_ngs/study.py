@@ -527,6 +527,7 @@ def write_outputs(dataset, out) -> dict:
     from .io import plot_study
 
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     paths = {"netcdf": out / "study.nc", "csv": out / "study.csv"}
     tmp = out / ".study.nc.tmp"
     dataset.to_netcdf(tmp, engine="h5netcdf", invalid_netcdf=False)
