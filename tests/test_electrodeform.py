@@ -26,6 +26,17 @@ def tiny(tmp_path_factory):
     return run(Settings(**TINY), out=out), out
 
 
+def all_finite(value) -> bool:
+    """No NaN or infinity in a result (nested dicts, lists, arrays, numbers)."""
+    if isinstance(value, dict):
+        return all(all_finite(v) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return all(all_finite(v) for v in value)
+    if isinstance(value, (float, np.floating, np.ndarray)):
+        return bool(np.all(np.isfinite(value)))
+    return True
+
+
 def _table(steps):
     return np.array([[s[k] for k in NUMBERS] for s in steps], dtype=float)
 
@@ -56,6 +67,21 @@ def test_tiny_case_converges(tiny):
     assert abs(result["area_change"]) < 1e-2 and abs(result["volume_change"]) < 5e-3
     written = json.loads((out / "state.json").read_text())
     assert len(written["steps"]) == 2
+    # the checkpoint's inputs (compared on --resume) include the sections, as dotted keys
+    assert written["inputs"]["voltage_max_V"] == 1.0 and written["inputs"]["membrane_h_m"] == 1.5e-6
+    assert written["inputs"]["electrical.electrode_capacitance"] == 144e-3
+    assert written["inputs"]["membrane.persistence_length"] == 18.7e-9
+    assert written["inputs"]["cell.shape"] == "biconcave"
+    # the result echoes the inputs with unit suffixes and the sections in SI
+    assert result["inputs"]["gap_m"] == 20e-6 and result["inputs"]["frequency_Hz"] == 5e5
+    assert result["electrical"]["sigma_medium"] == 0.05 and result["cell"]["radius"] == 3.91e-6
+    assert result["membrane"]["temperature"] == 296.0
+    import pyvista as pv
+
+    from rbc_ngs.io import DISPLACEMENT, TRACTION, TRANSMEMBRANE_POTENTIAL
+
+    arrays = set(pv.read(out / "membrane_001.vtp").point_data)
+    assert {DISPLACEMENT, TRACTION, TRANSMEMBRANE_POTENTIAL + "_re"} <= arrays
     for name in ("electrodeform.csv", "electrodeform.pvd", "fig10.png", "membrane_000.vtp",
                  "membrane_001.vtp"):
         assert (out / name).stat().st_size > 0
@@ -72,6 +98,18 @@ def test_zero_voltage_leaves_the_cell_unchanged():
     assert step["half_force_N"] == 0.0 and step["newton_iterations"] == 0
     assert step["area_change"] == 0.0 and step["volume_change"] == 0.0
     assert step["fixed_point_iterations"] == 1 and step["relative_changes"] == [0.0]
+    assert all_finite(result)  # no NaN or infinity anywhere
+
+
+def test_small_voltages_converge_and_deform_as_the_square_of_the_voltage():
+    """Loads ∝ Ψ²: at 1 mV and 10 mV (loads 1e-15 N and below, under the rounding of the internal
+    force for the relative tolerance alone) the area change scales by 100; at 1 µV the load is
+    under the solver's absolute floor (a strain of 1e-12) and the cell stays as it is."""
+    results = {v: run(Settings(**dict(TINY, voltage_max=v, steps=1))) for v in (1e-6, 1e-3, 1e-2)}
+    assert all(all_finite(result) for result in results.values())
+    area = {v: r["steps"][0]["area_change"] for v, r in results.items()}
+    assert area[1e-3] > 0 and area[1e-2] / area[1e-3] == pytest.approx(100, rel=1e-2)
+    assert abs(area[1e-6]) <= 1e-12
 
 
 def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, monkeypatch):
