@@ -87,7 +87,10 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
         p.add_argument("--no-progress", "--quiet", dest="progress", action="store_false",
                        help="no progress bar")
         subparsers[name] = p
-    sub.add_parser("study", help="parameter study on Dask (see rbc-ngs study --help)", add_help=False)
+    study = sub.add_parser("study", help="parameter study on Dask (rbc_ngs.study)",
+                           description="parameter study on Dask (rbc_ngs.study)",
+                           formatter_class=_HelpFormatter)  # main() hands it to rbc_ngs.study
+    importlib.import_module("rbc_ngs.study").add_arguments(study)
     return parser, subparsers
 
 
