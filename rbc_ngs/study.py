@@ -582,6 +582,9 @@ def main(argv: list[str]) -> int:
         if value is not None and value < 1:
             parser.error(f"--{name.replace('_', '-')} must be ≥ 1, got {value}")
     try:
+        from .io import check_output_folder
+
+        check_output_folder(args.out, "--out")  # before any computation
         dataset = run(args.study, out=args.out, workers=args.workers,
                       threads_per_worker=args.threads_per_worker, scheduler=args.scheduler,
                       progress=args.progress)

@@ -349,3 +349,15 @@ def test_export_traction_is_checked_before_the_computation(tmp_path, capsys, mon
         assert main(["ellipsoid", "--export-traction", str(path)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "export_traction" in err[0], err
+
+
+def test_study_output_folder_is_checked_before_any_computation(tmp_path, capsys, monkeypatch):
+    import rbc_ngs.study
+
+    monkeypatch.setattr(rbc_ngs.study, "run", lambda *args, **kwargs: pytest.fail("started"))
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder\n")
+    for out in (a_file, a_file / "results"):
+        assert main(["study", str(tmp_path / "study.toml"), "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--out" in err[0] and str(a_file) in err[0], err
