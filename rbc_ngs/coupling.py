@@ -70,7 +70,7 @@ class MeshMotion:
 
     def __init__(self, mesh, vertex_numbers, *, displacement=None, extension: str = "stiffened",
                  min_quality: float = 0.1, unit: float = LENGTH_UNIT, bcname: str = "membrane",
-                 quadrature_order: int = 2):
+                 quadrature_order: int = 2, curvature=None):
         from ngsolve import TET, VOL, GridFunction, IntegrationRule, VectorH1, specialcf
 
         if extension not in EXTENSIONS:
@@ -89,9 +89,21 @@ class MeshMotion:
         ngmesh = mesh.ngmesh
         faces = [ngmesh.FaceDescriptor(i + 1) for i in range(ngmesh.GetNFaceDescriptors())]
         outer = {f.bcname for f in faces if f.domin == 0 or f.domout == 0}  # not interior cuts
-        self.space = VectorH1(mesh, order=1, dirichlet="|".join(sorted(outer | {bcname})))
-        self.deformation = GridFunction(self.space)   # current deformation (mesh units)
-        self._base = GridFunction(self.space)         # deformation of the base configuration
+        # a symmetry plane x_c = 0 fixes the normal component only: its vertices slip in-plane
+        fixed = (outer | {bcname}) - {f"symmetry_{c}" for c in "xyz"}
+        self.space = VectorH1(mesh, order=1, **{
+            f"dirichlet{c}": "|".join(sorted(fixed | ({f"symmetry_{c}"} & outer))) for c in "xyz"})
+        # the mesh's deformation: the extension's P1 field, plus the curvature of a mesh without
+        # CAD geometry (its high-order membrane, in the curvature's space)
+        self.curvature = curvature
+        space = self.space if curvature is None else curvature.space
+        self.deformation = GridFunction(space)        # current deformation (mesh units)
+        self._base = GridFunction(space)              # deformation of the base configuration
+        self._increment = GridFunction(self.space)    # the extension of an increment
+        if curvature is not None:
+            self.deformation.vec.data = curvature.vec
+            self._base.vec.data = curvature.vec
+            mesh.SetDeformation(self.deformation)
         n = len(self.vertex_numbers)
         self._base_displacement = (np.zeros((n, 3)) if displacement is None
                                    else np.array(displacement, dtype=float).reshape(n, 3))
@@ -104,6 +116,10 @@ class MeshMotion:
         self._assemble()
         self.last = None
 
+    def _vertex_values(self, gf) -> np.ndarray:
+        """The vertex values (3, nv) of a deformation (the first nv dofs of each component)."""
+        return gf.vec.FV().NumPy().reshape(3, -1)[:, :self.mesh.nv]
+
     def _assemble(self):
         """Assemble and factorise the extension operator on the base configuration."""
         from ngsolve import BilinearForm, GridFunction, InnerProduct, L2, Grad, Sym, div, dx
@@ -112,7 +128,7 @@ class MeshMotion:
         if self.extension == "harmonic":
             form = InnerProduct(Grad(u), Grad(v))
         else:  # stiffness |K|_min/|K| from the volumes of the straight base tets
-            points = self._vertices + self._base.vec.FV().NumPy().reshape(3, -1).T
+            points = self._vertices + self._vertex_values(self._base).T
             edges = points[self._tets[:, 1:]] - points[self._tets[:, :1]]
             volume = np.abs(np.linalg.det(edges)) / 6.0
             stiffness = GridFunction(L2(self.mesh, order=0))
@@ -154,12 +170,14 @@ class MeshMotion:
             raise ValueError(f"displacement must be a finite ({len(self.vertex_numbers)}, 3) array")
         values = np.zeros((3, self.mesh.nv))
         values[:, self.vertex_numbers] = (d - self._base_displacement).T / self.unit
+        increment = self._increment
+        increment.vec.FV().NumPy()[:] = values.ravel()
+        residual = increment.vec.CreateVector()
+        residual.data = -(self._matrix * increment.vec)
+        increment.vec.data += self._inverse * residual
         gf = self.deformation
-        gf.vec.FV().NumPy()[:] = values.ravel()
-        residual = gf.vec.CreateVector()
-        residual.data = -(self._matrix * gf.vec)
-        gf.vec.data += self._inverse * residual
-        gf.vec.data += self._base.vec
+        gf.vec.data = self._base.vec
+        self._vertex_values(gf)[:] += increment.vec.FV().NumPy().reshape(3, -1)
         self.mesh.SetDeformation(gf)
         q = self.quality()
         if q < self.min_quality:
@@ -180,7 +198,8 @@ class MeshMotion:
         self._assemble()
 
     def state(self) -> dict:
-        """The base configuration: ``{"deformation": (3, nv) mesh units, "displacement": (n, 3) m}``."""
+        """The base configuration: ``{"deformation": (3, ndof) mesh units, "displacement": (n, 3) m}``
+        (ndof: the dofs per component of the deformation's space, nv at order 1)."""
         return {"deformation": self._base.vec.FV().NumPy().reshape(3, -1).copy(),
                 "displacement": self._base_displacement.copy()}
 
@@ -200,16 +219,18 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     current positions (mesh moved by `motion`), and netgen fills the volume anew (`maxh`, m, the
     far-field size). Surface points keep their relative order, so :func:`membrane_surface` of the
     new mesh lists the same membrane vertices and triangles: the shell/electric identity holds.
-    The new mesh has no CAD geometry, hence straight elements: its membrane is exactly the shell's
-    flat triangulation (the order p of the electric problem is kept).
+    The new mesh has no CAD geometry; its membrane is curved instead by the deformation
+    ``curvature`` (:func:`rbc_ngs.geometry.curve_membrane`) carrying the current membrane's
+    high-order part over: the new membrane is the old (moved, order-p) membrane exactly.
     """
     import netgen.meshing as nm
     from ngsolve import Mesh
 
-    from .geometry import ElectricDomain
+    from .geometry import ElectricDomain, curve_membrane, membrane_curvature, membrane_surface
 
     old = domain.mesh.ngmesh
-    points = np.asarray(old.Coordinates()) + motion.deformation.vec.FV().NumPy().reshape(3, -1).T
+    curvature = membrane_curvature(domain.mesh, motion.vertex_numbers, domain.order)
+    points = np.asarray(old.Coordinates()) + motion._vertex_values(motion.deformation).T
     elements = old.Elements2D().NumPy()
     nodes = np.asarray(elements["nodes"])[:, :3] - 1
     used = np.unique(nodes)
@@ -224,9 +245,15 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     for index, (a, b, c) in zip(np.asarray(elements["index"]), nodes):
         new.Add(nm.Element2D(int(index), [ids[int(a)], ids[int(b)], ids[int(c)]]))
     new.GenerateVolumeMesh(nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading))
-    return ElectricDomain(mesh=Mesh(new), order=domain.order, field_axis=domain.field_axis,
+    mesh = Mesh(new)
+    vertex_numbers = membrane_surface(mesh).vertex_numbers
+    if len(vertex_numbers) != len(motion.vertex_numbers):
+        raise RuntimeError("remeshing changed the membrane vertices")
+    deformation = curve_membrane(mesh, vertex_numbers, curvature)
+    mesh.SetDeformation(deformation)
+    return ElectricDomain(mesh=mesh, order=domain.order, field_axis=domain.field_axis,
                           symmetric=domain.symmetric, half_lengths=domain.half_lengths,
-                          unit=domain.unit)
+                          unit=domain.unit, curvature=deformation)
 
 
 # ---------------------------------------------------------------------------------------------

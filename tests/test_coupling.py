@@ -3,12 +3,13 @@ import math
 
 import numpy as np
 import pytest
+from ngsolve import BND
 
 from rbc_ngs.coupling import (FixedPointError, MeshMotion, MeshQualityError, consistent_nodal_loads,
-                              continuation, extrapolate, fixed_point, split_voltage,
+                              continuation, extrapolate, fixed_point, remesh, split_voltage,
                               voltage_schedule)
 from rbc_ngs.geometry import (biconcave_profile, cell_surface, chamber_domain, diameters,
-                              membrane_surface)
+                              ellipsoid_domain, membrane_surface)
 from rbc_ngs.mechanics import ShellModel
 
 
@@ -140,6 +141,62 @@ def test_impossible_motion_raises(motion):
     with pytest.raises(MeshQualityError, match="below the threshold"):
         motion.apply(surface.vertices * np.array([2.0, 0.0, 0.0]))  # the cell crosses the electrodes
     assert motion.quality() == pytest.approx(1.0, abs=1e-12)  # the mesh is left undeformed
+
+
+def _membrane_moments(mesh):
+    """∫ 1, ∫ x², ∫ y z over the membrane of the (deformed) mesh."""
+    from ngsolve import CoefficientFunction, Integrate, x, y, z
+
+    membrane = mesh.Boundaries("membrane")
+    return np.array([Integrate(f, mesh, BND, order=8, definedon=membrane)
+                     for f in (CoefficientFunction(1.0), x * x, y * z)])
+
+
+def test_remesh_keeps_the_curved_membrane(motion):
+    # the remeshed mesh has no CAD geometry; its membrane must still be the moved order-p one
+    motion, surface = motion
+    d = surface.vertices * np.array([0.3, -0.15, -0.05]) + 1e-7 * np.sin(surface.vertices * 1e6)
+    motion.apply(d)
+    moved = _membrane_moments(motion.mesh)
+    domain = chamber_domain(order=2, membrane_h=1.0e-6)  # the fixture's mesh, as a domain
+    domain.mesh = motion.mesh
+    new = remesh(domain, motion, maxh=5e-6)
+    new_surface = membrane_surface(new.mesh)
+    assert np.array_equal(new_surface.triangles, surface.triangles)
+    assert np.allclose(new_surface.vertices, surface.vertices + d, rtol=0, atol=1e-15)
+    new_motion = MeshMotion(new.mesh, new_surface.vertex_numbers, displacement=d,
+                            curvature=new.curvature)
+    assert new_motion.quality() == pytest.approx(1.0, abs=1e-12)
+    assert np.allclose(_membrane_moments(new.mesh), moved, rtol=1e-10, atol=0)
+    new.mesh.UnsetDeformation()  # the straight (flat-faceted) membrane differs at O(h²)
+    assert abs(_membrane_moments(new.mesh)[0] / moved[0] - 1) > 1e-3
+    motion.restore({"deformation": np.zeros((3, motion.mesh.nv)),
+                    "displacement": np.zeros_like(d)})
+
+
+def test_symmetry_planes_let_vertices_slip():
+    # one-eighth model: a vertex on the plane x_c = 0 keeps x_c = 0 and moves in the plane
+    # (the 3 × 2 × 1.5 µm ellipsoid's octant gets sliver tets at the poles: not used here)
+    domain = ellipsoid_domain((7.05e-6, 2.32e-6, 1.22e-6), symmetric=True, order=2,
+                              membrane_h=1e-6)
+    mesh = domain.mesh
+    surface = membrane_surface(mesh)
+    motion = MeshMotion(mesh, surface.vertex_numbers)
+    assert motion.apply(surface.vertices * np.array([0.15, -0.1, 0.1]))["quality"] > 0.9
+    values = motion.deformation.vec.FV().NumPy().reshape(3, mesh.nv)
+    points = np.asarray(mesh.ngmesh.Coordinates())
+    vertices = {}
+    for el in mesh.Elements(BND):
+        vertices.setdefault(el.mat, set()).update(v.nr for v in el.vertices)
+    fixed = vertices["insulated"] | vertices["electrode_2"] | set(surface.vertex_numbers)
+    for c, plane in enumerate(("symmetry_x", "symmetry_y", "symmetry_z")):
+        on_plane = sorted(vertices[plane])
+        # (netgen's plane points carry round-off ~1e-16 µm)
+        assert np.abs(points[on_plane, c]).max() < 1e-12
+        assert np.abs(values[c, on_plane]).max() < 1e-12
+        free = sorted(vertices[plane] - fixed)
+        tangential = np.abs(values[[k for k in range(3) if k != c]][:, free])
+        assert tangential.max() > 0.05  # µm: they slip (the old no-slip planes held them)
 
 
 def test_mesh_motion_bad_input(motion):

@@ -157,7 +157,7 @@ class ElectroDeformation:
 
     def __init__(self, settings: Settings, electrical: ElectricalParameters | None = None,
                  membrane: MembraneParameters | None = None):
-        from ..geometry import chamber_domain, membrane_surface
+        from ..geometry import chamber_domain, membrane_curvature, membrane_surface
         from ..mechanics import ShellModel
 
         start = time.perf_counter()
@@ -172,7 +172,11 @@ class ElectroDeformation:
         self.membrane = self.surface                        # its vertices in the current mesh
         self.model = ShellModel(self.surface.vertices, self.surface.triangles,
                                 membrane or MembraneParameters())
-        self.motion = coupling.MeshMotion(self.domain.mesh, self.surface.vertex_numbers)
+        # the membrane's order-p geometry, carried onto remeshed (straight) meshes
+        self.curvature = membrane_curvature(self.domain.mesh, self.surface.vertex_numbers,
+                                            self.domain.order)
+        self.motion = coupling.MeshMotion(self.domain.mesh, self.surface.vertex_numbers,
+                                          curvature=self.domain.curvature)
         self.remeshed = None  # last remesh: {"displacement": u, "file": its .vol once saved}
         self.constraints = minimal_constraints(self.surface.vertices, self.domain.field_axis)
         self.timings = {"mesh": time.perf_counter() - start, "electric": 0.0, "mechanics": 0.0,
@@ -228,8 +232,10 @@ class ElectroDeformation:
         from the previous one's equilibrium (the accelerated iterates only define geometries). The
         first geometry is the prediction from the last converged states
         (:func:`coupling.extrapolate`, PREDICTOR_DEGREE); if the iteration from it degrades the
-        electric mesh, it is restarted from the converged state itself. All evaluations of the map
-        count as fixed-point iterations."""
+        electric mesh, it is restarted from the converged state itself, and if that degrades it
+        too, the electric volume is remeshed at the converged state and the step retried (a split
+        follows only if the fresh mesh fails as well). All evaluations of the map count as
+        fixed-point iterations."""
         mech = {"u": state.u, "load": state.load, "newton": 0, "iteration": 0}
 
         def G(u):
@@ -245,15 +251,26 @@ class ElectroDeformation:
         s = self.settings
         known = [*state.history, (state.voltage, state.u)]
         starts = [state.u] if len(known) == 1 else [coupling.extrapolate(voltage, known), state.u]
-        for k, start in enumerate(starts):
-            try:
-                result = coupling.fixed_point(G, start, self.surface.vertices, tol=s.tolerance,
-                                              max_iterations=s.max_iterations,
-                                              acceleration=s.acceleration)
-                break
-            except coupling.MeshQualityError:
-                if k == len(starts) - 1:
-                    raise
+
+        def solve():
+            for k, start in enumerate(starts):
+                try:
+                    return coupling.fixed_point(G, start, self.surface.vertices,
+                                                tol=s.tolerance, max_iterations=s.max_iterations,
+                                                acceleration=s.acceleration)
+                except coupling.MeshQualityError:
+                    if k == len(starts) - 1:
+                        raise
+
+        try:
+            result = solve()
+        except coupling.MeshQualityError:
+            # the mesh motion cannot reach this step's geometries from the converged one (left
+            # in it): remesh there and retry, unless the mesh is already fresh (then: split)
+            if self.motion.quality() > 1.0 - 1e-12:
+                raise
+            self.remesh(state.u)
+            result = solve()
         new = State(float(voltage), result.solution, mech["load"],
                     history=tuple(known[-PREDICTOR_DEGREE:]))
         self._report_fields()
@@ -280,7 +297,7 @@ class ElectroDeformation:
 
     def remesh(self, u) -> None:
         """Re-mesh the electric volume from the current deformed surfaces (:func:`coupling.remesh`);
-        the membrane triangulation is unchanged, the new mesh's elements are straight."""
+        the membrane triangulation and its order-p geometry are unchanged."""
         domain = coupling.remesh(self.domain, self.motion, maxh=self.settings.mesh["far_h"])
         self._use_mesh(domain, u)
         self.counts["remeshes"] += 1
@@ -293,14 +310,19 @@ class ElectroDeformation:
                 and np.allclose(membrane.vertices, self.surface.vertices + u, rtol=0, atol=1e-12)):
             raise RuntimeError("remeshing changed the membrane triangulation")
         self.domain, self.membrane = domain, membrane
-        self.motion = coupling.MeshMotion(domain.mesh, membrane.vertex_numbers, displacement=u)
+        self.motion = coupling.MeshMotion(domain.mesh, membrane.vertex_numbers, displacement=u,
+                                          curvature=domain.curvature)
         self.remeshed = {"displacement": np.array(u), "file": None}
 
     def load_mesh(self, path, u) -> None:
         """Continue on a remeshed electric mesh saved as netgen ``.vol`` (resume)."""
         from ngsolve import Mesh
 
-        self._use_mesh(dataclasses.replace(self.domain, mesh=Mesh(str(path))), u)
+        from ..geometry import curve_membrane, membrane_surface
+
+        mesh = Mesh(str(path))
+        curvature = curve_membrane(mesh, membrane_surface(mesh).vertex_numbers, self.curvature)
+        self._use_mesh(dataclasses.replace(self.domain, mesh=mesh, curvature=curvature), u)
         self.remeshed["file"] = Path(path).name
 
     def record(self, state: State, changes: list, iterations: int, newton_iterations: int) -> dict:

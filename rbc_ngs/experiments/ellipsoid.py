@@ -60,6 +60,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--solver", choices=("auto", "direct", "cg"), default="auto",
                         help="linear solver: direct (sparse Cholesky), cg (CG with a two-level "
                              "preconditioner) or auto (direct up to 25,000 dofs, else cg)")
+    parser.add_argument("--moved-from", nargs=3, type=float, metavar=("AX0", "AY0", "AZ0"),
+                        help="mesh the ellipsoid of these semi-axes (m) and move the mesh with the "
+                             "coupling's mesh motion onto --semi-axes (a mesh-motion check)")
+    parser.add_argument("--remesh", action="store_true",
+                        help="with --moved-from: remesh the moved mesh as electrodeform does")
     parser.add_argument("--export-traction", metavar="FILE.csv",
                         help="write x,y,z,fx,fy,fz (SI) at the membrane vertices")
 
@@ -115,6 +120,31 @@ def _settings(args) -> dict:
     return chosen
 
 
+def _positive_axes(name, values) -> np.ndarray:
+    axes = np.asarray(values, dtype=float)
+    if axes.shape != (3,) or not np.all(np.isfinite(axes)) or np.any(axes <= 0):
+        raise ValueError(f"{name} must be three finite semi-axes > 0 m, got {values!r}")
+    return axes
+
+
+def _moved(domain, meshed, target, remesh: bool, far_h, grading: float):
+    """`domain` (the ellipsoid `meshed`) moved by the coupling's mesh motion onto the ellipsoid
+    `target` (membrane vertex x → diag(target/meshed) x), remeshed if `remesh` (far field
+    `far_h`, m, default a tenth of the largest box half length, as meshed). Returns
+    (domain, {"quality": of the moved mesh})."""
+    from .. import coupling
+    from ..geometry import membrane_surface
+
+    surface = membrane_surface(domain.mesh)
+    motion = coupling.MeshMotion(domain.mesh, surface.vertex_numbers, unit=domain.unit)
+    stretch = np.asarray(target, dtype=float) / meshed - 1.0
+    quality = motion.apply(surface.vertices * stretch)["quality"]
+    if remesh:
+        far_h = float(np.max(domain.half_lengths)) / 10.0 if far_h is None else far_h
+        domain = coupling.remesh(domain, motion, maxh=far_h, grading=grading)
+    return domain, {"quality": quality}
+
+
 def _relative_l2(weights, numerical, exact) -> float:
     diff = np.abs(numerical - exact) ** 2
     ref = np.abs(exact) ** 2
@@ -125,10 +155,18 @@ def _relative_l2(weights, numerical, exact) -> float:
 
 def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, order=2,
           membrane_h=0.5e-6, far_h=None, curvature_safety=2.0, grading=0.3, box_factor=80.0,
-          bc="faces", symmetric=True, solver="auto", refinements=0) -> dict:
+          bc="faces", symmetric=True, solver="auto", refinements=0, moved_from=None,
+          remesh=False) -> dict:
     """Run the benchmark; returns the result dict of :func:`run` plus the live objects under
     ``"_objects"`` (domain, solution, fields, exact) for plots and further evaluation.
-    `refinements`: uniform refinements of the generated mesh (convergence studies)."""
+    `refinements`: uniform refinements of the generated mesh (convergence studies).
+
+    `moved_from` (semi-axes, m): mesh that ellipsoid instead and move the mesh with the coupled
+    experiment's mesh motion (:class:`rbc_ngs.coupling.MeshMotion`, one increment) so that the
+    membrane vertices land on the ellipsoid of `semi_axes` (displacement by the linear map
+    between the two); with `remesh`, the moved mesh is then remeshed as the coupled experiment
+    does (:func:`rbc_ngs.coupling.remesh`). The errors are against Appendix B for `semi_axes`.
+    """
     from ngsolve import TaskManager
 
     from ..electric.analytic import CoatedEllipsoid
@@ -141,12 +179,18 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
         raise ValueError(f"bc must be 'faces' or 'exact', got {bc!r}")
     params = ElectricalParameters(frequency=frequency, electrode_capacitance=math.inf)
     exact = CoatedEllipsoid(semi_axes, field, params, field_axis=0)
+    if remesh and moved_from is None:
+        raise ValueError("remesh needs moved_from (the remesh of a moved mesh)")
     t0 = time.perf_counter()
     # (netgen meshes on its own threads; a TaskManager around it only adds contention)
-    domain = ellipsoid_domain(semi_axes, box_factor=box_factor, field_axis=0, symmetric=symmetric,
+    meshed = semi_axes if moved_from is None else _positive_axes("moved_from", moved_from)
+    domain = ellipsoid_domain(meshed, box_factor=box_factor, field_axis=0, symmetric=symmetric,
                               order=order, membrane_h=membrane_h, far_h=far_h, grading=grading,
                               curvaturesafety=curvature_safety, split_axis=None if symmetric else 0,
                               refinements=refinements)
+    motion = None
+    if moved_from is not None:
+        domain, motion = _moved(domain, meshed, semi_axes, remesh, far_h, grading)
     t_mesh = time.perf_counter() - t0
     X = si_coordinates(domain)
     h = domain.half_lengths[0]
@@ -180,6 +224,8 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
 
     result = {
         "inputs": {"semi_axes_m": list(map(float, semi_axes)), "field_V_per_m": float(field),
+                   "moved_from_m": None if moved_from is None else list(map(float, moved_from)),
+                   "remesh": bool(remesh),
                    "frequency_Hz": float(frequency), "order": int(order),
                    "membrane_h_m": float(membrane_h),
                    "far_h_m": None if far_h is None else float(far_h),
@@ -201,6 +247,7 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
         "half_force_N": force,
         "analytic_half_force_N": analytic_force,
         "half_force_relative_error": float(force[0] / analytic_force[0] - 1.0),
+        "mesh_quality": None if motion is None else motion["quality"],
         "_objects": {"domain": domain, "solution": solution, "fields": fields, "exact": exact},
     }
     return result
@@ -215,7 +262,8 @@ def run(args) -> dict:
     settings = _settings(args)
     result = solve(args.semi_axes, args.field, args.frequency, grading=args.grading,
                    box_factor=args.box_factor, bc=args.bc, symmetric=args.symmetric,
-                   solver=args.solver, **settings)
+                   solver=args.solver, moved_from=args.moved_from, remesh=args.remesh,
+                   **settings)
     objects = result.pop("_objects")
     result["inputs"]["resolution"] = args.resolution
     if args.export_traction or args.out:
@@ -254,6 +302,9 @@ def summary(result: dict) -> str:
         + ("\n  (bc = faces: includes the finite-box error, ~2e-5 in the potential at box factor "
            "80; --bc exact gives the discretisation error alone)" if inputs["bc"] == "faces"
            else ""),
+        *([f"  mesh moved from semi-axes {inputs['moved_from_m']} m (quality "
+           f"{result['mesh_quality']:.3f})" + (", remeshed" if inputs["remesh"] else "")]
+          if inputs["moved_from_m"] else []),
         f"  half-cell force x > 0   {result['half_force_N'][0] * 1e12:.3f} pN   analytic "
         f"{result['analytic_half_force_N'][0] * 1e12:.3f} pN   "
         f"(relative error {result['half_force_relative_error']:+.2e})",
