@@ -36,11 +36,12 @@ REFINEMENTS = [(2, 2.5e-6), (2, 1.5e-6), (3, 2.5e-6), (3, 1.5e-6)]
 COMPUTED = set()  # names of the runs computed by this invocation
 
 
-def run(settings: Settings, from_json: bool) -> dict:
-    """The result of `settings`, computed once per set of inputs (cached in RUNS)."""
+def run(settings: Settings, from_json: bool, suffix: str = "") -> dict:
+    """The result of `settings`, computed once per set of inputs (cached in RUNS; `suffix` tells
+    runs of other chamber meshes apart)."""
     mesh = settings.mesh
     name = (f"{settings.resolution}_{settings.acceleration}_p{mesh['order']}_"
-            f"h{mesh['far_h'] * 1e6:g}")
+            f"h{mesh['far_h'] * 1e6:g}{suffix}")
     path = RUNS / f"{name}.json"
     if not (from_json or name in COMPUTED):
         print(f"running {name} ...", flush=True)
@@ -88,16 +89,59 @@ def refinement_table(results: dict) -> list[str]:
     return lines
 
 
+def fidelity_table(resolutions, from_json: bool) -> list[str]:
+    """The 2.5 V end point (Aitken) before → after the curved remesh and the mirrored chamber.
+
+    before: the stored runs ``<resolution>_aitken_p2_h<h>.json`` of the code at commit b63133d
+    (netgen chamber mesh, straight elements after a remesh); after: this code on the netgen
+    chamber mesh (membrane kept curved through the remesh) and on the mirrored one (the default).
+    z max / z min: the extent of the membrane along the cell's axis at 2.5 V (mid-plane
+    symmetry: z min = −z max).
+    """
+    lines = ["| resolution | code / chamber mesh | remeshes | F½ (pN) | axial / transverse / polar "
+             "(µm) | area change | volume change | z max / z min (µm) | fixed-point its | "
+             "total (s) |", "|---" * 10 + "|"]
+    for res in resolutions:
+        old = RUNS / f"{res}_aitken_p2_h{RESOLUTIONS[res]['far_h'] * 1e6:g}.json"
+        rows = [("b63133d / netgen", json.loads(old.read_text()) if old.exists() else None)]
+        for chamber in ("netgen", "mirrored"):
+            rows.append((f"this / {chamber}", run(Settings(resolution=res, acceleration="aitken",
+                                                           chamber_mesh=chamber),
+                                                  from_json, f"_{chamber}")))
+        for label, r in rows:
+            if r is None:
+                continue
+            last = r["steps"][-1]
+            z = last.get("polar_extent_m")
+            lines.append(
+                f"| {res} | {label} | {r['counts'].get('remeshes', 0)} | "
+                f"{last['half_force_N'] * 1e12:.1f} | {last['axial_m'] * 1e6:.3f} / "
+                f"{last['transverse_m'] * 1e6:.3f} / {last['polar_m'] * 1e6:.3f} | "
+                f"{100 * r['area_change']:+.3f} % | {100 * r['volume_change']:+.3f} % | "
+                + (f"{z[1] * 1e6:+.4f} / {z[0] * 1e6:+.4f} | " if z else "— | ")
+                + f"{sum(s['fixed_point_iterations'] for s in r['steps'])} | "
+                f"{r['wall_times_s']['total']:.0f} |")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resolutions", nargs="*", default=list(RESOLUTIONS))
     parser.add_argument("--accelerations", nargs="*", default=["none", "aitken", "anderson"])
     parser.add_argument("--refine", action="store_true",
                         help="also run the electric refinement study at paper resolution")
+    parser.add_argument("--fidelity", action="store_true",
+                        help="only the before → after table of the 2.5 V end point (Aitken)")
     parser.add_argument("--from-json", action="store_true",
                         help="rebuild the tables from benchmarks/electrodeform_runs/")
     args = parser.parse_args()
     RUNS.mkdir(exist_ok=True)
+    if args.fidelity:
+        text = ["## The 2.5 V end point before → after (curved remesh, mirrored chamber mesh)",
+                "", fidelity_table.__doc__.split("\n\n")[1].strip(), "",
+                *fidelity_table(args.resolutions, args.from_json)]
+        print("\n".join(text))
+        return
     text = ["# Electro-deformation (paper §5.3): cost, fixed-point iterations, electric refinement",
             "", f"Produced by `benchmarks/electrodeform.py` on a machine with {os.cpu_count()} "
             "cores; 8 quadratic potential steps to 2.5 V at 500 kHz, δ = 1e-3, Table 1 and "

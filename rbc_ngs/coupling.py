@@ -10,10 +10,13 @@ iterated until the relative change of the nodal coordinates is below δ = 1e-3 (
 recomputed on the current geometry at every iteration, so the load stiffness (45) is not needed.
 
 Mesh motion. The membrane displacement is extended into the electric volume as an order-1 vector H1
-field (Dirichlet data: the membrane displacement, zero on every outer boundary) and applied with
-``mesh.SetDeformation``. The electric mesh is curved to order p, and NGSolve adds the deformation to
-the curved element map: the deformed membrane is the reference (curved) surface plus the piecewise
-linear interpolant of the vertex displacements. Its vertices are exactly the shell's vertices; between
+field (Dirichlet data: the membrane displacement, zero on the outer boundary — on a symmetry plane
+of the one-eighth model only the normal component, so that its vertices slip in the plane) and
+applied with ``mesh.SetDeformation``. The electric mesh is curved to order p (by ``Curve``, or, for a
+mesh without CAD geometry — mirrored or remeshed — by an order-p deformation of its straight
+elements, :func:`rbc_ngs.geometry.curve_membrane`, to which the extension is added): the deformed
+membrane is the reference (curved) surface plus the piecewise linear interpolant of the vertex
+displacements, before and after a :func:`remesh`. Its vertices are exactly the shell's vertices; between
 them the reference curvature (a bump of size O(h²κ) over each flat shell triangle) is carried along
 unrotated — an O(h²) geometric inconsistency, the same order as the flat shell facets themselves.
 The extension operator is updated after every converged potential step (:meth:`MeshMotion.rebase`).
@@ -46,7 +49,8 @@ class MeshMotion:
 
     `vertex_numbers[i]` is the NGSolve vertex number of membrane vertex i (as in
     :class:`rbc_ngs.geometry.MembraneSurface`). Dirichlet data: the membrane displacement on
-    `bcname`, zero on the outer faces; interior faces other than the membrane (e.g. the cut
+    `bcname`, zero on the outer faces (on ``symmetry_x|y|z`` the normal component only: vertices
+    slip in the symmetry planes); interior faces other than the membrane (e.g. the cut
     ``cell_interior`` of a split cell) move freely. `extension`:
 
     - ``"harmonic"``: componentwise Laplace problem, −Δd = 0;
@@ -58,6 +62,8 @@ class MeshMotion:
 
     `displacement` (n, 3), m: the membrane displacement the mesh already contains (a mesh made by
     :func:`remesh`); later displacements are measured from the same membrane reference.
+    `curvature`: the deformation that curves a mesh without CAD geometry (``domain.curvature``);
+    the mesh's deformation is then that curvature plus the extension.
 
     Updated reference: the extension operator is assembled on a *base* configuration, initially
     the reference mesh; :meth:`rebase` (called after each converged potential step) re-assembles

@@ -430,3 +430,96 @@ def curve_membrane(mesh, vertex_numbers, curvature: MembraneCurvature, *, source
             bump *= np.where(points[list(target)].mean(axis=0) < 0.0, -1.0, 1.0)[:, None]
         values[:, dofs] = bump
     return gf
+
+
+def mirrored_chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6,
+                            field_axis: int = 0, order: int = 2, **kwargs) -> ElectricDomain:
+    """The chamber of :func:`chamber_domain` (unrotated cell) with a mirror-symmetric mesh.
+
+    The octant x, y, z ≥ 0 is meshed by netgen (`kwargs`: :func:`electric_domain`'s mesh sizes)
+    and reflected about the three coordinate planes: every tetrahedron, membrane triangle and
+    outer face has its mirror images in the mesh, so a mirror-symmetric problem stays
+    mirror-symmetric to solver tolerance (a netgen mesh of the whole chamber is not symmetric).
+    The cell is split by the plane normal to the field axis (``cell_interior``), as with
+    ``split_axis=field_axis``. Mirrored triangles list their vertices so that the first edge
+    (the shell's lattice axis, eq. 48) is the mirror image of the original's. The membrane is
+    curved to `order` by the octant's curved geometry, reflected (:func:`curve_membrane`;
+    order ≤ 3).
+    """
+    import netgen.meshing as nm
+    from ngsolve import Mesh
+
+    if "rotation" in kwargs or "split_axis" in kwargs or "symmetric" in kwargs:
+        raise ValueError("mirrored_chamber_domain: the unrotated cell only, split normal to "
+                         "the field axis (no rotation, split_axis or symmetric)")
+    if int(order) != order or not 1 <= order <= 3:
+        raise ValueError(f"order must be 1, 2 or 3 for a mirrored mesh, got {order!r}")
+    octant = chamber_domain(electrode_size=electrode_size, gap=gap, field_axis=field_axis,
+                            symmetric=True, order=order, **kwargs)
+    ngmesh = octant.mesh.ngmesh
+    materials = ("",) + tuple(octant.mesh.GetMaterials())
+    points = np.asarray(ngmesh.Coordinates()).copy()
+    scale = np.abs(points).max()
+    points[np.abs(points) < 1e-9 * scale] = 0.0  # plane points lie on their planes exactly
+    signs = np.array(np.meshgrid([1, -1], [1, -1], [1, -1], indexing="ij")).reshape(3, -1).T
+    copies = np.concatenate([points * s for s in signs])
+    _, first, merged = np.unique(np.round(copies / (1e-9 * scale)), axis=0, return_index=True,
+                                 return_inverse=True)
+    merged = merged.ravel().reshape(len(signs), len(points))   # copy k, octant point i → new
+    origin = first % len(points)                                  # new point → octant point
+
+    def domain(d, s):  # new domain numbers: 1 cell (x_f > 0), 2 cell (x_f < 0), 3 medium
+        return 0 if d == 0 else 3 if materials[d] != "cell" else 1 if s[field_axis] > 0 else 2
+
+    new = nm.Mesh(dim=3)
+    ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in copies[first]]
+    for k, name in enumerate(("cell", "cell", "medium")):
+        new.SetMaterial(k + 1, name)
+    faces = {}
+
+    def face(name, domin, domout):
+        if (name, domin, domout) not in faces:
+            faces[name, domin, domout] = len(faces) + 1
+            new.Add(nm.FaceDescriptor(surfnr=len(faces), domin=domin, domout=domout,
+                                      bc=len(faces)))
+            new.SetBCName(len(faces) - 1, name)
+        return faces[name, domin, domout]
+
+    elements = ngmesh.Elements2D().NumPy()
+    triangles = np.asarray(elements["nodes"])[:, :3] - 1
+    split = f"symmetry_{'xyz'[field_axis]}"
+    for k, s in enumerate(signs):
+        odd = np.prod(s) < 0
+        for index, tri in zip(np.asarray(elements["index"]), triangles):
+            fd = ngmesh.FaceDescriptor(int(index))
+            name, domin, domout = fd.bcname, domain(fd.domin, s), domain(fd.domout, s)
+            if name.startswith("symmetry_"):
+                # a cut plane is interior to the mirrored mesh; only the one through the cell
+                # normal to the field is kept (once), as the cut between the two half cells
+                if name != split or s[field_axis] < 0 or 3 in (domin, domout):
+                    continue
+                name, domin, domout = "cell_interior", domin or 2, domout or 2
+            elif name == "electrode_2" and s[field_axis] < 0:
+                name = "electrode_1"
+            # membrane_surface reverses the triangles whose domout is the cell: the permutation
+            # keeps its first edge the mirror image of the original's
+            if odd:
+                tri = tri[[2, 1, 0]] if materials[fd.domout] == "cell" else tri[[1, 0, 2]]
+            new.Add(nm.Element2D(face(name, domin, domout), [ids[merged[k, i]] for i in tri]))
+    volume = ngmesh.Elements3D().NumPy()
+    for k, s in enumerate(signs):
+        odd = np.prod(s) < 0
+        for index, tet in zip(np.asarray(volume["index"]), np.asarray(volume["nodes"])[:, :4] - 1):
+            tet = tet[[1, 0, 2, 3]] if odd else tet
+            new.Add(nm.Element3D(domain(int(index), s), [ids[merged[k, i]] for i in tet]))
+    mesh = Mesh(new)
+    source = membrane_surface(octant.mesh)
+    local = np.full(len(points), -1)
+    local[source.vertex_numbers] = np.arange(len(source.vertex_numbers))
+    vertex_numbers = membrane_surface(mesh).vertex_numbers
+    curvature = curve_membrane(mesh, vertex_numbers,
+                               membrane_curvature(octant.mesh, source.vertex_numbers, order),
+                               source=local[origin[vertex_numbers]])
+    mesh.SetDeformation(curvature)
+    return ElectricDomain(mesh=mesh, order=int(order), field_axis=field_axis, symmetric=False,
+                          half_lengths=octant.half_lengths, curvature=curvature)

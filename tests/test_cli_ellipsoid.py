@@ -48,3 +48,26 @@ def test_exit_status_of_the_console_command():
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "field" in proc.stderr
+
+
+def test_moved_and_remeshed_meshes_are_as_accurate_as_a_direct_mesh(tmp_path, capsys):
+    """Issue 7, point 2: the paper's ellipsoid meshed with semi-axes 15 % / 10 % / 11 % off and
+    moved onto it by the coupling's mesh motion (and remeshed): traction error ≤ 2 × that of
+    the directly meshed target at the same (coarse) resolution."""
+    results = {}
+    for name, flags in (("direct", []),
+                        ("moved", ["--moved-from", "6.0e-6", "2.55e-6", "1.35e-6"]),
+                        ("remeshed", ["--moved-from", "6.0e-6", "2.55e-6", "1.35e-6", "--remesh"])):
+        report = tmp_path / f"{name}.json"
+        assert main(["ellipsoid", "--resolution", "coarse", "--json", str(report), *flags]) == 0
+        results[name] = json.loads(report.read_text())
+    assert "mesh moved from" in capsys.readouterr().out
+    direct = results["direct"]["error_traction_l2"]
+    for name in ("moved", "remeshed"):
+        r = results[name]
+        assert r["inputs"]["moved_from_m"] == [6.0e-6, 2.55e-6, 1.35e-6]
+        assert r["inputs"]["remesh"] == (name == "remeshed")
+        assert r["error_traction_l2"] <= 2.0 * direct
+        assert abs(r["half_force_relative_error"]) < 5e-3
+    assert main(["ellipsoid", "--remesh"]) == 2  # a remesh needs a moved mesh
+    assert "moved_from" in capsys.readouterr().err

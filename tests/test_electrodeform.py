@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from rbc_ngs import cli
+from rbc_ngs import cli, coupling
 from rbc_ngs.experiments import electrodeform
 from rbc_ngs.experiments.electrodeform import Settings, simulate
 
@@ -110,6 +110,44 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
     assert (tmp_path / "electric_mesh_000.vol").exists()
     resumed = simulate(Settings(**TINY), out=tmp_path, resume=True, progress=False)
     assert _same(_table(resumed["steps"]), _table(uninterrupted["steps"]))
+
+
+def test_degraded_mesh_inside_a_step_is_remeshed_not_split():
+    # a mesh motion that fails inside a step (here: any motion, threshold ~1) must lead to a
+    # remesh at the converged state and the step solved on the new mesh, not to a split step
+    problem = electrodeform.ElectroDeformation(Settings(**TINY))
+    zero = np.zeros_like(problem.surface.vertices)
+    first = problem.step(electrodeform.State(0.0, zero, zero), 0.5)
+    assert problem.counts["remeshes"] == 0
+    problem.motion.min_quality = 1.0 - 1e-13
+    second = problem.step(first, 1.0)
+    assert second.voltage == 1.0 and problem.counts["remeshes"] == 1
+    assert second.record["relative_changes"][-1] < 1e-3
+    # on a fresh mesh (quality 1 at its base) a failing motion is not remeshed again: split
+    problem.motion.min_quality = 1.0 - 1e-13
+    with pytest.raises(coupling.MeshQualityError):
+        problem.step(second, 1.2)
+    assert problem.counts["remeshes"] == 1
+
+
+def _mirror_partners(points, signs):
+    key = {tuple(k): i for i, k in enumerate(np.round(points / 1e-15).astype(np.int64))}
+    return np.array([key[tuple(k)] for k in np.round(points * signs / 1e-15).astype(np.int64)])
+
+
+def test_mirrored_chamber_gives_a_mirror_symmetric_cell(tiny):
+    # the default chamber mesh is mirror-symmetric: so is the deformation, to solver tolerance
+    result, _ = tiny
+    assert result["mesh"]["chamber"] == "mirrored"
+    problem = electrodeform.ElectroDeformation(Settings(**TINY))
+    state = problem.step(electrodeform.State(0.0, *(np.zeros_like(problem.surface.vertices),) * 2),
+                         1.0)
+    x, u = problem.surface.vertices, state.u
+    for signs in (np.array([-1, 1, 1]), np.array([1, -1, 1]), np.array([1, 1, -1])):
+        partner = _mirror_partners(x, signs)
+        assert np.abs(u[partner] - u * signs).max() < 1e-9 * np.abs(u).max()
+    low, high = state.record["polar_extent_m"]
+    assert abs(low + high) < 1e-9 * high
 
 
 @pytest.mark.parametrize("changes, field", [

@@ -84,3 +84,43 @@ def test_unknown_boundary_name():
 def test_chamber_rejects_small_gap():
     with pytest.raises(ValueError, match="gap"):
         geometry.chamber_domain(gap=5e-6)
+
+
+def _mirror_partners(points, signs):
+    """Index of the mirror image (points * signs) of every point (KeyError if one is missing)."""
+    key = {tuple(k): i for i, k in enumerate(np.round(points / 1e-15).astype(np.int64))}
+    return np.array([key[tuple(k)] for k in np.round(points * signs / 1e-15).astype(np.int64)])
+
+
+def test_mirrored_chamber_mesh_is_mirror_symmetric():
+    from ngsolve import BND, CoefficientFunction, Integrate, x, y, z
+
+    domain = geometry.mirrored_chamber_domain(order=2, membrane_h=1.5e-6, far_h=8e-6)
+    mesh = domain.mesh
+    assert sorted(set(mesh.GetBoundaries())) == ["cell_interior", "electrode_1", "electrode_2",
+                                                 "insulated", "membrane"]
+    surface = geometry.membrane_surface(mesh)
+    v, t = surface.vertices, surface.triangles
+    for signs in ([-1, 1, 1], [1, -1, 1], [1, 1, -1]):
+        partner = _mirror_partners(v, np.array(signs))
+        # each triangle's mirror image is a triangle, listed from its first edge's image
+        triangles = {tuple(sorted(tri)) for tri in t}
+        assert all(tuple(sorted(partner[tri])) in triangles for tri in t)
+        first = {frozenset(tri[:2]) for tri in t}
+        assert all(frozenset(partner[tri[:2]]) in first for tri in t)
+    # outward orientation of the mirrored triangles (the enclosed volume is positive)
+    a, b, c = (v[t[:, i]] for i in range(3))
+    assert np.einsum("ij,ij->", a, np.cross(b, c)) > 0
+    # the curved membrane is the octant's, reflected: 8 × its area, odd moments vanish
+    octant = geometry.chamber_domain(order=2, membrane_h=1.5e-6, far_h=8e-6, symmetric=True)
+
+    def moments(m):
+        region = m.Boundaries("membrane")
+        return np.array([Integrate(f, m, BND, order=8, definedon=region)
+                         for f in (CoefficientFunction(1.0), x * x, x, y * z)])
+
+    full, eighth = moments(mesh), moments(octant.mesh)
+    assert np.allclose(full[:2], 8 * eighth[:2], rtol=1e-12, atol=0)
+    assert np.all(np.abs(full[2:]) < 1e-12 * full[1])
+    with pytest.raises(ValueError, match="rotation"):
+        geometry.mirrored_chamber_domain(rotation=np.eye(3))

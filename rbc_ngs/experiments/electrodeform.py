@@ -45,6 +45,7 @@ RESOLUTIONS = {
 # medium path, linear beat quadratic from the fourth step on (prediction errors 2.0-7.0e-2 against
 # 2.6-9.7e-2 of the coordinates: the steps grow faster than the path stays polynomial)
 PREDICTOR_DEGREE = 1
+CHAMBER_MESHES = ("mirrored", "netgen")
 REMESH_QUALITY = 0.3  # remesh after a converged step whose mesh quality fell below this
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
          "average_fixed_point_iterations": 3.4, "analytic_ellipsoid_half_force_N": 230e-12}
@@ -68,6 +69,9 @@ class Settings:
     tolerance: float = 1e-3           # δ of §4.3
     max_iterations: int = 10          # fixed-point iterations before a step is split
     max_splits: int = 4               # splits of one scheduled step
+    # "mirrored": the octant meshed and reflected (mirror-symmetric mesh, unrotated cell only);
+    # "netgen": the whole chamber meshed by netgen; None: mirrored unless the cell is rotated
+    chamber_mesh: str | None = None
 
     def __post_init__(self):
         if not (isinstance(self.voltage_max, (int, float)) and math.isfinite(self.voltage_max)
@@ -99,11 +103,24 @@ class Settings:
             if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-10) \
                     or np.linalg.det(R) < 0:
                 raise ValueError(f"rotation must be a proper 3×3 rotation matrix, got {self.rotation!r}")
+        if self.chamber_mesh not in (None, *CHAMBER_MESHES):
+            raise ValueError(f"chamber_mesh must be one of {', '.join(CHAMBER_MESHES)}, "
+                             f"got {self.chamber_mesh!r}")
+        if self.chamber_mesh == "mirrored" and self.rotation is not None:
+            raise ValueError("chamber_mesh 'mirrored' needs the unrotated cell (rotation None); "
+                             "use 'netgen' for a rotated cell")
         cell = 2 * 3.91e-6  # diameter of the reference cell (Table 2)
         for name in ("gap", "electrode_size"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > cell):
                 raise ValueError(f"{name} must exceed the cell diameter {cell:.3g} m, got {value!r}")
+
+    @property
+    def chamber(self) -> str:
+        """The chamber mesh used: `chamber_mesh`, or its default."""
+        if self.chamber_mesh is not None:
+            return self.chamber_mesh
+        return "mirrored" if self.rotation is None else "netgen"
 
     @property
     def mesh(self) -> dict:
@@ -157,15 +174,20 @@ class ElectroDeformation:
 
     def __init__(self, settings: Settings, electrical: ElectricalParameters | None = None,
                  membrane: MembraneParameters | None = None):
-        from ..geometry import chamber_domain, membrane_curvature, membrane_surface
+        from ..geometry import (chamber_domain, membrane_curvature, membrane_surface,
+                                mirrored_chamber_domain)
         from ..mechanics import ShellModel
 
         start = time.perf_counter()
         self.settings = settings
         self.electrical = electrical or ElectricalParameters(frequency=settings.frequency)
         mesh = settings.mesh
-        self.domain = chamber_domain(electrode_size=settings.electrode_size, gap=settings.gap,
-                                     rotation=settings.rotation, split_axis=0, **mesh)
+        if settings.chamber == "mirrored":  # a mirror-symmetric mesh (see RESULTS_electrodeform)
+            self.domain = mirrored_chamber_domain(electrode_size=settings.electrode_size,
+                                                  gap=settings.gap, **mesh)
+        else:
+            self.domain = chamber_domain(electrode_size=settings.electrode_size, gap=settings.gap,
+                                         rotation=settings.rotation, split_axis=0, **mesh)
         rotation = np.eye(3) if settings.rotation is None else np.asarray(settings.rotation, float)
         self.polar_axis = rotation[:, 2]  # the cell's symmetry axis
         self.surface = membrane_surface(self.domain.mesh)   # the shell's reference
@@ -331,7 +353,9 @@ class ElectroDeformation:
         axial, transverse, polar = diameters(x, np.eye(3)[self.domain.field_axis],
                                              self.polar_axis)
         half = self.last["half_force"]
+        polar_extent = x @ self.polar_axis  # min and max: the mid-plane symmetry
         return {"voltage_V": state.voltage, "half_force_N": float(np.linalg.norm(half)),
+                "polar_extent_m": (float(polar_extent.min()), float(polar_extent.max())),
                 "half_force_vector_N": half, "axial_m": axial, "transverse_m": transverse,
                 "polar_m": polar, "fixed_point_iterations": iterations,
                 "relative_changes": changes, "newton_iterations": newton_iterations,
@@ -450,7 +474,8 @@ def _result(problem: ElectroDeformation, inputs: dict, steps: list, total: float
     result = {
         "inputs": inputs,
         "electrical": dataclasses.asdict(problem.electrical),
-        "mesh": {"membrane_triangles": len(problem.surface.triangles),
+        "mesh": {"chamber": problem.settings.chamber,
+                 "membrane_triangles": len(problem.surface.triangles),
                  "membrane_vertices": len(problem.surface.vertices),
                  "tetrahedra": problem.domain.mesh.ne, "order": problem.domain.order,
                  "electric_ndof": last["electric_ndof"]},
@@ -512,6 +537,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fixed-point iterations before a step is split")
     parser.add_argument("--max-splits", type=int, default=d.max_splits,
                         help="splits allowed per scheduled step")
+    parser.add_argument("--chamber-mesh", choices=CHAMBER_MESHES,
+                        help="mirrored: the octant meshed and reflected (mirror-symmetric; the "
+                             "default for the unrotated cell); netgen: the whole chamber meshed "
+                             "by netgen (the default for a rotated cell)")
     parser.add_argument("--resume", action="store_true",
                         help="continue from the last converged step in --out")
     parser.add_argument("--no-progress", "--quiet", dest="progress", action="store_false",
@@ -532,7 +561,8 @@ def run(args) -> dict:
 
 def summary(result: dict) -> str:
     m = result["mesh"]
-    lines = [f"electro-deformation (§5.3): {m['membrane_triangles']} membrane triangles, "
+    lines = [f"electro-deformation (§5.3): {m['chamber']} chamber mesh, "
+             f"{m['membrane_triangles']} membrane triangles, "
              f"{m['tetrahedra']} tetrahedra, p = {m['order']}, {m['electric_ndof']} electric dofs, "
              f"acceleration {result['inputs']['acceleration']}",
              f"{'Ψ (V)':>8} {'F½ (pN)':>9} {'axial':>7} {'transv':>7} {'polar':>7} (µm) "
