@@ -120,7 +120,7 @@ def test_mirrored_chamber_mesh_is_mirror_symmetric():
                          for f in (CoefficientFunction(1.0), x * x, x, y * z)])
 
     full, eighth = moments(mesh), moments(octant.mesh)
-    assert np.allclose(full[:2], 8 * eighth[:2], rtol=1e-12, atol=0)
+    assert np.allclose(full[:2], 8 * eighth[:2], rtol=1e-10, atol=0)  # round-off: 1e-12 seen
     assert np.all(np.abs(full[2:]) < 1e-12 * full[1])
     with pytest.raises(ValueError, match="rotation"):
         geometry.mirrored_chamber_domain(rotation=np.eye(3))

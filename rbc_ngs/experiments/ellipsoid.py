@@ -13,18 +13,25 @@ solved (the paper's); ``--full`` meshes the whole box, split at x = 0.
 Reported errors are relative L² errors: of Ψ over the domain (computed at the integration points
 against eq. (A.24)), and of f_Γ over the membrane (numerical traction at the integration points of
 the curved membrane versus eqs. (A.28)–(A.29) at the same points scaled onto the ellipsoid). The
-benchmark is run with ideal electrodes (Ce = ∞): the analytic problem has no electrode layer.
+benchmark is run with ideal electrodes (Ce = ∞): the analytic problem has no electrode layer, so
+an ``electrical.electrode_capacitance`` other than ``inf`` is rejected (ValueError).
+
+Python: ``simulate(Settings(...), out=None) -> Result``; ``Result.to_dict()`` is the JSON of
+``rbc-ngs ellipsoid --json``.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
-from ..params import ElectricalParameters
+from .. import checks
+from ..params import ElectricalParameters, electrical_at
 
 PAPER_SEMI_AXES = (7.05e-6, 2.32e-6, 1.22e-6)
 PAPER_FIELD = 1.25e5  # V/m
@@ -36,30 +43,129 @@ RESOLUTIONS = {
 }
 
 
+IDEAL_ELECTRODES = ElectricalParameters(electrode_capacitance=math.inf)
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Inputs of the benchmark (SI), validated on construction. `order`, `membrane_h`,
+    `curvature_safety` None: from `resolution`; `far_h` None: a tenth of the largest box half
+    length. `frequency` is an alias of ``electrical.frequency``; `electrical` must have ideal
+    electrodes (Appendix B has no electrode layer). `export_traction`: CSV file of the vertex
+    tractions, or None. `refinements`: uniform refinements of the generated mesh.
+
+    `moved_from` (semi-axes, m): mesh that ellipsoid instead and move the mesh with the coupled
+    experiment's mesh motion (:class:`rbc_ngs.coupling.MeshMotion`, one increment) so that the
+    membrane vertices land on the ellipsoid of `semi_axes` (displacement by the linear map
+    between the two); with `remesh`, the moved mesh is then remeshed as the coupled experiment
+    does (:func:`rbc_ngs.coupling.remesh`). The errors are against Appendix B for `semi_axes`."""
+
+    semi_axes: tuple = PAPER_SEMI_AXES    # m, AX along the field x
+    field: float = PAPER_FIELD            # E∞, V/m
+    frequency: float | None = None        # Hz, alias of electrical.frequency
+    resolution: str = "coarse"
+    order: int | None = None
+    membrane_h: float | None = None       # m
+    far_h: float | None = None            # m
+    curvature_safety: float | None = None
+    grading: float = 0.3
+    box_factor: float = 80.0
+    bc: str = "faces"
+    symmetric: bool = True
+    solver: str = "auto"
+    refinements: int = 0
+    moved_from: tuple | None = None       # m
+    remesh: bool = False
+    export_traction: str | None = None
+    electrical: ElectricalParameters | None = None
+
+    UNITS: ClassVar[dict] = {"semi_axes": "m", "field": "V_per_m", "frequency": "Hz",
+                             "membrane_h": "m", "far_h": "m", "moved_from": "m"}
+    PATHS: ClassVar[tuple] = ("export_traction",)  # relative to a config file that gives them
+
+    def __post_init__(self):
+        def put(name, value):
+            object.__setattr__(self, name, value)
+
+        put("semi_axes", checks.reals("semi_axes", self.semi_axes, 3, 0.0, low_open=True))
+        put("field", checks.real("field", self.field))
+        electrical = electrical_at(self.frequency, self.electrical, IDEAL_ELECTRODES)
+        if not electrical.ideal_electrodes:
+            raise ValueError("electrical.electrode_capacitance must be inf: the ellipsoid "
+                             "benchmark has ideal electrodes (Appendix B has no electrode layer), "
+                             f"got {electrical.electrode_capacitance!r}")
+        put("electrical", electrical)
+        put("frequency", electrical.frequency)
+        checks.choice("resolution", self.resolution, sorted(RESOLUTIONS))
+        if self.order is not None:
+            put("order", checks.integer("order", self.order, 1, 8))
+        for name in ("membrane_h", "far_h", "curvature_safety"):
+            if getattr(self, name) is not None:
+                put(name, checks.real(name, getattr(self, name), 0.0, low_open=True))
+        put("grading", checks.real("grading", self.grading, 0.0, low_open=True))
+        put("box_factor", checks.real("box_factor", self.box_factor, 2.0, low_open=True))
+        checks.choice("bc", self.bc, ("faces", "exact"))
+        put("symmetric", checks.flag("symmetric", self.symmetric))
+        checks.choice("solver", self.solver, ("auto", "direct", "cg"))
+        put("refinements", checks.integer("refinements", self.refinements, 0))
+        if self.moved_from is not None:
+            put("moved_from", checks.reals("moved_from", self.moved_from, 3, 0.0, low_open=True))
+        put("remesh", checks.flag("remesh", self.remesh))
+        if self.remesh and self.moved_from is None:
+            raise ValueError("remesh needs moved_from (the remesh of a moved mesh)")
+        put("export_traction", checks.optional_path("export_traction", self.export_traction))
+
+    @property
+    def mesh(self) -> dict:
+        """order, membrane_h, curvature_safety (the preset's unless given) and far_h."""
+        preset = dict(RESOLUTIONS[self.resolution], far_h=self.far_h)
+        return {k: preset[k] if getattr(self, k) is None else getattr(self, k) for k in preset}
+
+
+@dataclasses.dataclass
+class Result:
+    """A finished benchmark: `data` (every reported number, :meth:`to_dict`) and the live objects
+    (`domain`, `solution`, `fields`: :class:`~rbc_ngs.electric.MembraneFields`, `exact`:
+    :class:`~rbc_ngs.electric.CoatedEllipsoid`) for plots and further evaluation."""
+
+    data: dict
+    domain: object
+    solution: object
+    fields: object
+    exact: object
+
+    def to_dict(self) -> dict:
+        """Every reported number (SI, JSON-ready): the JSON of ``rbc-ngs ellipsoid --json``."""
+        return self.data
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    d = Settings()
     parser.add_argument("--semi-axes", nargs=3, type=float, metavar=("AX", "AY", "AZ"),
-                        default=list(PAPER_SEMI_AXES), help="semi-axes (m), AX along the field x")
-    parser.add_argument("--field", type=float, default=PAPER_FIELD, help="E∞ (V/m)")
-    parser.add_argument("--frequency", type=float, default=ElectricalParameters.frequency,
-                        help="frequency (Hz)")
-    parser.add_argument("--resolution", choices=sorted(RESOLUTIONS), default="coarse",
+                        default=list(d.semi_axes), help="semi-axes (m), AX along the field x")
+    parser.add_argument("--field", type=float, default=d.field, help="E∞ (V/m)")
+    parser.add_argument("--frequency", type=float, default=d.frequency,
+                        help="frequency (Hz), alias of electrical.frequency")
+    parser.add_argument("--resolution", choices=sorted(RESOLUTIONS), default=d.resolution,
                         help="preset of order and mesh sizes (explicit flags override it)")
     parser.add_argument("--order", type=int, help="polynomial order p (mesh curved to p)")
     parser.add_argument("--membrane-h", type=float, help="mesh size on the membrane (m)")
     parser.add_argument("--far-h", type=float, help="mesh size far from the cell (m)")
     parser.add_argument("--curvature-safety", type=float,
                         help="netgen curvaturesafety (refines the strongly curved tips)")
-    parser.add_argument("--grading", type=float, default=0.3, help="netgen mesh grading")
-    parser.add_argument("--box-factor", type=float, default=80.0,
+    parser.add_argument("--grading", type=float, default=d.grading, help="netgen mesh grading")
+    parser.add_argument("--box-factor", type=float, default=d.box_factor,
                         help="box sides / semi-axes (the paper: 80)")
-    parser.add_argument("--bc", choices=("faces", "exact"), default="faces",
+    parser.add_argument("--bc", choices=("faces", "exact"), default=d.bc,
                         help="faces: voltage between the faces normal to the field (paper); "
                              "exact: analytic potential on the outer boundary")
     parser.add_argument("--full", dest="symmetric", action="store_false",
                         help="mesh the whole box (default: the one-eighth model)")
-    parser.add_argument("--solver", choices=("auto", "direct", "cg"), default="auto",
+    parser.add_argument("--solver", choices=("auto", "direct", "cg"), default=d.solver,
                         help="linear solver: direct (sparse Cholesky), cg (CG with a two-level "
                              "preconditioner) or auto (direct up to 25,000 dofs, else cg)")
+    parser.add_argument("--refinements", type=int, default=d.refinements,
+                        help="uniform refinements of the generated mesh")
     parser.add_argument("--moved-from", nargs=3, type=float, metavar=("AX0", "AY0", "AZ0"),
                         help="mesh the ellipsoid of these semi-axes (m) and move the mesh with the "
                              "coupling's mesh motion onto --semi-axes (a mesh-motion check)")
@@ -107,42 +213,22 @@ def appendix_b_admittance(exact, coordinates):
     return exact.params.membrane_admittance / exact.mean_support * support
 
 
-def _settings(args) -> dict:
-    preset = RESOLUTIONS[args.resolution]
-    chosen = {key: preset[key] if getattr(args, key) is None else getattr(args, key)
-              for key in ("order", "membrane_h", "curvature_safety")}
-    chosen["far_h"] = args.far_h
-    if int(chosen["order"]) != chosen["order"] or not 1 <= chosen["order"] <= 8:
-        raise ValueError(f"order must be an integer in [1, 8], got {chosen['order']!r}")
-    for key, value in (("curvature-safety", chosen["curvature_safety"]), ("grading", args.grading)):
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{key} must be finite and > 0, got {value!r}")
-    return chosen
-
-
-def _positive_axes(name, values) -> np.ndarray:
-    axes = np.asarray(values, dtype=float)
-    if axes.shape != (3,) or not np.all(np.isfinite(axes)) or np.any(axes <= 0):
-        raise ValueError(f"{name} must be three finite semi-axes > 0 m, got {values!r}")
-    return axes
-
-
 def _moved(domain, meshed, target, remesh: bool, far_h, grading: float):
     """`domain` (the ellipsoid `meshed`) moved by the coupling's mesh motion onto the ellipsoid
     `target` (membrane vertex x → diag(target/meshed) x), remeshed if `remesh` (far field
     `far_h`, m, default a tenth of the largest box half length, as meshed). Returns
-    (domain, {"quality": of the moved mesh})."""
+    (domain, quality of the moved mesh)."""
     from .. import coupling
     from ..geometry import membrane_surface
 
     surface = membrane_surface(domain.mesh)
     motion = coupling.MeshMotion(domain.mesh, surface.vertex_numbers, unit=domain.unit)
-    stretch = np.asarray(target, dtype=float) / meshed - 1.0
+    stretch = np.asarray(target, dtype=float) / np.asarray(meshed, dtype=float) - 1.0
     quality = motion.apply(surface.vertices * stretch)["quality"]
     if remesh:
         far_h = float(np.max(domain.half_lengths)) / 10.0 if far_h is None else far_h
         domain = coupling.remesh(domain, motion, maxh=far_h, grading=grading)
-    return domain, {"quality": quality}
+    return domain, quality
 
 
 def _relative_l2(weights, numerical, exact) -> float:
@@ -153,52 +239,42 @@ def _relative_l2(weights, numerical, exact) -> float:
     return float(np.sqrt(weights @ diff / (weights @ ref)))
 
 
-def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, order=2,
-          membrane_h=0.5e-6, far_h=None, curvature_safety=2.0, grading=0.3, box_factor=80.0,
-          bc="faces", symmetric=True, solver="auto", refinements=0, moved_from=None,
-          remesh=False) -> dict:
-    """Run the benchmark; returns the result dict of :func:`run` plus the live objects under
-    ``"_objects"`` (domain, solution, fields, exact) for plots and further evaluation.
-    `refinements`: uniform refinements of the generated mesh (convergence studies).
-
-    `moved_from` (semi-axes, m): mesh that ellipsoid instead and move the mesh with the coupled
-    experiment's mesh motion (:class:`rbc_ngs.coupling.MeshMotion`, one increment) so that the
-    membrane vertices land on the ellipsoid of `semi_axes` (displacement by the linear map
-    between the two); with `remesh`, the moved mesh is then remeshed as the coupled experiment
-    does (:func:`rbc_ngs.coupling.remesh`). The errors are against Appendix B for `semi_axes`.
-    """
+def simulate(settings: Settings, out=None, *, progress: bool = False) -> Result:
+    """Run the benchmark; with `out`, write ``ellipsoid_membrane.vtp`` there (vertex values of
+    [Ψ], the fields on both sides and the numerical and analytic tractions), and the CSV
+    ``settings.export_traction`` if set. (No progress bar: a single linear solve.)"""
     from ngsolve import TaskManager
 
+    from .. import config
     from ..electric.analytic import CoatedEllipsoid
     from ..electric.fields import (MembraneFields, evaluate, half_cell_force,
                                    membrane_quadrature, volume_quadrature)
     from ..electric.solver import si_coordinates, solve_potential
     from ..geometry import ellipsoid_domain
 
-    if bc not in ("faces", "exact"):
-        raise ValueError(f"bc must be 'faces' or 'exact', got {bc!r}")
-    params = ElectricalParameters(frequency=frequency, electrode_capacitance=math.inf)
-    exact = CoatedEllipsoid(semi_axes, field, params, field_axis=0)
-    if remesh and moved_from is None:
-        raise ValueError("remesh needs moved_from (the remesh of a moved mesh)")
+    s, mesh_sizes = settings, settings.mesh
+    order, params, field = mesh_sizes["order"], s.electrical, s.field
+    exact = CoatedEllipsoid(s.semi_axes, field, params, field_axis=0)
     t0 = time.perf_counter()
     # (netgen meshes on its own threads; a TaskManager around it only adds contention)
-    meshed = semi_axes if moved_from is None else _positive_axes("moved_from", moved_from)
-    domain = ellipsoid_domain(meshed, box_factor=box_factor, field_axis=0, symmetric=symmetric,
-                              order=order, membrane_h=membrane_h, far_h=far_h, grading=grading,
-                              curvaturesafety=curvature_safety, split_axis=None if symmetric else 0,
-                              refinements=refinements)
-    motion = None
-    if moved_from is not None:
-        domain, motion = _moved(domain, meshed, semi_axes, remesh, far_h, grading)
+    meshed = s.semi_axes if s.moved_from is None else s.moved_from
+    domain = ellipsoid_domain(meshed, box_factor=s.box_factor, field_axis=0,
+                              symmetric=s.symmetric, order=order,
+                              membrane_h=mesh_sizes["membrane_h"], far_h=mesh_sizes["far_h"],
+                              grading=s.grading, curvaturesafety=mesh_sizes["curvature_safety"],
+                              split_axis=None if s.symmetric else 0, refinements=s.refinements)
+    quality = None
+    if s.moved_from is not None:
+        domain, quality = _moved(domain, meshed, s.semi_axes, s.remesh, mesh_sizes["far_h"],
+                                 s.grading)
     t_mesh = time.perf_counter() - t0
     X = si_coordinates(domain)
     h = domain.half_lengths[0]
     solution = solve_potential(
         domain, params, {"electrode_1": field * h, "electrode_2": -field * h},
         admittance=appendix_b_admittance(exact, X),
-        boundary_potential=analytic_potential_cf(exact, X) if bc == "exact" else None,
-        solver=solver)
+        boundary_potential=analytic_potential_cf(exact, X) if s.bc == "exact" else None,
+        solver=s.solver)
 
     t0 = time.perf_counter()
     quad = 2 * order + 2
@@ -222,18 +298,12 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
     analytic_force = exact.half_force()
     t_post = time.perf_counter() - t0
 
-    result = {
-        "inputs": {"semi_axes_m": list(map(float, semi_axes)), "field_V_per_m": float(field),
-                   "moved_from_m": None if moved_from is None else list(map(float, moved_from)),
-                   "remesh": bool(remesh),
-                   "frequency_Hz": float(frequency), "order": int(order),
-                   "membrane_h_m": float(membrane_h),
-                   "far_h_m": None if far_h is None else float(far_h),
-                   "curvature_safety": float(curvature_safety), "grading": float(grading),
-                   "box_factor": float(box_factor), "bc": bc, "symmetric": bool(symmetric),
-                   "refinements": int(refinements),
-                   "solver": solver, "membrane_admittance": "Y0 p(x)/<p> (eq. A.18)",
-                   "electrical_parameters": dict(vars(params))},
+    data = {
+        **config.echo(s),
+        "mesh": {"order": int(order), "membrane_h_m": float(mesh_sizes["membrane_h"]),
+                 "far_h_m": None if mesh_sizes["far_h"] is None else float(mesh_sizes["far_h"]),
+                 "curvature_safety": float(mesh_sizes["curvature_safety"])},
+        "membrane_admittance": "Y0 p(x)/<p> (eq. A.18)",
         "ndof": int(solution.ndof),
         "n_elements": int(domain.mesh.ne),
         "n_vertices": int(domain.mesh.nv),
@@ -247,53 +317,45 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
         "half_force_N": force,
         "analytic_half_force_N": analytic_force,
         "half_force_relative_error": float(force[0] / analytic_force[0] - 1.0),
-        "mesh_quality": None if motion is None else motion["quality"],
-        "_objects": {"domain": domain, "solution": solution, "fields": fields, "exact": exact},
+        "mesh_quality": quality,
     }
+    result = Result(data, domain, solution, fields, exact)
+    if s.export_traction or out is not None:
+        _write_outputs(result, s.export_traction, out)
     return result
 
 
-def run(args) -> dict:
-    """The benchmark for parsed CLI `args`; writes --export-traction and --out files."""
+def _write_outputs(result: Result, export_traction, out) -> None:
     from ..electric.fields import vertex_values
     from ..geometry import membrane_surface
-    from ..io import write_csv, write_surface_vtk
+    from ..io import (ELECTRIC_FIELD_CELL, ELECTRIC_FIELD_MEDIUM, TRACTION, TRACTION_ANALYTIC,
+                      TRANSMEMBRANE_POTENTIAL, write_csv, write_surface_vtk)
 
-    settings = _settings(args)
-    result = solve(args.semi_axes, args.field, args.frequency, grading=args.grading,
-                   box_factor=args.box_factor, bc=args.bc, symmetric=args.symmetric,
-                   solver=args.solver, moved_from=args.moved_from, remesh=args.remesh,
-                   **settings)
-    objects = result.pop("_objects")
-    result["inputs"]["resolution"] = args.resolution
-    if args.export_traction or args.out:
-        mesh, fields = objects["domain"].mesh, objects["fields"]
-        surface = membrane_surface(mesh)
-        traction = vertex_values(fields.traction(), mesh, surface)
-        if args.export_traction:
-            write_csv(args.export_traction, {
-                "x": surface.vertices[:, 0], "y": surface.vertices[:, 1],
-                "z": surface.vertices[:, 2], "fx": traction[:, 0], "fy": traction[:, 1],
-                "fz": traction[:, 2]})
-            result["traction_csv"] = str(args.export_traction)
-        if args.out:
-            path = Path(args.out) / "ellipsoid_membrane.vtp"
-            exact = objects["exact"]
-            write_surface_vtk(path, surface.vertices, surface.triangles, point_data={
-                "jump_V": vertex_values(fields.jump, mesh, surface),
-                "E_cell_V_per_m": vertex_values(fields.field("cell"), mesh, surface),
-                "E_medium_V_per_m": vertex_values(fields.field("medium"), mesh, surface),
-                "traction_N_per_m2": traction,
-                "traction_analytic_N_per_m2": exact.traction(surface.vertices)})
-            result["vtk"] = str(path)
-    return result
+    mesh, fields = result.domain.mesh, result.fields
+    surface = membrane_surface(mesh)
+    traction = vertex_values(fields.traction(), mesh, surface)
+    if export_traction:
+        write_csv(export_traction, {
+            "x": surface.vertices[:, 0], "y": surface.vertices[:, 1],
+            "z": surface.vertices[:, 2], "fx": traction[:, 0], "fy": traction[:, 1],
+            "fz": traction[:, 2]})
+        result.data["traction_csv"] = str(export_traction)
+    if out is not None:
+        path = Path(out) / "ellipsoid_membrane.vtp"
+        write_surface_vtk(path, surface.vertices, surface.triangles, point_data={
+            TRANSMEMBRANE_POTENTIAL: vertex_values(fields.jump, mesh, surface),
+            ELECTRIC_FIELD_CELL: vertex_values(fields.field("cell"), mesh, surface),
+            ELECTRIC_FIELD_MEDIUM: vertex_values(fields.field("medium"), mesh, surface),
+            TRACTION: traction,
+            TRACTION_ANALYTIC: result.exact.traction(surface.vertices)})
+        result.data["vtk"] = str(path)
 
 
 def summary(result: dict) -> str:
     inputs, t = result["inputs"], result["wall_times_s"]
     model = "one-eighth" if inputs["symmetric"] else "full"
     lines = [
-        f"coated ellipsoid (paper §5.1): p = {inputs['order']}, {model} model, "
+        f"coated ellipsoid (paper §5.1): p = {result['mesh']['order']}, {model} model, "
         f"bc = {inputs['bc']}, {result['ndof']} dofs, {result['solver']} solver"
         + (f" ({result['iterations']} CG iterations)" if result["iterations"] else ""),
         f"  relative L2 error   potential {result['error_potential_l2']:.3e}   traction "
@@ -304,7 +366,7 @@ def summary(result: dict) -> str:
            else ""),
         *([f"  mesh moved from semi-axes {inputs['moved_from_m']} m (quality "
            f"{result['mesh_quality']:.3f})" + (", remeshed" if inputs["remesh"] else "")]
-          if inputs["moved_from_m"] else []),
+          if inputs.get("moved_from_m") else []),
         f"  half-cell force x > 0   {result['half_force_N'][0] * 1e12:.3f} pN   analytic "
         f"{result['analytic_half_force_N'][0] * 1e12:.3f} pN   "
         f"(relative error {result['half_force_relative_error']:+.2e})",
