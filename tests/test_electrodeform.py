@@ -93,9 +93,13 @@ def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, monkeypatch):
 
 
 def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
-    # remesh after every converged step (threshold 1: the quality of a moved mesh is < 1)
+    # remesh after every converged step (threshold 1: the quality of a moved mesh is < 1).
+    # On the netgen chamber mesh: netgen's volume mesh of a mirror-symmetric surface is decided
+    # by round-off ties, so a crashed run's remesh and the uninterrupted one's differ (the steps
+    # then agree to the discretisation, 5e-5 relative, not to round-off)
     monkeypatch.setattr(electrodeform, "REMESH_QUALITY", 1.0)
-    uninterrupted = run(Settings(**TINY))
+    netgen = dict(TINY, chamber_mesh="netgen")
+    uninterrupted = run(Settings(**netgen))
     assert uninterrupted["counts"]["remeshes"] == 2
     # the same mechanics on another electric mesh: same physics up to the electric discretisation
     for a, b in zip(uninterrupted["steps"], tiny[0]["steps"]):
@@ -108,10 +112,10 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
 
     monkeypatch.setattr(electrodeform, "_checkpoint", crash_after_first)
     with pytest.raises(KeyboardInterrupt):
-        run(Settings(**TINY), out=tmp_path)
+        run(Settings(**netgen), out=tmp_path)
     monkeypatch.setattr(electrodeform, "_checkpoint", original)
     assert (tmp_path / "electric_mesh_000.vol").exists()
-    resumed = run(Settings(**TINY), out=tmp_path, resume=True)
+    resumed = run(Settings(**netgen), out=tmp_path, resume=True)
     assert _same(_table(resumed["steps"]), _table(uninterrupted["steps"]))
 
 
