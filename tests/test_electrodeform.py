@@ -130,11 +130,13 @@ def test_degraded_mesh_inside_a_step_is_remeshed_not_split():
     second = problem.step(first, 1.0)
     assert second.voltage == 1.0 and problem.counts["remeshes"] == 1
     assert second.record["relative_changes"][-1] < 1e-3
-    # on a fresh mesh (quality 1 at its base) a failing motion is not remeshed again: split
+    # a fresh mesh (quality 1 at its base) is not remeshed again: the step fails (and
+    # continuation splits it)
+    problem.remesh(second.u)
     problem.motion.min_quality = 1.0 - 1e-13
     with pytest.raises(coupling.MeshQualityError):
         problem.step(second, 1.2)
-    assert problem.counts["remeshes"] == 1
+    assert problem.counts["remeshes"] == 2
 
 
 def _mirror_partners(points, signs):
