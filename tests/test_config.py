@@ -88,6 +88,8 @@ def test_key_given_twice_and_sections_of_other_experiments():
     with pytest.raises(ValueError, match=r"unknown key voltage_max for tweezers; accepted: "
                                          r"force_max, steps"):
         config.make_settings("tweezers", {"voltage_max": 1.0})
+    with pytest.raises(ValueError, match="progress is an option of the run"):
+        config.make_settings("tweezers", {"progress": False})
     with pytest.raises(ValueError, match="experiment must be one of"):
         config.make_settings("stretch", {})
 
@@ -111,7 +113,7 @@ def test_key_given_twice_and_sections_of_other_experiments():
     ("electrodeform", {"cell.shape": "sphere", "cell.radius": 6e-6, "electrode_size": 11e-6},
      "electrode_size must be a number in (1.2e-05, inf)"),
     ("electrodeform", {"electrical.sigma_medium": "0.05"}, "electrical.sigma_medium must be"),
-    ("electrodeform", {"membrane.rest_length": 200e-9}, "membrane: rest_length / contour_length"),
+    ("electrodeform", {"membrane.rest_length": 200e-9}, "membrane.rest_length / contour_length (x0) must lie in (0, 1)"),
     ("electrodeform", {"cell.shape": "sphere"}, "cell.radius (m) is required"),
     ("electrodeform", {"cell.shape": "ellipsoid", "cell.radius": 3e-6},
      "cell.radius must not be given"),
@@ -317,8 +319,9 @@ def test_energy_scaling_invariance_of_the_tweezers():
 @pytest.mark.parametrize("cell", [{"shape": "sphere", "radius": 3e-6},
                                   {"shape": "ellipsoid", "semi_axes": [4e-6, 3e-6, 2e-6]}],
                          ids=["sphere", "ellipsoid"])
-def test_other_cells_in_the_tweezers(cell):
+def test_other_cells_in_the_tweezers(cell, capfd):
     result = config.run("tweezers", dict(TWEEZERS, cell=cell, contact_diameter=1.0e-6))
+    assert "%|" not in capfd.readouterr().err  # a library call shows no progress bar (tqdm's)
     shape = CellShape(**cell)
     reference, loaded = result["steps"][0], result["steps"][-1]
     # the mirrored mesh has vertices at the ends of the three axes: the reference extents
@@ -336,8 +339,9 @@ ELECTRODEFORM = {"voltage_max": 0.5, "steps": 1, "membrane_h": 1.5e-6, "far_h": 
 @pytest.mark.parametrize("cell", [{"shape": "sphere", "radius": 3e-6},
                                   {"shape": "ellipsoid", "semi_axes": [4e-6, 3e-6, 2e-6]}],
                          ids=["sphere", "ellipsoid"])
-def test_other_cells_between_the_electrodes(cell):
+def test_other_cells_between_the_electrodes(cell, capfd):
     result = config.run("electrodeform", dict(ELECTRODEFORM, cell=cell))
+    assert "%|" not in capfd.readouterr().err  # a library call shows no progress bar (tqdm's)
     shape = CellShape(**cell)
     reference = np.array(result["reference_diameters_m"])
     # the membrane vertices lie on the shape: its extents bound theirs (a coarse mesh: within h)

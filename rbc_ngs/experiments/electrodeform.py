@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import time
 from pathlib import Path
 from typing import ClassVar
@@ -174,7 +173,7 @@ class ElectroDeformation:
     """The coupled problem of §5.3 on one chamber mesh (Fig. 4); SI in and out.
 
     Attributes: `domain` (:class:`rbc_ngs.geometry.ElectricDomain`), `surface` (the shared
-    membrane triangulation), `model` (:class:`rbc_ngs.mechanics.ShellModel`), `motion`
+    membrane triangulation), `model` (:class:`rbc_ngs.mechanics.model.ShellModel`), `motion`
     (:class:`rbc_ngs.coupling.MeshMotion`), `timings` (accumulated wall times, s) and `counts`.
     """
 
@@ -247,8 +246,7 @@ class ElectroDeformation:
             return u_start, 0
         t0 = time.perf_counter()
         path = solve_load_steps(self.model, lambda lam: load_start + lam * (load - load_start),
-                                [0.0, 1.0], self.constraints, u0=u_start,
-                                options=NewtonOptions(progress=False))
+                                [0.0, 1.0], self.constraints, u0=u_start, options=NewtonOptions())
         self.timings["mechanics"] += time.perf_counter() - t0
         self.counts["mechanical_solves"] += 1
         equilibrium = path.steps[-1]
