@@ -105,9 +105,13 @@ def fidelity_table(resolutions, from_json: bool) -> list[str]:
         old = RUNS / f"{res}_aitken_p2_h{RESOLUTIONS[res]['far_h'] * 1e6:g}.json"
         rows = [("b63133d / netgen", json.loads(old.read_text()) if old.exists() else None)]
         for chamber in ("netgen", "mirrored"):
-            rows.append((f"this / {chamber}", run(Settings(resolution=res, acceleration="aitken",
-                                                           chamber_mesh=chamber),
-                                                  from_json, f"_{chamber}")))
+            try:
+                rows.append((f"this / {chamber}", run(Settings(resolution=res,
+                                                               acceleration="aitken",
+                                                               chamber_mesh=chamber),
+                                                      from_json, f"_{chamber}")))
+            except FileNotFoundError:  # --from-json: not run (yet)
+                continue
         for label, r in rows:
             if r is None:
                 continue
