@@ -87,6 +87,10 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
         p.add_argument("--no-progress", "--quiet", dest="progress", action="store_false",
                        help="no progress bar")
         subparsers[name] = p
+    study = sub.add_parser("study", help="parameter study on Dask (rbc_ngs.study)",
+                           description="parameter study on Dask (rbc_ngs.study)",
+                           formatter_class=_HelpFormatter)  # main() hands it to rbc_ngs.study
+    importlib.import_module("rbc_ngs.study").add_arguments(study)
     return parser, subparsers
 
 
@@ -155,6 +159,8 @@ def _configuration(command: str, module, parser, args) -> tuple[dict, dict]:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["study"]:  # drives the experiments, with its own options (rbc_ngs.study)
+        return importlib.import_module("rbc_ngs.study").main(argv[1:])
     parser, subparsers = build_parser()
     # Options of a sub-command are added only when it is chosen (its module imports ngsolve).
     command = next((a for a in argv if not a.startswith("-")), None)
