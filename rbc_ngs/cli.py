@@ -23,6 +23,7 @@ COMMANDS = {
     "tweezers": ("rbc_ngs.experiments.tweezers", "optical-tweezers stretching of a RBC (paper §5.2)"),
     "electrodeform": ("rbc_ngs.experiments.electrodeform",
                       "electro-deformation of a RBC between two electrodes (paper §5.3)"),
+    "fit": ("rbc_ngs.inverse", "fit membrane/electric parameters to measured diameters"),
 }
 
 
@@ -152,7 +153,8 @@ def main(argv: list[str] | None = None) -> int:
             module = importlib.import_module(COMMANDS[command][0])
             module.add_arguments(subparsers[command])
             pre, _ = subparsers[command].parse_known_args(argv[argv.index(command) + 1:])
-            _load_config(subparsers[command], pre.config)
+            if not getattr(module, "OWN_CONFIG", False):  # else run() reads the experiment's config
+                _load_config(subparsers[command], pre.config)
         args = parser.parse_args(argv)
         module = importlib.import_module(args._module)
         if args.out:

@@ -159,3 +159,45 @@ def plot_fig10(result: dict, path=None):
     if path is not None:
         fig.savefig(path, dpi=150)
     return fig
+
+
+def plot_fit(result: dict, path=None):
+    """A least-squares fit (:mod:`rbc_ngs.inverse` result): measured diameters (µm, or their changes
+    from the reference row) with ±σ error bars against the fitted model versus the load (pN or V);
+    the weighted residuals; and, for a one-parameter fit, the misfit χ² along the parameter.
+    Saved to `path` if given. Returns the matplotlib figure."""
+    d = result["data"]
+    tweezers = result["experiment"] == "tweezers"
+    load = np.asarray(d["load"]) * (1e12 if tweezers else 1.0)
+    n = len(load)
+    profile = result.get("misfit_profile")
+    fig = _figure((12 if profile else 8, 4))
+    axes = fig.subplots(1, 3 if profile else 2)
+    obs, pred = np.asarray(d["observations"]) * 1e6, np.asarray(result["prediction"]) * 1e6
+    sigma = None if d["sigma"] is None else np.asarray(d["sigma"]) * 1e6
+    for k, name in enumerate(d["names"]):
+        rows = slice(k * n, (k + 1) * n)
+        order = np.argsort(load)
+        axes[0].errorbar(load, obs[rows], yerr=None if sigma is None else sigma[rows], fmt="o",
+                         color=f"C{k}", capsize=3, label=f"{name} (data)")
+        axes[0].plot(load[order], pred[rows][order], "-", color=f"C{k}", label=f"{name} (fit)")
+        axes[1].plot(load, np.asarray(result["residuals"])[rows], "o", color=f"C{k}", label=name)
+    xlabel = "force F (pN)" if tweezers else "potential Ψ (V)"
+    axes[0].set_xlabel(xlabel)
+    axes[0].set_ylabel("diameter change (µm)" if d["reference"] else "diameter (µm)")
+    axes[0].legend(fontsize=8)
+    axes[1].axhline(0.0, color="k", lw=0.8)
+    axes[1].set_xlabel(xlabel)
+    axes[1].set_ylabel("residual / σ" if sigma is not None else "residual (m)")
+    axes[1].legend(fontsize=8)
+    if profile:
+        axes[2].plot(profile["values"], profile["chi2"], "o-")
+        axes[2].axvline(result["estimates"][profile["parameter"]], color="k", lw=0.8)
+        axes[2].set_xlabel(f"{profile['parameter']} (SI)")
+        axes[2].set_ylabel("misfit χ² = Σ r²")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=150)
+    return fig

@@ -61,12 +61,14 @@ MILLS2004 = "mills2004_optical_tweezers.csv"
 
 @dataclasses.dataclass
 class TweezersSolution:
-    """`result`: every reported number (JSON-ready, SI); the mesh, the model and the load path."""
+    """`result`: every reported number (JSON-ready, SI); the mesh, the model, the load path and the
+    constraints u = T ũ (rigid beads, symmetry) under which it was solved."""
 
     result: dict
     surface: MembraneSurface
     model: ShellModel
     path: LoadPath
+    constraints: LinearConstraints
 
 
 def _check_inputs(force_max, steps, contact_diameter, resolution, maxh):
@@ -212,17 +214,18 @@ def compare_with_mills(steps: list[dict]) -> dict:
     return out
 
 
-def load_factors(steps: int, force_max: float) -> np.ndarray:
-    """F/F_max of the load path: the uniform steps k/steps and the forces of the Mills (2004)
-    measurements below F_max, so that the comparison needs no interpolation."""
-    measured = load_mills2004()["force_N"] / force_max
+def load_factors(steps: int, force_max: float, forces=None) -> np.ndarray:
+    """F/F_max of the load path: the uniform steps k/steps and the measured `forces` (N; default: those
+    of Mills (2004)) below F_max, so that the comparison needs no interpolation."""
+    measured = np.asarray(load_mills2004()["force_N"] if forces is None else forces,
+                          dtype=float) / force_max
     return np.union1d(np.linspace(0.0, 1.0, steps + 1), measured[(measured > 0) & (measured < 1)])
 
 
 def simulate(*, force_max: float = 200e-12, steps: int = 16, contact_diameter: float = 1.1e-6,
              resolution: str = "medium", maxh: float | None = None, symmetry: str = "eighth",
              params: MembraneParameters | None = None, surface: MembraneSurface | None = None,
-             progress: bool = True) -> TweezersSolution:
+             forces=None, progress: bool = True) -> TweezersSolution:
     """Stretch the cell by two rigid beads with forces F = F_max k/steps, k = 0..steps (§5.2).
 
     The membrane mesh has the size `maxh` (from `resolution` unless given): the mirrored eighth
@@ -231,7 +234,7 @@ def simulate(*, force_max: float = 200e-12, steps: int = 16, contact_diameter: f
     mirror symmetric if ``symmetry="eighth"``). Raises
     ValueError on bad input and :class:`~rbc_ngs.mechanics.newton.ConvergenceError` if a load step
     cannot be completed; the error's ``solution`` (a :class:`TweezersSolution`) holds the converged
-    steps.
+    steps. The load path also stops at the `forces` (N) of a measurement (default: Mills 2004).
     """
     _check_inputs(force_max, steps, contact_diameter, resolution, maxh)
     if symmetry not in SYMMETRIES:
@@ -265,16 +268,18 @@ def simulate(*, force_max: float = 200e-12, steps: int = 16, contact_diameter: f
     timings = {"mesh": t_mesh, "model_setup": t_model}
     t0 = time.perf_counter()
     try:
-        path = solve_load_steps(model, lambda lam: lam * pattern, load_factors(steps, force_max),
+        path = solve_load_steps(model, lambda lam: lam * pattern,
+                                load_factors(steps, force_max, forces),
                                 constraints, options=NewtonOptions(progress=progress))
     except ConvergenceError as exc:  # hand the converged steps back with the error
         timings["solve"] = time.perf_counter() - t0
         exc.solution = TweezersSolution(_result(inputs, X, model, constraints, beads, supports,
-                                                exc.path, timings), surface, model, exc.path)
+                                                exc.path, timings), surface, model, exc.path,
+                                       constraints)
         raise
     timings["solve"] = time.perf_counter() - t0
     return TweezersSolution(_result(inputs, X, model, constraints, beads, supports, path, timings),
-                            surface, model, path)
+                            surface, model, path, constraints)
 
 
 def _result(inputs, X, model, constraints, beads, supports, path: LoadPath, timings) -> dict:

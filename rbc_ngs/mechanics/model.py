@@ -27,12 +27,39 @@ import scipy.sparse.linalg as spla
 
 from ..params import MembraneParameters
 from . import shell
-from .constitutive import in_plane_response, law_coefficients
+from .constitutive import C_HYDR, C_WLC, K_SURF, N_COEFFS, Q, X0, in_plane_response, law_coefficients
 
 LENGTH = 1e-6        # m per internal length unit (um)
 ENERGY = 1e-18       # J per internal energy unit (aJ = pN um)
 FORCE = ENERGY / LENGTH
 STIFFNESS = FORCE / LENGTH
+
+
+# Material vector (:func:`material_vector`): the law coefficients, then these slots.
+MAT_KC = N_COEFFS        # k_c (aJ)
+MAT_KVOL = N_COEFFS + 1  # k_vol (aJ/um^3)
+MAT_J0 = N_COEFFS + 2    # a numeric J0 (1/um); 0 for "reference" (which no parameter changes)
+N_MATERIAL = N_COEFFS + 3
+# the internal force is linear in these slots (each scales one additive energy term) ...
+_LINEAR_SLOTS = np.array([C_WLC, C_HYDR, K_SURF, MAT_KC, MAT_KVOL])
+# ... and nonlinear in these
+_NONLINEAR_SLOTS = np.array([X0, Q, MAT_J0])
+
+
+def material_vector(params: MembraneParameters) -> np.ndarray:
+    """Every constant of `params` that the element kernels see, in their units (slots: those of
+    :func:`~rbc_ngs.mechanics.constitutive.law_coefficients`, then MAT_KC, MAT_KVOL, MAT_J0).
+
+    The model depends on a membrane parameter only through this vector, so a derivative with
+    respect to any parameter is a derivative along it (:meth:`ShellModel.internal_force_derivative`).
+    """
+    z = np.zeros(N_MATERIAL)
+    z[:N_COEFFS] = law_coefficients(params)
+    z[MAT_KC] = params.bending_modulus / ENERGY
+    z[MAT_KVOL] = params.volume_penalty * LENGTH**3 / ENERGY
+    if params.spontaneous_curvature != "reference":
+        z[MAT_J0] = float(params.spontaneous_curvature) * LENGTH
+    return z
 
 
 class InadmissibleState(ValueError):
@@ -190,7 +217,7 @@ class ShellModel:
             raise ValueError("triangles: the enclosed volume is not positive (orientation must be outward)")
         self.reference_area = self.area(np.zeros_like(X))
         self._V0 = self.reference_volume / LENGTH**3
-        self._kvol = params.volume_penalty * LENGTH**3 / ENERGY
+        self._kvol = self._material[MAT_KVOL]
         self._J0 = np.zeros(len(tri))
         J_ref = self._run(self._X, 0)[1]
         if not np.all(np.isfinite(J_ref)):
@@ -223,9 +250,10 @@ class ShellModel:
             M[:, I, 2] = s * b3[:, al] * b3[:, be]
         self._M = M
         self._A0 = A0
-        self._coeffs = law_coefficients(self.params)
+        self._material = material_vector(self.params)
+        self._coeffs = self._material[:N_COEFFS]
         self._w_scale = LENGTH**2 / ENERGY          # J/m^2 -> aJ/um^2
-        self._kc = self.params.bending_modulus / ENERGY
+        self._kc = self._material[MAT_KC]
 
     def _setup_pattern(self):
         """Element dofs (m, 18) and the COO -> CSR map of the 18x18 element blocks (computed once)."""
@@ -249,14 +277,19 @@ class ShellModel:
             raise ValueError("u: must be finite")
         return self._X + u / LENGTH
 
-    def _run(self, x, order, pressure=0.0):
+    def _run(self, x, order, pressure=0.0, material=None):
+        """Element loop; `material` (a material vector) replaces the model's own constants."""
+        coeffs, kc, J0 = self._coeffs, self._kc, self._J0
+        if material is not None:
+            coeffs, kc = material[:N_COEFFS], material[MAT_KC]
+            J0 = J0 + (material[MAT_J0] - self._material[MAT_J0])
         m = len(self.patches)
         energies = np.empty((m, 2))
         J = np.empty(m)
         fe = np.empty((m, 18) if order >= 1 else (0, 18))
         Ke = np.empty((m, 18, 18) if order >= 2 else (0, 18, 18))
-        shell.assemble_elements(x, self.patches, self._M, self._A0, self._J0, self._coeffs,
-                                self._w_scale, self._kc, pressure, order, energies, J, fe, Ke)
+        shell.assemble_elements(x, self.patches, self._M, self._A0, J0, coeffs,
+                                self._w_scale, kc, pressure, order, energies, J, fe, Ke)
         return energies, J, fe, Ke
 
     def _volume(self, x):
@@ -302,6 +335,40 @@ class ShellModel:
         self._check(energies)
         f = np.bincount(self._dofs.ravel(), fe.ravel(), minlength=3 * self.n_vertices)
         return f.reshape(-1, 3) * FORCE
+
+    def internal_force_derivative(self, u, direction):
+        """d q_int / dt at fixed u (n, 3) along a path z(t) of material vectors with
+        ``direction`` = dz/dt (:func:`material_vector`), e.g. dz/dp for a membrane parameter p.
+
+        q_int is linear in the slots that scale one additive energy term (the WLC and hydrostatic
+        constants, k_surf, k_c, k_vol): their part is the force of the material vector holding
+        ``direction`` there and the model's values elsewhere -- exact, one force evaluation.  Along
+        x0, q and a numeric J0 it is a central difference of the force at fixed u, with the step
+        that changes these slots by 1e-6 of their size (truncation ~1e-12, rounding ~1e-10, relative).
+        """
+        direction = np.asarray(direction, dtype=float)
+        if direction.shape != (N_MATERIAL,) or not np.all(np.isfinite(direction)):
+            raise ValueError(f"direction: expected {N_MATERIAL} finite values")
+        x = self._positions(u)
+        V, _ = self._volume(x)
+        z = self._material
+
+        def force(material):
+            energies, _, fe, _ = self._run(x, 1, material[MAT_KVOL] * (V - self._V0) / self._V0,
+                                           material)
+            self._check(energies)
+            return np.bincount(self._dofs.ravel(), fe.ravel(), minlength=3 * self.n_vertices)
+
+        linear = z.copy()
+        linear[_LINEAR_SLOTS] = direction[_LINEAR_SLOTS]
+        df = force(linear)
+        nonlinear = np.zeros(N_MATERIAL)
+        nonlinear[_NONLINEAR_SLOTS] = direction[_NONLINEAR_SLOTS]
+        if np.any(nonlinear):
+            size = np.maximum(np.abs(z[_NONLINEAR_SLOTS]), 1.0)
+            t = 1e-6 / np.max(np.abs(nonlinear[_NONLINEAR_SLOTS]) / size)
+            df += (force(z + t * nonlinear) - force(z - t * nonlinear)) / (2.0 * t)
+        return df.reshape(-1, 3) * FORCE
 
     def tangent(self, u):
         """Consistent tangent (eqs 44-46, A.15-A.16) as a :class:`ShellTangent` (SI)."""

@@ -1,0 +1,169 @@
+"""Inverse analysis (rbc_ngs.inverse): parameter derivatives, sensitivities through the load path
+against finite differences of the forward model, data files, synthetic recovery, CLI."""
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rbc_ngs import inverse
+from rbc_ngs.cli import main
+from rbc_ngs.experiments import tweezers
+from rbc_ngs.mechanics.constitutive import in_plane_energy, small_strain_moduli
+from rbc_ngs.mechanics.model import ShellModel, material_vector
+from rbc_ngs.params import ElectricalParameters, MembraneParameters
+
+# a small load path on a coarse mesh (696 triangles): three stops, 15-45 pN
+OPTIONS = dict(force_max=45e-12, steps=3, maxh=0.6e-6, contact_diameter=1.6e-6)
+FORCES = np.array([15e-12, 30e-12, 45e-12])
+SIGMA = 0.2e-9  # noise σ of the synthetic diameters (m): se of the estimates ≈ 0.1-0.3 %
+
+
+def synthetic_data(path, truth: MembraneParameters, noise=0.0, seed=0, transverse=True):
+    """Diameters of the forward model at `truth`, with Gaussian noise of `noise` σ (m), as a CSV."""
+    s = tweezers.simulate(**OPTIONS, params=truth, forces=FORCES, progress=False)
+    rng = np.random.default_rng(seed)
+    cols = ["axial", "transverse"] if transverse else ["axial"]
+    lines = ["# synthetic", "force_pN," + ",".join(f"{c}_um,{c}_err_um" for c in cols)]
+    for k, step in enumerate(s.result["steps"]):
+        values = [step[f"{c}_m"] + (noise * rng.standard_normal() if k else 0.0) for c in cols]
+        lines.append(f"{step['force_N'] * 1e12:.9g}," + ",".join(
+            f"{v * 1e6:.9f},{SIGMA * 1e6:g}" for v in values))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_force_derivative_matches_rebuilt_model():
+    """d q_int/dp at fixed u along dz/dp equals the central difference of the force of models
+    rebuilt with p ± h, for every parameter that changes the force."""
+    surface = tweezers.eighth_cell_surface(0.8e-6)
+    P = MembraneParameters(spontaneous_curvature=-1e5)
+    model = ShellModel(surface.vertices, surface.triangles, P)
+    u = 0.02e-6 * np.random.default_rng(0).standard_normal(surface.vertices.shape)
+    for name in ("contour_length", "rest_length", "persistence_length", "exponent_q", "temperature",
+                 "bending_modulus", "area_penalty", "volume_penalty", "spontaneous_curvature"):
+        p = getattr(P, name)
+        h = 1e-4 * abs(p)
+        varied = [dataclasses.replace(P, **{name: p + s * h}) for s in (1, -1)]
+        dz = (material_vector(varied[0]) - material_vector(varied[1])) / (2 * h)
+        derivative = model.internal_force_derivative(u, dz)
+        f = [ShellModel(surface.vertices, surface.triangles, v).internal_force(u) for v in varied]
+        fd = (f[0] - f[1]) / (2 * h)
+        assert np.abs(derivative - fd).max() <= 1e-6 * np.abs(fd).max(), name
+
+
+def test_shear_modulus_scales_the_spectrin_energy():
+    """shear_modulus sets µ0 exactly through p, and scales the network (WLC + hydrostatic) energy
+    at every strain by the same factor, leaving the area penalty alone."""
+    P = MembraneParameters()
+    pars = inverse.make_parameters("tweezers", ["shear_modulus"], P, ElectricalParameters())
+    mu0 = small_strain_moduli(P)["shear_modulus"]
+    assert pars[0].start == pytest.approx(mu0, rel=1e-14) and pars[0].log
+    Q, _ = inverse.apply_parameters(pars, [0.6 * mu0], P, ElectricalParameters())
+    assert small_strain_moduli(Q)["shear_modulus"] == pytest.approx(0.6 * mu0, rel=1e-12)
+    E = np.array([[0.3, 0.05], [0.05, -0.2]])
+    alpha = math.sqrt(np.linalg.det(np.eye(2) + 2 * E))
+
+    def network(params):
+        return in_plane_energy(E, params) - 0.5 * params.area_penalty * (alpha - 1) ** 2
+
+    assert network(Q) == pytest.approx(0.6 * network(P), rel=1e-12)
+
+
+def test_sensitivities_match_finite_differences():
+    """d(diameters)/dϑ by sensitivities through the converged equilibria equals central finite
+    differences of the whole forward model (log parameters, step 1e-3) to 1e-4."""
+    data = inverse.Measurement("tweezers", FORCES, None, {"axial": np.zeros(3),
+                               "transverse": np.zeros(3)}, None, {"axial": 0.0, "transverse": 0.0})
+    P, E = MembraneParameters(), ElectricalParameters()
+    pars = inverse.make_parameters("tweezers", ["shear_modulus", "contour_length"], P, E)
+    forward = inverse.TweezersForward(data, pars, P, E, OPTIONS)
+    x = np.array([p.to_fitted(p.start) for p in pars])
+    _, J = forward(x, True)
+    for j in range(len(pars)):
+        step = 1e-3 * np.eye(len(pars))[j]
+        fd = (forward(x + step, False)[0] - forward(x - step, False)[0]) / 2e-3
+        assert np.abs(J[:, j] - fd).max() <= 1e-4 * np.abs(fd).max(), pars[j].name
+    assert forward.solves == 1 + 2 * len(pars)
+
+
+def test_read_data_mills_and_errors(tmp_path):
+    from importlib import resources
+
+    mills = inverse.read_data(resources.files("rbc_ngs").joinpath("data",
+                              "mills2004_optical_tweezers.csv"), "tweezers")
+    assert mills.load.size == 12 and mills.load.min() == pytest.approx(15.99e-12)
+    assert mills.reference == pytest.approx({"axial": 7.738e-6, "transverse": 7.740e-6})
+    assert mills.sigma["axial"][0] == pytest.approx(0.5 * (9.995 - 8.344) * 1e-6)
+    assert mills.observations[0] == pytest.approx((9.155 - 7.738) * 1e-6)
+    f = tmp_path / "a.csv"
+    f.write_text("# no transverse, no errors\nvoltage_V,axial_um\n0.5,8.0\n1.0,9.0\n")
+    d = inverse.read_data(f, "electrodeform")
+    assert list(d.diameters) == ["axial"] and d.sigma is None and d.reference is None
+    assert np.all(d.weights == 1.0)
+    with pytest.raises(ValueError, match="force_pN"):
+        inverse.read_data(f, "tweezers")
+    f.write_text("force_pN,axial_um,axial_err_um\n10,8.0,0\n")
+    with pytest.raises(ValueError, match="error"):
+        inverse.read_data(f, "tweezers")
+    with pytest.raises(ValueError, match="gaussian_modulus"):
+        inverse.make_parameters("tweezers", ["gaussian_modulus"], MembraneParameters(),
+                                ElectricalParameters())
+    with pytest.raises(ValueError, match="membrane_capacitance"):
+        inverse.make_parameters("tweezers", ["membrane_capacitance"], MembraneParameters(),
+                                ElectricalParameters())
+
+
+def test_recovers_two_network_parameters(tmp_path):
+    """Persistence and contour length 25 % and −10 % off the defaults, noisy data (σ = 0.2 nm):
+    recovered from the defaults within 0.5 %, and the 95 % intervals contain the truth."""
+    P = MembraneParameters()
+    truth = {"persistence_length": 1.25 * P.persistence_length, "contour_length": 0.9 * P.contour_length}
+    data = synthetic_data(tmp_path / "d.csv", dataclasses.replace(P, **truth), noise=SIGMA, seed=3)
+    result = inverse.run_fit("tweezers", data, list(truth), config=dict(OPTIONS), profile=False)
+    assert result["converged"]
+    for name, value in truth.items():
+        assert result["estimates"][name] == pytest.approx(value, rel=5e-3)
+        lo, hi = result["confidence_intervals_95"][name]
+        assert lo <= value <= hi
+    assert result["jacobian"].startswith("sensitivities")
+    assert result["sigma_from"] == "data"
+
+
+def test_cli_fit_one_parameter(tmp_path):
+    """`rbc-ngs fit tweezers` recovers µ0 from data of the model at 0.7 µ0 (axial diameter only,
+    noisy), writes the JSON keys of the contract, the figure and a misfit profile with its
+    minimum at the estimate."""
+    P = MembraneParameters()
+    mu0 = small_strain_moduli(P)["shear_modulus"]
+    truth, _ = inverse.apply_parameters(
+        inverse.make_parameters("tweezers", ["shear_modulus"], P, ElectricalParameters()),
+        [0.7 * mu0], P, ElectricalParameters())
+    data = synthetic_data(tmp_path / "d.csv", truth, noise=SIGMA, seed=1, transverse=False)
+    config = tmp_path / "c.toml"
+    config.write_text("\n".join(f"{k} = {v!r}" for k, v in OPTIONS.items()) + "\n")
+    out = tmp_path / "out"
+    assert main(["fit", "tweezers", "--data", str(data), "--parameters", "shear_modulus",
+                 "--config", str(config), "--json", str(tmp_path / "r.json"), "--out", str(out)]) == 0
+    r = json.loads((tmp_path / "r.json").read_text())
+    for key in ("estimates", "standard_errors", "confidence_intervals_95", "correlation",
+                "small_strain_moduli", "residual_norm", "forward_solves", "jacobian", "wall_time_s"):
+        assert key in r
+    assert r["estimates"]["shear_modulus"] == pytest.approx(0.7 * mu0, rel=5e-3)
+    lo, hi = r["confidence_intervals_95"]["shear_modulus"]
+    assert lo <= 0.7 * mu0 <= hi
+    assert r["small_strain_moduli"]["shear_modulus"] == pytest.approx(r["estimates"]["shear_modulus"])
+    chi2 = r["misfit_profile"]["chi2"]
+    assert np.argmin(chi2) == len(chi2) // 2
+    assert (out / "fit.png").stat().st_size > 0 and (out / "fit.csv").exists()
+
+
+def test_cli_fit_bad_input(tmp_path, capsys):
+    data = tmp_path / "d.csv"
+    data.write_text("force_pN,axial_um\n0,7.8\n20,9.0\n")
+    assert main(["fit", "tweezers", "--data", str(data), "--parameters", "nonsense"]) == 2
+    assert "nonsense" in capsys.readouterr().err
+    assert main(["fit", "tweezers", "--data", str(data), "--parameters", "shear_modulus",
+                 "--bounds", "shear_modulus=1e-5:2e-5"]) == 2
+    assert "bounds" in capsys.readouterr().err
