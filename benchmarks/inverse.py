@@ -8,10 +8,15 @@
 2. Fits of the shipped Mills et al. (2004) data (σ = half the error bar, changes from the zero-force
    row): `shear_modulus` alone (with its misfit profile) and the two network parameters
    `persistence_length` and `contour_length`. JSON to benchmarks/inverse_*.json.
+3. ``--electrodeform``: synthetic diameters-vs-voltage data at two frequencies made by the coupled
+   model at `coarse` with C = 1.2 × Table 1 and µ0 = 0.8 × Table 3, fitted for
+   `membrane_capacitance` and `shear_modulus` from the defaults (Jacobian by forward differences;
+   in parallel on a dask LocalCluster of `--workers` processes when given).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from importlib import resources
@@ -50,13 +55,54 @@ def cost(resolution: str, repeat: int) -> dict:
     return out
 
 
+def electrodeform(workers: int) -> dict:
+    import tempfile
+
+    from rbc_ngs import config
+    from rbc_ngs.mechanics.constitutive import small_strain_moduli
+
+    E, M = ElectricalParameters(), MembraneParameters()
+    mu0 = small_strain_moduli(M)["shear_modulus"]
+    truth = {"membrane_capacitance": 1.2 * E.membrane_capacitance, "shear_modulus": 0.8 * mu0}
+    pars = inverse.make_parameters("electrodeform", list(truth), M, E)
+    m_true, e_true = inverse.apply_parameters(pars, list(truth.values()), M, E)
+    options = {"resolution": "coarse", "steps": 4, "tolerance": 1e-6, "max_iterations": 40}
+    electrical = {k: v for k, v in dataclasses.asdict(e_true).items() if k != "frequency"}
+    rows = ["voltage_V,frequency_Hz,axial_um,transverse_um"]
+    for f in (100e3, 1e6):
+        r = config.run("electrodeform", dict(options, frequency=f, electrical=electrical,
+                                             membrane=dataclasses.asdict(m_true)))
+        if not rows[1:]:
+            ref = r["reference_diameters_m"]
+            rows.append(f"0,{f:g},{ref[0] * 1e6:.9f},{ref[1] * 1e6:.9f}")
+        rows += [f"{s['voltage_V']:.9g},{f:g},{s['axial_m'] * 1e6:.9f},{s['transverse_m'] * 1e6:.9f}"
+                 for s in r["steps"] if s.get("scheduled", True)]
+    client = None
+    if workers:
+        from dask.distributed import Client, LocalCluster
+
+        client = Client(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True))
+    with tempfile.NamedTemporaryFile("w", suffix=".csv", delete=False) as f:
+        f.write("\n".join(rows) + "\n")
+    result = inverse.run_fit("electrodeform", f.name, list(truth), config=options, client=client)
+    result["truth"] = truth
+    result["relative_errors"] = {k: result["estimates"][k] / v - 1 for k, v in truth.items()}
+    print(inverse.summary(result), "\nrelative errors:", result["relative_errors"], flush=True)
+    return result
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--resolution", default="medium")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--skip-cost", action="store_true")
     parser.add_argument("--skip-fits", action="store_true")
+    parser.add_argument("--electrodeform", action="store_true")
+    parser.add_argument("--workers", type=int, default=0)
     args = parser.parse_args()
+    if args.electrodeform:
+        write_json(HERE / "inverse_electrodeform_coarse.json", electrodeform(args.workers))
+        return
     if not args.skip_cost:
         write_json(HERE / f"inverse_cost_{args.resolution}.json", cost(args.resolution, args.repeat))
     if args.skip_fits:

@@ -476,8 +476,8 @@ class ElectrodeformForward:
         for frequency, result in zip(self.frequencies, results):
             rows = (np.ones(m.load.size, bool) if m.frequency is None else m.frequency == frequency)
             v2 = np.array([0.0] + [s["voltage_V"] ** 2 for s in result["steps"]])
-            for k, n in enumerate(m.diameters):
-                ref = result["reference_diameters_m"][k]
+            for n in m.diameters:
+                ref = result["reference_diameters_m"][DIAMETERS.index(n)]
                 d = np.array([ref] + [s[f"{n}_m"] for s in result["steps"]])
                 out[n][rows] = np.interp(m.load[rows] ** 2, v2, d) - (ref if m.reference else 0.0)
         return np.concatenate([out[n] for n in m.diameters])

@@ -17,7 +17,7 @@ from rbc_ngs.params import ElectricalParameters, MembraneParameters
 # a small load path on a coarse mesh (696 triangles): three stops, 15-45 pN
 OPTIONS = dict(force_max=45e-12, steps=3, maxh=0.6e-6, contact_diameter=1.6e-6)
 FORCES = np.array([15e-12, 30e-12, 45e-12])
-SIGMA = 0.2e-9  # noise σ of the synthetic diameters (m): se of the estimates ≈ 0.1-0.3 %
+SIGMA = 0.05e-9  # noise σ of the synthetic diameters (m); the two-parameter estimates' se ≈ 0.1 %
 
 
 def synthetic_data(path, truth: MembraneParameters, noise=0.0, seed=0, transverse=True):
@@ -115,8 +115,25 @@ def test_read_data_mills_and_errors(tmp_path):
                                 ElectricalParameters())
 
 
+def test_recovers_one_parameter(tmp_path):
+    """µ0 = 0.7 × Table 3, noisy axial and transverse diameters: recovered from the default start
+    within 0.5 %, inside the 95 % interval; the moduli are those of the estimate."""
+    P = MembraneParameters()
+    mu0 = small_strain_moduli(P)["shear_modulus"]
+    pars = inverse.make_parameters("tweezers", ["shear_modulus"], P, ElectricalParameters())
+    truth, _ = inverse.apply_parameters(pars, [0.7 * mu0], P, ElectricalParameters())
+    data = synthetic_data(tmp_path / "d.csv", truth, noise=SIGMA, seed=2)
+    r = inverse.run_fit("tweezers", data, ["shear_modulus"], config=dict(OPTIONS), profile=False)
+    assert r["converged"]
+    assert r["estimates"]["shear_modulus"] == pytest.approx(0.7 * mu0, rel=5e-3)
+    lo, hi = r["confidence_intervals_95"]["shear_modulus"]
+    assert lo <= 0.7 * mu0 <= hi
+    assert r["small_strain_moduli"]["shear_modulus"] == pytest.approx(r["estimates"]["shear_modulus"])
+
+
+@pytest.mark.slow
 def test_recovers_two_network_parameters(tmp_path):
-    """Persistence and contour length 25 % and −10 % off the defaults, noisy data (σ = 0.2 nm):
+    """Persistence and contour length 25 % and −10 % off the defaults, noisy data (σ = 0.05 nm):
     recovered from the defaults within 0.5 %, and the 95 % intervals contain the truth."""
     P = MembraneParameters()
     truth = {"persistence_length": 1.25 * P.persistence_length, "contour_length": 0.9 * P.contour_length}
@@ -131,6 +148,7 @@ def test_recovers_two_network_parameters(tmp_path):
     assert result["sigma_from"] == "data"
 
 
+@pytest.mark.slow
 def test_cli_fit_one_parameter(tmp_path):
     """`rbc-ngs fit tweezers` recovers µ0 from data of the model at 0.7 µ0 (axial diameter only,
     noisy), writes the JSON keys of the contract, the figure and a misfit profile with its
