@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from rbc_ngs import inverse
+from rbc_ngs.experiments import tweezers
 from rbc_ngs.io import write_json
 from rbc_ngs.params import ElectricalParameters, MembraneParameters
 
@@ -38,7 +39,8 @@ def cost(resolution: str, repeat: int) -> dict:
     out = {"resolution": resolution}
     for names in (["shear_modulus"], ["persistence_length", "contour_length"]):
         pars = inverse.make_parameters("tweezers", names, M, E)
-        forward = inverse.TweezersForward(data, pars, M, E, {"resolution": resolution})
+        forward = inverse.TweezersForward(data, pars, tweezers.Settings(
+            resolution=resolution, force_max=float(data.load.max())))
         x = np.array([p.to_fitted(p.start) for p in pars])
         forward(x, False)  # compile / warm caches
         t_fwd, t_jac = [], []
@@ -108,7 +110,7 @@ def main():
     if args.skip_fits:
         return
     for names in (["shear_modulus"], ["persistence_length", "contour_length"]):
-        result = inverse.run_fit("tweezers", MILLS, names, resolution=args.resolution)
+        result = inverse.run_fit("tweezers", MILLS, names, config={"resolution": args.resolution})
         write_json(HERE / f"inverse_mills_{args.resolution}_{'_'.join(names)}.json", result)
         print(inverse.summary(result), flush=True)
 

@@ -288,66 +288,53 @@ def _material_directions(parameters, fitted, membrane, electrical, step=1e-5):
 
 class TweezersForward:
     """Diameters at the measured forces as a function of the fitted variables, and their Jacobian
-    by sensitivities. The membrane mesh is built once; `options` are keyword arguments of
-    :func:`rbc_ngs.experiments.tweezers.simulate` (``force_max`` defaults to the largest measured
-    force; ``steps``, ``contact_diameter``, ``resolution``, ``maxh``, ``symmetry``)."""
+    by sensitivities. `settings`: the experiment's :class:`~rbc_ngs.experiments.tweezers.Settings`
+    (its membrane is the start); the membrane mesh is built once."""
 
     jacobian = "sensitivities (implicit function theorem at each measured force)"
 
-    def __init__(self, measurement: Measurement, parameters, membrane, electrical, options=None):
+    def __init__(self, measurement: Measurement, parameters, settings):
         from .experiments import tweezers
         from .geometry import cell_surface
 
+        if settings.force_max < measurement.load.max() * (1 - 1e-12):
+            raise ValueError(f"force_max must be ≥ the largest measured force "
+                             f"{measurement.load.max():g} N, got {settings.force_max!r}")
         self.tw = tweezers
         self.measurement = measurement
         self.parameters = parameters
-        self.membrane, self.electrical = membrane, electrical
-        opts = dict(options or {})
-        opts.setdefault("force_max", float(measurement.load.max()))
-        opts.setdefault("steps", 16)
-        if opts["force_max"] < measurement.load.max() * (1 - 1e-12):
-            raise ValueError(f"force_max must be ≥ the largest measured force "
-                             f"{measurement.load.max():g} N, got {opts['force_max']!r}")
-        resolution = opts.pop("resolution", "medium")
-        maxh = opts.pop("maxh", None)
-        tweezers._check_inputs(opts["force_max"], opts["steps"], opts.get("contact_diameter", 1.1e-6),
-                               resolution, maxh)
-        maxh = tweezers.RESOLUTIONS[resolution] if maxh is None else float(maxh)
-        self.symmetry = opts.get("symmetry", "eighth")
-        self.surface = (tweezers.eighth_cell_surface(maxh) if self.symmetry == "eighth"
-                        else cell_surface("biconcave", maxh=maxh))
-        self.options = dict(opts, resolution=resolution, maxh=maxh)
+        self.settings = settings
+        self.membrane, self.electrical = settings.membrane, ElectricalParameters()
+        maxh = tweezers.RESOLUTIONS[settings.resolution] if settings.maxh is None else settings.maxh
+        self.surface = (tweezers.eighth_cell_surface(maxh, settings.cell)
+                        if settings.symmetry == "eighth" else cell_surface(settings.cell, maxh=maxh))
         self.solves = 0
-        self.wall_time = 0.0
 
     def __call__(self, fitted, jacobian=True):
         """(predicted observations, their Jacobian d/dϑ (n_obs, n_par) or None)."""
-        t0 = time.perf_counter()
         values = [p.from_fitted(v) for p, v in zip(self.parameters, fitted)]
         membrane, _ = apply_parameters(self.parameters, values, self.membrane, self.electrical)
-        opts = {k: v for k, v in self.options.items() if k not in ("resolution", "maxh")}
-        solution = self.tw.simulate(**opts, params=membrane, surface=self.surface,
-                                    forces=self.measurement.load, progress=False)
+        solution = self.tw.simulate(dataclasses.replace(self.settings, membrane=membrane),
+                                    surface=self.surface, forces=self.measurement.load)
         self.solves += 1
         X = self.surface.vertices
-        force = np.array([s.load_factor for s in solution.path.steps]) * opts["force_max"]
+        force = np.array([s.load_factor for s in solution.path.steps]) * self.settings.force_max
         index = [int(np.argmin(np.abs(force - f))) for f in self.measurement.load]
         axes = {"axial": (1.0, 0.0, 0.0), "transverse": (0.0, 1.0, 0.0)}
         names = list(self.measurement.diameters)
         E = np.array([axes[n] for n in names])
-        ref = np.ptp(X @ E.T, axis=0)
         pred = np.array([np.ptp((X + solution.path.steps[k].u) @ E.T, axis=0) for k in index])
-        pred = (pred - ref) if self.measurement.reference else pred
+        if self.measurement.reference:
+            pred = pred - np.ptp(X @ E.T, axis=0)
         J = None
         if jacobian:
-            dz = _material_directions(self.parameters, fitted, membrane, self.electrical)
+            dz = _material_directions(self.parameters, fitted, self.membrane, self.electrical)
             J = np.empty((len(index), len(names), len(self.parameters)))
             for row, k in enumerate(index):
                 u = solution.path.steps[k].u
                 du = equilibrium_sensitivities(solution.model, solution.constraints, u, dz)
                 J[row] = diameter_derivatives(X + u, du, E).T
             J = J.transpose(1, 0, 2).reshape(-1, len(self.parameters))
-        self.wall_time += time.perf_counter() - t0
         return pred.T.ravel(), J
 
 
@@ -446,17 +433,16 @@ class ElectrodeformForward:
 
     jacobian = "finite differences (forward, 1 + n_params coupled runs per evaluation)"
 
-    def __init__(self, measurement: Measurement, parameters, membrane, electrical, options=None,
-                 client=None, step=1e-3):
+    def __init__(self, measurement: Measurement, parameters, settings, base: dict, client=None,
+                 step=1e-3):
         self.measurement = measurement
         self.parameters = parameters
-        self.membrane, self.electrical = membrane, electrical
-        self.options = dict(options or {})
-        self.options.setdefault("tolerance", 1e-6)
-        self.options.setdefault("max_iterations", 40)
-        self.options["voltage_max"] = float(measurement.load.max())
+        self.membrane, self.electrical = settings.membrane, settings.electrical
+        self.base = dict(base, voltage_max=float(measurement.load.max()))
+        self.base.setdefault("tolerance", 1e-6)
+        self.base.setdefault("max_iterations", 40)
         self.frequencies = (np.unique(measurement.frequency) if measurement.frequency is not None
-                            else np.array([self.options.get("frequency", electrical.frequency)]))
+                            else np.array([self.electrical.frequency]))
         self.client = client
         self.step = float(step)
         self.solves = 0
@@ -465,10 +451,9 @@ class ElectrodeformForward:
         values = [p.from_fitted(v) for p, v in zip(self.parameters, fitted)]
         membrane, electrical = apply_parameters(self.parameters, values, self.membrane,
                                                 self.electrical)
-        electrical = dataclasses.asdict(electrical)
-        electrical.pop("frequency")
-        return dict(self.options, frequency=float(frequency), membrane=dataclasses.asdict(membrane),
-                    electrical=electrical)
+        electrical = dataclasses.replace(electrical, frequency=float(frequency))
+        return dict(self.base, membrane=dataclasses.asdict(membrane),
+                    electrical=dataclasses.asdict(electrical))
 
     def _predict(self, results) -> np.ndarray:
         m = self.measurement
@@ -503,37 +488,28 @@ class ElectrodeformForward:
 
 
 # ------------------------------------------------------------------------------------ CLI, output
-OPTIONS = {"tweezers": ("force_max", "steps", "contact_diameter", "resolution", "maxh", "symmetry")}
-
-
 def run_fit(experiment: str, data, parameters, *, bounds: dict | None = None,
-            config: dict | None = None, resolution: str | None = None, client=None,
-            profile: bool = True) -> dict:
-    """Fit `parameters` (names) of `experiment` to the CSV `data`; `config` a nested mapping (the
-    experiment's option keys, sections ``membrane`` and ``electrical``). Returns the result dict
-    (module docstring)."""
-    config = dict(config or {})
+            config: dict | None = None, client=None, profile: bool = True) -> dict:
+    """Fit `parameters` (names) of `experiment` to the CSV `data`. `config`: the experiment's
+    configuration (:mod:`rbc_ngs.config`; ``force_max`` defaults to the largest measured force);
+    `client`: a dask.distributed client for the finite-difference runs of electrodeform. Returns
+    the result dict (module docstring)."""
+    from . import config as configuration
+
     measurement = read_data(data, experiment)
-    try:
-        membrane = MembraneParameters(**config.pop("membrane", {}))
-        electrical = ElectricalParameters(**config.pop("electrical", {}))
-    except TypeError as exc:
-        raise ValueError(f"config: {exc}") from None
-    config.pop("cell", None)
-    if resolution is not None:
-        config["resolution"] = resolution
-    pars = make_parameters(experiment, parameters, membrane, electrical, bounds)
+    base = configuration.normalise(dict(config or {}), experiment)
     if experiment == "tweezers":
-        unknown = set(config) - set(OPTIONS["tweezers"])
-        if unknown:
-            raise ValueError(f"config: unknown tweezers option(s) {', '.join(sorted(unknown))}; "
-                             f"accepted: {', '.join(OPTIONS['tweezers'])}")
-        forward = TweezersForward(measurement, pars, membrane, electrical, config)
+        base.setdefault("force_max", float(measurement.load.max()))
+    settings = configuration.make_settings(experiment, base)
+    electrical = getattr(settings, "electrical", None) or ElectricalParameters()
+    pars = make_parameters(experiment, parameters, settings.membrane, electrical, bounds)
+    if experiment == "tweezers":
+        forward = TweezersForward(measurement, pars, settings)
     else:
-        forward = ElectrodeformForward(measurement, pars, membrane, electrical, config, client)
+        forward = ElectrodeformForward(measurement, pars, settings, base, client)
     result = fit(forward, measurement, pars, profile=profile)
     result["inputs"] = {"data": str(data), "parameters": list(parameters), "bounds": bounds or {},
-                        "options": config}
+                        "config": base}
     return result
 
 
@@ -549,33 +525,34 @@ def _parse_bounds(items) -> dict:
     return out
 
 
-OWN_CONFIG = True  # the --config file is the experiment's configuration, read by run()
-
-
 def add_arguments(parser) -> None:
     parser.add_argument("experiment", choices=EXPERIMENTS, help="the experiment that made the data")
     parser.add_argument("--data", required=True, metavar="FILE.csv", help="measured diameters")
     parser.add_argument("--parameters", required=True, nargs="+", metavar="NAME",
                         help="parameters to fit (MembraneParameters fields, shear_modulus; "
                              "electrodeform also ElectricalParameters fields)")
-    parser.add_argument("--bounds", nargs="+", metavar="NAME=LO:HI", default=None,
+    parser.add_argument("--bounds", nargs="+", metavar="NAME=LO:HI",
                         help="bounds of fitted parameters, SI")
-    parser.add_argument("--resolution", default=None, help="mesh resolution of the experiment")
+    parser.add_argument("--resolution", help="mesh resolution of the experiment")
 
 
 def run(args) -> dict:
-    import tomllib
+    """``rbc-ngs fit``: `args` as parsed by the CLI (--config and --set give the experiment's
+    configuration, flags not given are absent)."""
+    from . import config as configuration
 
     config = {}
-    if args.config:
-        try:
-            with open(args.config, "rb") as f:
-                config = tomllib.load(f)
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ValueError(f"config: cannot read {args.config}: {exc}") from None
-    result = run_fit(args.experiment, args.data, args.parameters, bounds=_parse_bounds(args.bounds),
-                     config=config, resolution=args.resolution)
-    if args.out:
+    if getattr(args, "config", None):
+        config = configuration.normalise(configuration.read_toml(args.config))
+    for text in getattr(args, "set", None) or []:
+        key, value = configuration.parse_assignment(text)
+        section, _, name = key.rpartition(".")
+        (config.setdefault(section, {}) if section else config)[name] = value
+    if getattr(args, "resolution", None):
+        config["resolution"] = args.resolution
+    result = run_fit(args.experiment, args.data, args.parameters,
+                     bounds=_parse_bounds(getattr(args, "bounds", None)), config=config)
+    if getattr(args, "out", None):
         write_outputs(result, args.out)
     return result
 

@@ -22,11 +22,11 @@ SIGMA = 0.05e-9  # noise σ of the synthetic diameters (m); the two-parameter es
 
 def synthetic_data(path, truth: MembraneParameters, noise=0.0, seed=0, transverse=True):
     """Diameters of the forward model at `truth`, with Gaussian noise of `noise` σ (m), as a CSV."""
-    s = tweezers.simulate(**OPTIONS, params=truth, forces=FORCES, progress=False)
+    s = tweezers.simulate(tweezers.Settings(**OPTIONS, membrane=truth), forces=FORCES)
     rng = np.random.default_rng(seed)
     cols = ["axial", "transverse"] if transverse else ["axial"]
     lines = ["# synthetic", "force_pN," + ",".join(f"{c}_um,{c}_err_um" for c in cols)]
-    for k, step in enumerate(s.result["steps"]):
+    for k, step in enumerate(s.to_dict()["steps"]):
         values = [step[f"{c}_m"] + (noise * rng.standard_normal() if k else 0.0) for c in cols]
         lines.append(f"{step['force_N'] * 1e12:.9g}," + ",".join(
             f"{v * 1e6:.9f},{SIGMA * 1e6:g}" for v in values))
@@ -78,7 +78,7 @@ def test_sensitivities_match_finite_differences():
                                "transverse": np.zeros(3)}, None, {"axial": 0.0, "transverse": 0.0})
     P, E = MembraneParameters(), ElectricalParameters()
     pars = inverse.make_parameters("tweezers", ["shear_modulus", "contour_length"], P, E)
-    forward = inverse.TweezersForward(data, pars, P, E, OPTIONS)
+    forward = inverse.TweezersForward(data, pars, tweezers.Settings(**OPTIONS))
     x = np.array([p.to_fitted(p.start) for p in pars])
     _, J = forward(x, True)
     for j in range(len(pars)):
