@@ -97,6 +97,9 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--resolution", default="medium")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=16,
+                        help="uniform load steps of the fits (the path also stops at every "
+                             "measured force; the equilibria there do not depend on it)")
     parser.add_argument("--skip-cost", action="store_true")
     parser.add_argument("--skip-fits", action="store_true")
     parser.add_argument("--electrodeform", action="store_true")
@@ -110,7 +113,8 @@ def main():
     if args.skip_fits:
         return
     for names in (["shear_modulus"], ["persistence_length", "contour_length"]):
-        result = inverse.run_fit("tweezers", MILLS, names, config={"resolution": args.resolution})
+        result = inverse.run_fit("tweezers", MILLS, names,
+                                 config={"resolution": args.resolution, "steps": args.steps})
         write_json(HERE / f"inverse_mills_{args.resolution}_{'_'.join(names)}.json", result)
         print(inverse.summary(result), flush=True)
 

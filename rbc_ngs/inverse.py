@@ -433,11 +433,11 @@ class ElectrodeformForward:
 
     jacobian = "finite differences (forward, 1 + n_params coupled runs per evaluation)"
 
-    def __init__(self, measurement: Measurement, parameters, settings, base: dict, client=None,
-                 step=1e-3):
+    def __init__(self, measurement: Measurement, parameters, membrane, electrical, base: dict,
+                 client=None, step=1e-3):
         self.measurement = measurement
         self.parameters = parameters
-        self.membrane, self.electrical = settings.membrane, settings.electrical
+        self.membrane, self.electrical = membrane, electrical
         self.base = dict(base, voltage_max=float(measurement.load.max()))
         self.base.setdefault("tolerance", 1e-6)
         self.base.setdefault("max_iterations", 40)
@@ -506,7 +506,7 @@ def run_fit(experiment: str, data, parameters, *, bounds: dict | None = None,
     if experiment == "tweezers":
         forward = TweezersForward(measurement, pars, settings)
     else:
-        forward = ElectrodeformForward(measurement, pars, settings, base, client)
+        forward = ElectrodeformForward(measurement, pars, settings.membrane, electrical, base, client)
     result = fit(forward, measurement, pars, profile=profile)
     result["inputs"] = {"data": str(data), "parameters": list(parameters), "bounds": bounds or {},
                         "config": base}

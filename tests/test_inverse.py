@@ -185,3 +185,25 @@ def test_cli_fit_bad_input(tmp_path, capsys):
     assert main(["fit", "tweezers", "--data", str(data), "--parameters", "shear_modulus",
                  "--bounds", "shear_modulus=1e-5:2e-5"]) == 2
     assert "bounds" in capsys.readouterr().err
+
+
+def test_electrodeform_forward_configs_and_interpolation():
+    """The electrodeform forward runs are valid configurations carrying the fitted values, and its
+    prediction interpolates the step table linearly in Ψ² (exact at the steps)."""
+    from rbc_ngs import config
+
+    data = inverse.Measurement("electrodeform", np.array([1.0, 2.0, 1.5]),
+                               np.array([1e5, 1e5, 1e6]), {"axial": np.zeros(3)}, None,
+                               {"axial": 0.0})
+    P, E = MembraneParameters(), ElectricalParameters()
+    pars = inverse.make_parameters("electrodeform", ["membrane_capacitance", "shear_modulus"], P, E)
+    forward = inverse.ElectrodeformForward(data, pars, P, E, {"resolution": "coarse"})
+    assert list(forward.frequencies) == [1e5, 1e6]
+    settings = config.make_settings("electrodeform",
+                                    forward._config(np.log([2e-2, 3e-6]), 1e6))
+    assert settings.electrical.membrane_capacitance == pytest.approx(2e-2)
+    assert settings.electrical.frequency == 1e6 and settings.voltage_max == 2.0
+    assert small_strain_moduli(settings.membrane)["shear_modulus"] == pytest.approx(3e-6)
+    table = {"reference_diameters_m": [8e-6, 8e-6, 2e-6],
+             "steps": [{"voltage_V": v, "axial_m": 8e-6 + 1e-7 * v**2} for v in (1.0, 2.0)]}
+    assert forward._predict([table, table]) == pytest.approx(1e-7 * np.array([1.0, 4.0, 2.25]))
