@@ -369,7 +369,7 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
     ub = np.array([p.to_fitted(p.upper) if p.log else p.upper for p in parameters])
     sol = least_squares(lambda x: (evaluate(x, True)[0] - obs) * w,
                         x0, jac=lambda x: evaluate(x, True)[1] * w[:, None], bounds=(lb, ub),
-                        method="trf", x_scale="jac", max_nfev=max_nfev)
+                        method="trf", ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=max_nfev)
     pred, J = evaluate(sol.x, True)
     r = (pred - obs) * w
     Jw = J * w[:, None]
@@ -401,7 +401,7 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
         "chi2": float(r @ r), "degrees_of_freedom": dof,
         "sigma_from": "data" if measurement.sigma is not None else "residual variance",
         "converged": bool(sol.status > 0), "message": sol.message,
-        "iterations": int(sol.nfev),
+        "iterations": int(sol.nfev), "optimality": float(sol.optimality),
         "jacobian": forward.jacobian,
         "data": {"load": measurement.load, "reference": measurement.reference,
                  "observations": obs, "sigma": 1.0 / w if measurement.sigma is not None else None,
