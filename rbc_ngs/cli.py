@@ -46,9 +46,10 @@ def _solver_failures() -> tuple:
     """The errors of a solver that fails on valid input (reported in one line, exit status 1)."""
     from .coupling import FixedPointError, MeshQualityError
     from .electric.solver import LinearSolverError
+    from .geometry import MeshingError
     from .mechanics.newton import ConvergenceError
 
-    return ConvergenceError, FixedPointError, MeshQualityError, LinearSolverError
+    return ConvergenceError, FixedPointError, MeshQualityError, LinearSolverError, MeshingError
 
 
 class _ArgumentParser(argparse.ArgumentParser):
@@ -90,6 +91,15 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
                        help="no progress bar")
         subparsers[name] = p
     return parser, subparsers
+
+
+def full_parser() -> argparse.ArgumentParser:
+    """`rbc-ngs` with the options of every sub-command registered (imports every experiment
+    module; `main` adds only the chosen one's). For the documentation."""
+    parser, subparsers = build_parser()
+    for name, p in subparsers.items():
+        importlib.import_module(COMMANDS[name][0]).add_arguments(p)
+    return parser
 
 
 def _merge(into: dict, config: dict) -> None:

@@ -23,7 +23,7 @@ Symmetry (``symmetry``). The loaded problem is symmetric about the planes x = 0,
   imposed. The rigid beads already forbid rotations about y and z (they would move the contact
   nodes by different amounts along x); the four remaining rigid-body motions are removed by
   supports that the symmetric solution satisfies, at the poles P± (where the membrane crosses the z
-axis; the biconcave cell's (0, 0, ±f(0))): u_x(P+) = 0,
+  axis; the biconcave cell's (0, 0, ±f(0))): u_x(P+) = 0,
   u_y(P+) = u_y(P−) = 0, u_z(P+) = −u_z(P−). They are minimal and the loads self-equilibrated, so
   their reactions vanish. Without the symmetry, the compressed flanks of the rim (y ≈ ±2.5 µm) can
   buckle out of plane at the larger forces, which the Newton solver may not get through.
@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from .. import checks
 from ..coupling import consistent_nodal_loads
@@ -303,10 +304,19 @@ def simulate(settings: Settings, out=None, *, progress: bool = False,
     echo = dict(config.echo(s), mesh=mesh)
     timings = {"mesh": t_mesh, "model_setup": t_model}
     t0 = time.perf_counter()
+    factors = load_factors(s.steps, s.force_max, forces)
+    bar = tqdm(total=factors.size - 1, disable=not progress, desc="load steps", leave=False)
+
+    def report(state):
+        if state.load_factor > factors[0]:
+            bar.set_postfix(force=f"{state.load_factor * s.force_max:.3g} N",
+                            newton=state.newton_iterations, substeps=state.substeps)
+            bar.update()
+
     try:
-        path = solve_load_steps(model, lambda lam: lam * pattern,
-                                load_factors(s.steps, s.force_max, forces),
-                                constraints, options=NewtonOptions(progress=progress))
+        with bar:
+            path = solve_load_steps(model, lambda lam: lam * pattern, factors, constraints,
+                                    options=NewtonOptions(), on_step=report)
     except ConvergenceError as exc:  # hand the converged steps back with the error
         timings["solve"] = time.perf_counter() - t0
         exc.solution = Result(_result(s, echo, X, model, constraints, beads, supports, exc.path,
