@@ -427,7 +427,8 @@ class ElectrodeformForward:
     """Diameters of the electro-deformation experiment at the measured voltages (one coupled run to
     the largest voltage per measured frequency, :func:`rbc_ngs.config.run`), their Jacobian by
     forward differences of step `step` in the fitted variables, the 1 + n_params runs mapped on a
-    dask.distributed `client` when given. Between converged steps the diameters are interpolated
+    dask.distributed `client` when given (as the study engine's tasks,
+    :func:`rbc_ngs.study.run_point`). Between converged steps the diameters are interpolated
     linearly in Ψ² (they are ∝ Ψ² at small deformation); the fixed-point `tolerance` defaults to
     1e-6 so that the differences are not swamped by the iteration error."""
 
@@ -475,9 +476,15 @@ class ElectrodeformForward:
             points += [points[0] + self.step * np.eye(len(points[0]))[j]
                        for j in range(len(points[0]))]
         configs = [self._config(p, f) for p in points for f in self.frequencies]
-        if self.client is not None:
-            results = self.client.gather(self.client.map(config.run, ["electrodeform"] * len(configs),
-                                                         configs, pure=False))
+        if self.client is not None:  # the study engine's task: one thread per worker
+            from .study import run_point
+
+            records = self.client.gather(self.client.map(
+                run_point, ["electrodeform"] * len(configs), configs, pure=False))
+            failed = [r["error"] for r in records if r["status"] != "ok"]
+            if failed:
+                raise ValueError(f"electrodeform forward run failed: {failed[0]}")
+            results = [r["result"] for r in records]
         else:
             results = [config.run("electrodeform", c) for c in configs]
         self.solves += len(configs)
