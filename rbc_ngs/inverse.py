@@ -483,7 +483,7 @@ class ElectrodeformForward:
                 run_point, ["electrodeform"] * len(configs), configs, pure=False))
             failed = [r["error"] for r in records if r["status"] != "ok"]
             if failed:
-                raise ValueError(f"electrodeform forward run failed: {failed[0]}")
+                raise RuntimeError(f"electrodeform forward run failed: {failed[0]}")
             results = [r["result"] for r in records]
         else:
             results = [config.run("electrodeform", c) for c in configs]
