@@ -20,7 +20,7 @@ for electrodeform, the fields of :class:`~rbc_ngs.ElectricalParameters`.
 
 Jacobian, tweezers (``jacobian = "sensitivities"``). Each measured force is a stop of the load
 path, and the equilibrium there, R(u, θ) = Tᵀ[q_ext − q_int(u, θ)] = 0 (eq. 40), is a state
-function of (F, θ) (an elastic problem, no history), so by the implicit function theorem
+function of (F, θ) (an elastic problem, no history), so by the implicit function theorem::
 
     du/dθ = −T (Tᵀ K T)⁻¹ Tᵀ ∂q_int/∂θ |_u                              (K: tangent 44–46)
 
@@ -39,7 +39,7 @@ consistent tangent of the electric load, so forward differences, 1 + n_params fo
 parallel with ``client.map`` when a dask.distributed client is given.
 
 Uncertainty (linearised, Gauss–Newton). With J the Jacobian of r in the fitted (log) variables
-ϑ, Cov(ϑ) = s² (JᵀJ)⁻¹, s² = 1 when the data carry σ and s² = |r|²/(n − k) (σ = 1 m) when they
+ϑ, Cov(ϑ) = s² (JᵀJ)⁻¹, s² = 1 when the data carry σ and s² = ‖r‖²/(n − k) (σ = 1 m) when they
 do not. Standard errors of θ by the delta method (θ·se(log θ) for log parameters); 95 % intervals
 ϑ̂ ± z se(ϑ) mapped back (asymmetric for log parameters), z the normal quantile (Student's t with
 n − k degrees of freedom when s² is estimated); correlations of ϑ. One-parameter fits also get the

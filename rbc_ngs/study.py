@@ -318,7 +318,7 @@ def run(study, client=None, *, out=None, workers: int | None = None, threads_per
     (for measuring). `runner(experiment, config) -> result dict` replaces :func:`run_config`
     (tests; it must be importable on the workers). The Dataset's ``attrs`` hold ``failed`` (the
     number of failed points), ``skipped`` (points resumed from `out`) and ``wall_time_s`` (of this
-call up to the Dataset, before the outputs are written).
+    call up to the Dataset, before the outputs are written).
     """
     from distributed import Client, as_completed
     from tqdm.auto import tqdm
