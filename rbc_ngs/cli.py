@@ -1,6 +1,8 @@
 """`rbc-ngs` command line: one sub-command per experiment.
 
-Each experiment module in :mod:`rbc_ngs.experiments` registered in ``COMMANDS`` provides
+A command that is not an experiment (``fit``, :mod:`rbc_ngs.inverse`) provides ``add_arguments``,
+``run(args) -> dict`` and ``summary``. Each experiment module in :mod:`rbc_ngs.experiments`
+registered in ``COMMANDS`` provides
 ``add_arguments(parser)`` (its option flags, destination = the option key), ``Settings``,
 ``simulate(settings, out=None, *, progress=False, ...) -> Result`` and ``summary(result) -> str``
 (a short human table of ``Result.to_dict()``). The CLI adds the common options:
@@ -39,6 +41,7 @@ COMMANDS = {
     "tweezers": ("rbc_ngs.experiments.tweezers", "optical-tweezers stretching of a RBC (paper §5.2)"),
     "electrodeform": ("rbc_ngs.experiments.electrodeform",
                       "electro-deformation of a RBC between two electrodes (paper §5.3)"),
+    "fit": ("rbc_ngs.inverse", "fit membrane/electric parameters to measured diameters"),
 }
 RUN_PATHS = ("out", "json")  # run keys that name files
 
@@ -194,11 +197,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.command is None:
             parser.print_help(sys.stderr)
             return 2
-        settings_config, run = _configuration(command, module, subparsers[command], args)
-        settings = configuration.make_settings(command, settings_config)
-        _check_outputs(run)
-        options = {k: v for k, v in run.items() if k != "json"}
-        result = module.simulate(settings, **options).to_dict()
+        if hasattr(module, "run"):  # not an experiment (`fit`): it reads --config/--set itself
+            run = {"out": getattr(args, "out", None), "json": getattr(args, "json", None)}
+            _check_outputs(run)
+            result = module.run(args)
+        else:
+            settings_config, run = _configuration(command, module, subparsers[command], args)
+            settings = configuration.make_settings(command, settings_config)
+            _check_outputs(run)
+            options = {k: v for k, v in run.items() if k != "json"}
+            result = module.simulate(settings, **options).to_dict()
     except ValueError as exc:
         print(f"rbc-ngs: error: {exc}", file=sys.stderr)
         return 2

@@ -211,6 +211,9 @@ class ElectricDomain:
     symmetric: bool              # one-eighth model (symmetry planes x=y=z=0)
     half_lengths: np.ndarray     # half extents of the box (m)
     unit: float = LENGTH_UNIT    # metres per mesh unit
+    # a mesh without CAD geometry (mirrored, remeshed) is curved by this deformation
+    # (VectorH1 GridFunction, mesh units, :func:`curve_membrane`) instead of ``Curve``
+    curvature: object | None = None
 
 
 def _outer_box(half_lengths, symmetric: bool, field_axis: int):
@@ -533,3 +536,205 @@ def chamber_domain(*, cell: CellShape | None = None, electrode_size: float = 50e
     solid = cell.solid() if rotation is None else rotated(cell.solid(), rotation)
     return electric_domain(solid, half, field_axis=field_axis, shape=f"the {cell.shape} cell",
                            **kwargs)
+
+
+# ---------------------------------------------------------------------------------------------
+# high-order membrane geometry carried by a deformation (meshes without CAD geometry)
+# ---------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class MembraneCurvature:
+    """The curved membrane of order `order` as the high-order part of its element map.
+
+    On each membrane edge and face, the coefficients (3, k) (mesh units) of the high-order H1
+    shape functions of the map x(ξ) — the map minus its vertex interpolant, i.e. the bump of the
+    curved triangle over its flat one. Keys are membrane-local vertex indices in ascending NGSolve
+    vertex number (the orientation of NGSolve's edge and face shape functions).
+    """
+
+    order: int
+    vertex_numbers: np.ndarray   # NGSolve vertex numbers of the membrane vertices it was taken on
+    edges: dict
+    faces: dict
+
+
+def _membrane_nodes(mesh, bcname):
+    """The edge and face NodeIds of the membrane's surface elements (each once)."""
+    from ngsolve import BND
+
+    edges, faces = {}, {}
+    for el in mesh.Elements(BND):
+        if el.mat == bcname:
+            for e in el.edges:
+                edges[e.nr] = e
+            for f in el.faces:
+                faces[f.nr] = f
+    return list(edges.values()), list(faces.values())
+
+
+def _node_vertices(mesh, node) -> tuple:
+    from ngsolve import EDGE
+
+    vertices = mesh.edges[node.nr].vertices if node.type == EDGE else mesh.faces[node.nr].vertices
+    return tuple(sorted(v.nr for v in vertices))
+
+
+def membrane_curvature(mesh, vertex_numbers, order: int, bcname: str = "membrane"
+                       ) -> MembraneCurvature:
+    """The high-order membrane geometry of `mesh` as it is now (curved by ``Curve`` and/or a set
+    deformation of order ≤ `order`): the element map, a polynomial of degree `order` on each
+    curved triangle, is interpolated exactly by H1 of that order."""
+    from ngsolve import H1, CoefficientFunction, GridFunction, VectorH1, x, y, z
+
+    space = VectorH1(mesh, order=order)
+    gf = GridFunction(space)
+    gf.Set(CoefficientFunction((x, y, z)), definedon=mesh.Boundaries(bcname))
+    values = gf.vec.FV().NumPy().reshape(3, -1)
+    scalar = H1(mesh, order=order)
+    local = {int(v): i for i, v in enumerate(vertex_numbers)}
+    edges, faces = _membrane_nodes(mesh, bcname)
+    curvature = MembraneCurvature(int(order), np.array(vertex_numbers), {}, {})
+    for nodes, table in ((edges, curvature.edges), (faces, curvature.faces)):
+        for node in nodes:
+            dofs = list(scalar.GetDofNrs(node))
+            if dofs:
+                key = tuple(local[v] for v in _node_vertices(mesh, node))
+                table[key] = values[:, dofs].copy()
+    return curvature
+
+
+def curve_membrane(mesh, vertex_numbers, curvature: MembraneCurvature, *, source=None,
+                   bcname: str = "membrane"):
+    """A deformation (VectorH1 GridFunction of the curvature's order, mesh units) that curves the
+    straight membrane of `mesh` by `curvature` — zero at the vertices and off the membrane (the
+    adjacent tetrahedra follow through the shape functions' extension, as with ``Curve``).
+
+    Same triangulation, same vertex order (a remesh): `source` None. A mirror image of the
+    triangulation `curvature` was taken from (about the coordinate planes): `source[i]` is the
+    source vertex of membrane vertex i, and each bump is reflected with its node; reversed edges
+    change the sign of the odd edge shape functions, and face functions of a permuted face
+    (order ≥ 4) are refused (ValueError).
+    """
+    from ngsolve import EDGE, H1, GridFunction, VectorH1
+
+    p = curvature.order
+    space = VectorH1(mesh, order=p)
+    gf = GridFunction(space)
+    values = gf.vec.FV().NumPy().reshape(3, -1)
+    scalar = H1(mesh, order=p)
+    mirror = source is not None
+    source = np.arange(len(vertex_numbers)) if source is None else np.asarray(source)
+    local = {int(v): i for i, v in enumerate(vertex_numbers)}
+    points = np.asarray(mesh.ngmesh.Coordinates())
+    edges, faces = _membrane_nodes(mesh, bcname)
+    for node in edges + faces:
+        dofs = list(scalar.GetDofNrs(node))
+        if not dofs:
+            continue
+        target = _node_vertices(mesh, node)
+        image = tuple(int(source[local[v]]) for v in target)
+        key = tuple(sorted(image, key=lambda i: curvature.vertex_numbers[i]))
+        table = curvature.edges if node.type == EDGE else curvature.faces
+        bump = table[key].copy()
+        if image != key:
+            if node.type != EDGE and bump.shape[1] > 1:
+                raise ValueError(f"curve_membrane: a permuted face needs order ≤ 3, got {p}")
+            if node.type == EDGE:
+                bump[:, 1::2] *= -1.0
+        if mirror:  # the reflection taking the node's source to it: its octant's signs
+            bump *= np.where(points[list(target)].mean(axis=0) < 0.0, -1.0, 1.0)[:, None]
+        values[:, dofs] = bump
+    return gf
+
+
+def mirrored_chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6,
+                            field_axis: int = 0, order: int = 2, **kwargs) -> ElectricDomain:
+    """The chamber of :func:`chamber_domain` (unrotated cell) with a mirror-symmetric mesh.
+
+    The octant x, y, z ≥ 0 is meshed by netgen (`kwargs`: :func:`electric_domain`'s mesh sizes)
+    and reflected about the three coordinate planes: every tetrahedron, membrane triangle and
+    outer face has its mirror images in the mesh, so a mirror-symmetric problem stays
+    mirror-symmetric to solver tolerance (a netgen mesh of the whole chamber is not symmetric).
+    The cell is split by the plane normal to the field axis (``cell_interior``), as with
+    ``split_axis=field_axis``. Mirrored triangles list their vertices so that the first edge
+    (the shell's lattice axis, eq. 48) is the mirror image of the original's. The membrane is
+    curved to `order` by the octant's curved geometry, reflected (:func:`curve_membrane`;
+    order ≤ 3).
+    """
+    import netgen.meshing as nm
+    from ngsolve import Mesh
+
+    if "rotation" in kwargs or "split_axis" in kwargs or "symmetric" in kwargs:
+        raise ValueError("mirrored_chamber_domain: the unrotated cell only, split normal to "
+                         "the field axis (no rotation, split_axis or symmetric)")
+    if int(order) != order or not 1 <= order <= 3:
+        raise ValueError(f"order must be 1, 2 or 3 for a mirrored mesh, got {order!r}")
+    octant = chamber_domain(electrode_size=electrode_size, gap=gap, field_axis=field_axis,
+                            symmetric=True, order=order, **kwargs)
+    ngmesh = octant.mesh.ngmesh
+    materials = ("",) + tuple(octant.mesh.GetMaterials())
+    points = np.asarray(ngmesh.Coordinates()).copy()
+    scale = np.abs(points).max()
+    points[np.abs(points) < 1e-9 * scale] = 0.0  # plane points lie on their planes exactly
+    signs = np.array(np.meshgrid([1, -1], [1, -1], [1, -1], indexing="ij")).reshape(3, -1).T
+    copies = np.concatenate([points * s for s in signs])
+    _, first, merged = np.unique(np.round(copies / (1e-9 * scale)), axis=0, return_index=True,
+                                 return_inverse=True)
+    merged = merged.ravel().reshape(len(signs), len(points))   # copy k, octant point i → new
+    origin = first % len(points)                                  # new point → octant point
+
+    def domain(d, s):  # new domain numbers: 1 cell (x_f > 0), 2 cell (x_f < 0), 3 medium
+        return 0 if d == 0 else 3 if materials[d] != "cell" else 1 if s[field_axis] > 0 else 2
+
+    new = nm.Mesh(dim=3)
+    ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in copies[first]]
+    for k, name in enumerate(("cell", "cell", "medium")):
+        new.SetMaterial(k + 1, name)
+    faces = {}
+
+    def face(name, domin, domout):
+        if (name, domin, domout) not in faces:
+            faces[name, domin, domout] = len(faces) + 1
+            new.Add(nm.FaceDescriptor(surfnr=len(faces), domin=domin, domout=domout,
+                                      bc=len(faces)))
+            new.SetBCName(len(faces) - 1, name)
+        return faces[name, domin, domout]
+
+    elements = ngmesh.Elements2D().NumPy()
+    triangles = np.asarray(elements["nodes"])[:, :3] - 1
+    split = f"symmetry_{'xyz'[field_axis]}"
+    for k, s in enumerate(signs):
+        odd = np.prod(s) < 0
+        for index, tri in zip(np.asarray(elements["index"]), triangles):
+            fd = ngmesh.FaceDescriptor(int(index))
+            name, domin, domout = fd.bcname, domain(fd.domin, s), domain(fd.domout, s)
+            if name.startswith("symmetry_"):
+                # a cut plane is interior to the mirrored mesh; only the one through the cell
+                # normal to the field is kept (once), as the cut between the two half cells
+                if name != split or s[field_axis] < 0 or 3 in (domin, domout):
+                    continue
+                name, domin, domout = "cell_interior", domin or 2, domout or 2
+            elif name == "electrode_2" and s[field_axis] < 0:
+                name = "electrode_1"
+            # membrane_surface reverses the triangles whose domout is the cell: the permutation
+            # keeps its first edge the mirror image of the original's
+            if odd:
+                tri = tri[[2, 1, 0]] if materials[fd.domout] == "cell" else tri[[1, 0, 2]]
+            new.Add(nm.Element2D(face(name, domin, domout), [ids[merged[k, i]] for i in tri]))
+    volume = ngmesh.Elements3D().NumPy()
+    for k, s in enumerate(signs):
+        odd = np.prod(s) < 0
+        for index, tet in zip(np.asarray(volume["index"]), np.asarray(volume["nodes"])[:, :4] - 1):
+            tet = tet[[1, 0, 2, 3]] if odd else tet
+            new.Add(nm.Element3D(domain(int(index), s), [ids[merged[k, i]] for i in tet]))
+    mesh = Mesh(new)
+    source = membrane_surface(octant.mesh)
+    local = np.full(len(points), -1)
+    local[source.vertex_numbers] = np.arange(len(source.vertex_numbers))
+    vertex_numbers = membrane_surface(mesh).vertex_numbers
+    curvature = curve_membrane(mesh, vertex_numbers,
+                               membrane_curvature(octant.mesh, source.vertex_numbers, order),
+                               source=local[origin[vertex_numbers]])
+    mesh.SetDeformation(curvature)
+    return ElectricDomain(mesh=mesh, order=int(order), field_axis=field_axis, symmetric=False,
+                          half_lengths=octant.half_lengths, curvature=curvature)

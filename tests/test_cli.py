@@ -361,3 +361,14 @@ def test_study_output_folder_is_checked_before_any_computation(tmp_path, capsys,
         assert main(["study", str(tmp_path / "study.toml"), "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "--out" in err[0] and str(a_file) in err[0], err
+
+
+def test_fit_output_paths_are_checked_before_any_computation(tmp_path, capsys, monkeypatch):
+    import rbc_ngs.inverse
+
+    monkeypatch.setattr(rbc_ngs.inverse, "run", lambda args: pytest.fail("started"))
+    for flags, named in _output_cases(tmp_path):
+        argv = ["fit", "tweezers", "--data", str(tmp_path / "d.csv"), "--parameters", "mu0"]
+        assert main([*argv, *flags]) == 2, flags
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and named in err[0] and flags[0] in err[0], (flags, err)

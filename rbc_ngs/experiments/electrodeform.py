@@ -54,6 +54,7 @@ RESOLUTIONS = {
 # medium path, linear beat quadratic from the fourth step on (prediction errors 2.0-7.0e-2 against
 # 2.6-9.7e-2 of the coordinates: the steps grow faster than the path stays polynomial)
 PREDICTOR_DEGREE = 1
+CHAMBER_MESHES = ("mirrored", "netgen")
 REMESH_QUALITY = 0.3  # remesh after a converged step whose mesh quality fell below this
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
          "average_fixed_point_iterations": 3.4, "analytic_ellipsoid_half_force_N": 230e-12}
@@ -79,6 +80,9 @@ class Settings:
     tolerance: float = 1e-3           # δ of §4.3
     max_iterations: int = 10          # fixed-point iterations before a step is split
     max_splits: int = 4               # splits of one scheduled step
+    # "mirrored": the octant meshed and reflected (mirror-symmetric mesh, unrotated cell only);
+    # "netgen": the whole chamber meshed by netgen; None: mirrored unless the cell is rotated
+    chamber_mesh: str | None = None
     electrical: ElectricalParameters | None = None
     membrane: MembraneParameters = MembraneParameters()
     cell: CellShape = CellShape()
@@ -112,9 +116,21 @@ class Settings:
             raise ValueError(f"cell must be a CellShape, got {self.cell!r}")
         if self.rotation is not None:
             put("rotation", tuple(map(tuple, check_rotation(self.rotation).tolist())))
+        if self.chamber_mesh is not None:
+            checks.choice("chamber_mesh", self.chamber_mesh, CHAMBER_MESHES)
+        if self.chamber_mesh == "mirrored" and self.rotation is not None:
+            raise ValueError("chamber_mesh 'mirrored' needs the unrotated cell (rotation None); "
+                             "use 'netgen' for a rotated cell")
         diameter = self.cell.diameter
         for name in ("gap", "electrode_size"):
             put(name, checks.real(name, getattr(self, name), diameter, low_open=True))
+
+    @property
+    def chamber(self) -> str:
+        """The chamber mesh used: `chamber_mesh`, or its default."""
+        if self.chamber_mesh is not None:
+            return self.chamber_mesh
+        return "mirrored" if self.rotation is None else "netgen"
 
     @property
     def mesh(self) -> dict:
@@ -167,23 +183,33 @@ class ElectroDeformation:
     """
 
     def __init__(self, settings: Settings):
-        from ..geometry import chamber_domain, membrane_surface
+        from ..geometry import (chamber_domain, membrane_curvature, membrane_surface,
+                                mirrored_chamber_domain)
         from ..mechanics import ShellModel
 
         start = time.perf_counter()
         self.settings = settings
         self.electrical = settings.electrical
         mesh = settings.mesh
-        self.domain = chamber_domain(cell=settings.cell, electrode_size=settings.electrode_size,
-                                     gap=settings.gap, rotation=settings.rotation, split_axis=0,
-                                     **mesh)
+        if settings.chamber == "mirrored":  # a mirror-symmetric mesh (see RESULTS_electrodeform)
+            self.domain = mirrored_chamber_domain(cell=settings.cell,
+                                                  electrode_size=settings.electrode_size,
+                                                  gap=settings.gap, **mesh)
+        else:
+            self.domain = chamber_domain(cell=settings.cell, electrode_size=settings.electrode_size,
+                                         gap=settings.gap, rotation=settings.rotation,
+                                         split_axis=0, **mesh)
         rotation = np.eye(3) if settings.rotation is None else np.asarray(settings.rotation, float)
         self.polar_axis = rotation[:, 2]  # the cell's symmetry axis
         self.surface = membrane_surface(self.domain.mesh)   # the shell's reference
         self.membrane = self.surface                        # its vertices in the current mesh
         self.model = ShellModel(self.surface.vertices, self.surface.triangles,
                                 settings.membrane)
-        self.motion = coupling.MeshMotion(self.domain.mesh, self.surface.vertex_numbers)
+        # the membrane's order-p geometry, carried onto remeshed (straight) meshes
+        self.curvature = membrane_curvature(self.domain.mesh, self.surface.vertex_numbers,
+                                            self.domain.order)
+        self.motion = coupling.MeshMotion(self.domain.mesh, self.surface.vertex_numbers,
+                                          curvature=self.domain.curvature)
         self.remeshed = None  # last remesh: {"displacement": u, "file": its .vol once saved}
         self.constraints = minimal_constraints(self.surface.vertices, self.domain.field_axis)
         self.timings = {"mesh": time.perf_counter() - start, "electric": 0.0, "mechanics": 0.0,
@@ -238,8 +264,10 @@ class ElectroDeformation:
         from the previous one's equilibrium (the accelerated iterates only define geometries). The
         first geometry is the prediction from the last converged states
         (:func:`coupling.extrapolate`, PREDICTOR_DEGREE); if the iteration from it degrades the
-        electric mesh, it is restarted from the converged state itself. All evaluations of the map
-        count as fixed-point iterations."""
+        electric mesh, it is restarted from the converged state itself, and if that degrades it
+        too, the electric volume is remeshed at the converged state and the step retried (a split
+        follows only if the fresh mesh fails as well). All evaluations of the map count as
+        fixed-point iterations."""
         mech = {"u": state.u, "load": state.load, "newton": 0, "iteration": 0}
 
         def G(u):
@@ -255,15 +283,26 @@ class ElectroDeformation:
         s = self.settings
         known = [*state.history, (state.voltage, state.u)]
         starts = [state.u] if len(known) == 1 else [coupling.extrapolate(voltage, known), state.u]
-        for k, start in enumerate(starts):
-            try:
-                result = coupling.fixed_point(G, start, self.surface.vertices, tol=s.tolerance,
-                                              max_iterations=s.max_iterations,
-                                              acceleration=s.acceleration)
-                break
-            except coupling.MeshQualityError:
-                if k == len(starts) - 1:
-                    raise
+
+        def solve():
+            for k, start in enumerate(starts):
+                try:
+                    return coupling.fixed_point(G, start, self.surface.vertices,
+                                                tol=s.tolerance, max_iterations=s.max_iterations,
+                                                acceleration=s.acceleration)
+                except coupling.MeshQualityError:
+                    if k == len(starts) - 1:
+                        raise
+
+        try:
+            result = solve()
+        except coupling.MeshQualityError:
+            # the mesh motion cannot reach this step's geometries from the converged one (left
+            # in it): remesh there and retry, unless the mesh is already fresh (then: split)
+            if self.motion.quality() > 1.0 - 1e-12:
+                raise
+            self.remesh(state.u)
+            result = solve()
         new = State(float(voltage), result.solution, mech["load"],
                     history=tuple(known[-PREDICTOR_DEGREE:]))
         self._report_fields()
@@ -290,7 +329,7 @@ class ElectroDeformation:
 
     def remesh(self, u) -> None:
         """Re-mesh the electric volume from the current deformed surfaces (:func:`coupling.remesh`);
-        the membrane triangulation is unchanged, the new mesh's elements are straight."""
+        the membrane triangulation and its order-p geometry are unchanged."""
         domain = coupling.remesh(self.domain, self.motion, maxh=self.settings.mesh["far_h"])
         self._use_mesh(domain, u)
         self.counts["remeshes"] += 1
@@ -303,14 +342,19 @@ class ElectroDeformation:
                 and np.allclose(membrane.vertices, self.surface.vertices + u, rtol=0, atol=1e-12)):
             raise RuntimeError("remeshing changed the membrane triangulation")
         self.domain, self.membrane = domain, membrane
-        self.motion = coupling.MeshMotion(domain.mesh, membrane.vertex_numbers, displacement=u)
+        self.motion = coupling.MeshMotion(domain.mesh, membrane.vertex_numbers, displacement=u,
+                                          curvature=domain.curvature)
         self.remeshed = {"displacement": np.array(u), "file": None}
 
     def load_mesh(self, path, u) -> None:
         """Continue on a remeshed electric mesh saved as netgen ``.vol`` (resume)."""
         from ngsolve import Mesh
 
-        self._use_mesh(dataclasses.replace(self.domain, mesh=Mesh(str(path))), u)
+        from ..geometry import curve_membrane, membrane_surface
+
+        mesh = Mesh(str(path))
+        curvature = curve_membrane(mesh, membrane_surface(mesh).vertex_numbers, self.curvature)
+        self._use_mesh(dataclasses.replace(self.domain, mesh=mesh, curvature=curvature), u)
         self.remeshed["file"] = Path(path).name
 
     def record(self, state: State, changes: list, iterations: int, newton_iterations: int) -> dict:
@@ -319,7 +363,9 @@ class ElectroDeformation:
         axial, transverse, polar = diameters(x, np.eye(3)[self.domain.field_axis],
                                              self.polar_axis)
         half = self.last["half_force"]
+        polar_extent = x @ self.polar_axis  # min and max: the mid-plane symmetry
         return {"voltage_V": state.voltage, "half_force_N": float(np.linalg.norm(half)),
+                "polar_extent_m": (float(polar_extent.min()), float(polar_extent.max())),
                 "half_force_vector_N": half, "axial_m": axial, "transverse_m": transverse,
                 "polar_m": polar, "fixed_point_iterations": iterations,
                 "relative_changes": changes, "newton_iterations": newton_iterations,
@@ -687,7 +733,8 @@ def _result(problem: ElectroDeformation, echo: dict, steps: list, wall_times: di
     overhead = (wall_times["motion"] + wall_times["transfer"]) / wall_times["total"]
     result = {
         **echo,
-        "mesh": {"membrane_triangles": len(problem.surface.triangles),
+        "mesh": {"chamber": problem.settings.chamber,
+                 "membrane_triangles": len(problem.surface.triangles),
                  "membrane_vertices": len(problem.surface.vertices),
                  "tetrahedra": problem.domain.mesh.ne, "order": problem.domain.order,
                  "electric_ndof": last["electric_ndof"]},
@@ -753,6 +800,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fixed-point iterations before a step is split")
     parser.add_argument("--max-splits", type=int, default=d.max_splits,
                         help="splits allowed per scheduled step")
+    parser.add_argument("--chamber-mesh", choices=CHAMBER_MESHES,
+                        help="mirrored: the octant meshed and reflected (mirror-symmetric; the "
+                             "default for the unrotated cell); netgen: the whole chamber meshed "
+                             "by netgen (the default for a rotated cell)")
     parser.add_argument("--resume", action="store_true",
                         help="continue from the last converged step in --out (the same inputs; "
                              "--max-splits, --max-iterations, --acceleration may change)")
@@ -769,7 +820,8 @@ class _RowsOf3(argparse.Action):
 
 def summary(result: dict) -> str:
     m = result["mesh"]
-    lines = [f"electro-deformation (§5.3): {m['membrane_triangles']} membrane triangles, "
+    lines = [f"electro-deformation (§5.3): {m['chamber']} chamber mesh, "
+             f"{m['membrane_triangles']} membrane triangles, "
              f"{m['tetrahedra']} tetrahedra, p = {m['order']}, {m['electric_ndof']} electric dofs, "
              f"acceleration {result['inputs']['acceleration']}",
              f"{'Ψ (V)':>8} {'F½ (pN)':>9} {'axial':>7} {'transv':>7} {'polar':>7} (µm) "

@@ -52,7 +52,13 @@ class Settings:
     `curvature_safety` None: from `resolution`; `far_h` None: a tenth of the largest box half
     length. `frequency` is an alias of ``electrical.frequency``; `electrical` must have ideal
     electrodes (Appendix B has no electrode layer). `export_traction`: CSV file of the vertex
-    tractions, or None. `refinements`: uniform refinements of the generated mesh."""
+    tractions, or None. `refinements`: uniform refinements of the generated mesh.
+
+    `moved_from` (semi-axes, m): mesh that ellipsoid instead and move the mesh with the coupled
+    experiment's mesh motion (:class:`rbc_ngs.coupling.MeshMotion`, one increment) so that the
+    membrane vertices land on the ellipsoid of `semi_axes` (displacement by the linear map
+    between the two); with `remesh`, the moved mesh is then remeshed as the coupled experiment
+    does (:func:`rbc_ngs.coupling.remesh`). The errors are against Appendix B for `semi_axes`."""
 
     semi_axes: tuple = PAPER_SEMI_AXES    # m, AX along the field x
     field: float = PAPER_FIELD            # E∞, V/m
@@ -68,11 +74,13 @@ class Settings:
     symmetric: bool = True
     solver: str = "auto"
     refinements: int = 0
+    moved_from: tuple | None = None       # m
+    remesh: bool = False
     export_traction: str | None = None
     electrical: ElectricalParameters | None = None
 
     UNITS: ClassVar[dict] = {"semi_axes": "m", "field": "V_per_m", "frequency": "Hz",
-                             "membrane_h": "m", "far_h": "m"}
+                             "membrane_h": "m", "far_h": "m", "moved_from": "m"}
     PATHS: ClassVar[tuple] = ("export_traction",)  # relative to a config file that gives them
 
     def __post_init__(self):
@@ -100,6 +108,11 @@ class Settings:
         put("symmetric", checks.flag("symmetric", self.symmetric))
         checks.choice("solver", self.solver, ("auto", "direct", "cg"))
         put("refinements", checks.integer("refinements", self.refinements, 0))
+        if self.moved_from is not None:
+            put("moved_from", checks.reals("moved_from", self.moved_from, 3, 0.0, low_open=True))
+        put("remesh", checks.flag("remesh", self.remesh))
+        if self.remesh and self.moved_from is None:
+            raise ValueError("remesh needs moved_from (the remesh of a moved mesh)")
         put("export_traction", checks.optional_path("export_traction", self.export_traction))
 
     @property
@@ -153,6 +166,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "preconditioner) or auto (direct up to 25,000 dofs, else cg)")
     parser.add_argument("--refinements", type=int, default=d.refinements,
                         help="uniform refinements of the generated mesh")
+    parser.add_argument("--moved-from", nargs=3, type=float, metavar=("AX0", "AY0", "AZ0"),
+                        help="mesh the ellipsoid of these semi-axes (m) and move the mesh with the "
+                             "coupling's mesh motion onto --semi-axes (a mesh-motion check)")
+    parser.add_argument("--remesh", action="store_true",
+                        help="with --moved-from: remesh the moved mesh as electrodeform does")
     parser.add_argument("--export-traction", metavar="FILE.csv",
                         help="write x,y,z,fx,fy,fz (SI) at the membrane vertices")
 
@@ -195,6 +213,24 @@ def appendix_b_admittance(exact, coordinates):
     return exact.params.membrane_admittance / exact.mean_support * support
 
 
+def _moved(domain, meshed, target, remesh: bool, far_h, grading: float):
+    """`domain` (the ellipsoid `meshed`) moved by the coupling's mesh motion onto the ellipsoid
+    `target` (membrane vertex x → diag(target/meshed) x), remeshed if `remesh` (far field
+    `far_h`, m, default a tenth of the largest box half length, as meshed). Returns
+    (domain, quality of the moved mesh)."""
+    from .. import coupling
+    from ..geometry import membrane_surface
+
+    surface = membrane_surface(domain.mesh)
+    motion = coupling.MeshMotion(domain.mesh, surface.vertex_numbers, unit=domain.unit)
+    stretch = np.asarray(target, dtype=float) / np.asarray(meshed, dtype=float) - 1.0
+    quality = motion.apply(surface.vertices * stretch)["quality"]
+    if remesh:
+        far_h = float(np.max(domain.half_lengths)) / 10.0 if far_h is None else far_h
+        domain = coupling.remesh(domain, motion, maxh=far_h, grading=grading)
+    return domain, quality
+
+
 def _relative_l2(weights, numerical, exact) -> float | None:
     """Relative L² error; None (undefined) when the exact field vanishes (zero applied field)."""
     diff = np.abs(numerical - exact) ** 2
@@ -226,11 +262,16 @@ def simulate(settings: Settings, out=None, *, progress: bool = False) -> Result:
     exact = CoatedEllipsoid(s.semi_axes, field, params, field_axis=0)
     t0 = time.perf_counter()
     # (netgen meshes on its own threads; a TaskManager around it only adds contention)
-    domain = ellipsoid_domain(s.semi_axes, box_factor=s.box_factor, field_axis=0,
+    meshed = s.semi_axes if s.moved_from is None else s.moved_from
+    domain = ellipsoid_domain(meshed, box_factor=s.box_factor, field_axis=0,
                               symmetric=s.symmetric, order=order,
                               membrane_h=mesh_sizes["membrane_h"], far_h=mesh_sizes["far_h"],
                               grading=s.grading, curvaturesafety=mesh_sizes["curvature_safety"],
                               split_axis=None if s.symmetric else 0, refinements=s.refinements)
+    quality = None
+    if s.moved_from is not None:
+        domain, quality = _moved(domain, meshed, s.semi_axes, s.remesh, mesh_sizes["far_h"],
+                                 s.grading)
     t_mesh = time.perf_counter() - t0
     X = si_coordinates(domain)
     h = domain.half_lengths[0]
@@ -282,6 +323,7 @@ def simulate(settings: Settings, out=None, *, progress: bool = False) -> Result:
         "analytic_half_force_N": analytic_force,
         "half_force_relative_error": (float(force[0] / analytic_force[0] - 1.0)
                                       if analytic_force[0] != 0 else None),
+        "mesh_quality": quality,
     }
     result = Result(data, domain, solution, fields, exact)
     if s.export_traction or out is not None:
@@ -334,6 +376,9 @@ def summary(result: dict) -> str:
         + ("\n  (bc = faces: includes the finite-box error, ~2e-5 in the potential at box factor "
            "80; --bc exact gives the discretisation error alone)" if inputs["bc"] == "faces"
            else ""),
+        *([f"  mesh moved from semi-axes {inputs['moved_from_m']} m (quality "
+           f"{result['mesh_quality']:.3f})" + (", remeshed" if inputs["remesh"] else "")]
+          if inputs.get("moved_from_m") else []),
         f"  half-cell force x > 0   {result['half_force_N'][0] * 1e12:.3f} pN   analytic "
         f"{result['analytic_half_force_N'][0] * 1e12:.3f} pN   "
         f"(relative error {_format(result['half_force_relative_error'], '+.2e')})",
