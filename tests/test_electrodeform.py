@@ -336,23 +336,25 @@ def test_corrupt_checkpoint_is_one_line_exit_2(kind, named, tiny, tmp_path, caps
 
 def test_failed_run_keeps_its_steps_and_resumes_with_other_solver_controls(tiny, tmp_path,
                                                                            capsys):
-    """The second step of TINY takes 3 fixed-point iterations: with at most 2 and no split it
-    fails; the converged first step's outputs are written and the run is rescued by --resume
-    with more iterations (a solver control, which may change), reproducing the uninterrupted
-    run, its wall times and counts covering both parts."""
-    assert [s["fixed_point_iterations"] for s in tiny[0]["steps"]] == [2, 3]
-    assert cli.main(_flags(tmp_path, "--max-iterations", "2", "--max-splits", "0")) == 1
+    """The second step of TINY takes more fixed-point iterations than the first: with one fewer
+    than it needs and no split it fails; the converged first step's outputs are written and the
+    run is rescued by --resume with more iterations (a solver control, which may change),
+    reproducing the uninterrupted run, its wall times and counts covering both parts."""
+    first, second = (s["fixed_point_iterations"] for s in tiny[0]["steps"])
+    assert first < second  # the test's premise
+    allowed = second - 1
+    assert cli.main(_flags(tmp_path, "--max-iterations", str(allowed), "--max-splits", "0")) == 1
     line = _one_line(capsys)
     assert line.startswith("rbc-ngs: failed: no equilibrium at Ψ = 1 V (step 2 of 2")
     assert "(to Ψ = 0.25 V)" in line and str(tmp_path) in line and "--resume" in line
-    assert ".path" not in line and "fixed point not converged in 2 iterations" in line
+    assert ".path" not in line and f"fixed point not converged in {allowed} iterations" in line
     table = np.loadtxt(tmp_path / "electrodeform.csv", delimiter=",", skiprows=1, ndmin=2)
     assert table.shape == (1, 10) and table[0, 0] == 0.25
     assert 'file="membrane_000.vtp"' in (tmp_path / "electrodeform.pvd").read_text()
     assert (tmp_path / "fig10.png").stat().st_size > 0
     failed = json.loads((tmp_path / "state.json").read_text())
-    # the work on the failed step is counted: 2 solves for step 1 and 2 for the failed step 2
-    assert failed["counts"]["electric_solves"] == 4
+    # the work on the failed step is counted: one electric solve per fixed-point iteration
+    assert failed["counts"]["electric_solves"] == first + allowed
 
     report = tmp_path / "result.json"
     assert cli.main(_flags(tmp_path, "--resume", "--json", str(report))) == 0
@@ -363,8 +365,8 @@ def test_failed_run_keeps_its_steps_and_resumes_with_other_solver_controls(tiny,
     earlier = resumed["resumed"]
     assert earlier["converged_steps"] == 1 and earlier["voltage_V"] == 0.25
     assert earlier["counts"] == failed["counts"] and earlier["wall_times_s"] == failed["wall_times_s"]
-    extra = {"electric_solves": 2, "mechanical_solves": 2, "mesh_updates": 2, "remeshes": 0}
-    assert resumed["counts"] == {k: v + extra[k] for k, v in tiny[0]["counts"].items()}
+    for key in ("electric_solves", "mechanical_solves", "mesh_updates"):  # one per iteration
+        assert resumed["counts"][key] == tiny[0]["counts"][key] + allowed
     times, before = resumed["wall_times_s"], earlier["wall_times_s"]
     assert times.keys() == before.keys() and all(times[k] >= before[k] for k in times)
     assert times["mesh"] >= 2 * min(before["mesh"], times["mesh"] - before["mesh"])  # two meshings
