@@ -10,12 +10,17 @@ triangulation, hence the shell, is fixed): the whole coupled experiment with Ait
 for refined electric discretisations (order p, far-field mesh size), and the change of the 2.5 V
 half-cell force and diameters against the finest one.
 
-Every run is stored as ``benchmarks/electrodeform_runs/<resolution>_<acceleration>_p<order>_h<far h µm>.json`` (the JSON of
+Table 3 (``--end-point``) — the §5.3 end point (2.5 V, Aitken) per resolution: before the
+consistent load transfer (runs of commit b63133d, stored in ``electrodeform_runs/b63133d/``:
+vertex-averaged traction integrated over the flat facets), with the consistent loads
+∫ f_Γ λ_i dA on the curved membrane, and with the electrostatic tension of eq. (5) added.
+
+Every run is stored as ``benchmarks/electrodeform_runs/<resolution>_<acceleration>_p<order>_h<far h µm>[_tension].json`` (the JSON of
 ``rbc-ngs electrodeform --json``); ``--from-json`` rebuilds the tables from those files. The tables
 are printed and written to ``benchmarks/RESULTS_electrodeform.md``.
 
     .venv/bin/python benchmarks/electrodeform.py [--resolutions coarse medium paper]
-        [--accelerations none aitken anderson] [--refine] [--from-json]
+        [--accelerations none aitken anderson] [--refine] [--end-point] [--from-json]
 """
 from __future__ import annotations
 
@@ -40,7 +45,7 @@ def run(settings: Settings, from_json: bool) -> dict:
     """The result of `settings`, computed once per set of inputs (cached in RUNS)."""
     mesh = settings.mesh
     name = (f"{settings.resolution}_{settings.acceleration}_p{mesh['order']}_"
-            f"h{mesh['far_h'] * 1e6:g}")
+            f"h{mesh['far_h'] * 1e6:g}{'_tension' if settings.electrostatic_tension else ''}")
     path = RUNS / f"{name}.json"
     if not (from_json or name in COMPUTED):
         print(f"running {name} ...", flush=True)
@@ -88,12 +93,44 @@ def refinement_table(results: dict) -> list[str]:
     return lines
 
 
+BEFORE = RUNS / "b63133d"  # the runs of commit b63133d (loads from vertex-averaged tractions)
+
+
+def end_point_table(resolutions, from_json: bool) -> list[str]:
+    """The 2.5 V end point before → after the consistent loads → with the tension of eq. (5)."""
+    lines = ["| resolution | loads | F½ (pN) | applied F½ (pN) | axial / transverse / polar (µm) "
+             "| area change | volume change | fixed-point iterations per step | total (s) |",
+             "|---" * 9 + "|"]
+    for res in resolutions:
+        mesh = Settings(resolution=res).mesh
+        before = BEFORE / f"{res}_aitken_p{mesh['order']}_h{mesh['far_h'] * 1e6:g}.json"
+        rows = [("before (b63133d)", json.loads(before.read_text()))] if before.exists() else []
+        rows += [("consistent", run(Settings(resolution=res, acceleration="aitken"), from_json)),
+                 ("consistent + tension (5)",
+                  run(Settings(resolution=res, acceleration="aitken",
+                               electrostatic_tension=True), from_json))]
+        for label, r in rows:
+            last = r["steps"][-1]
+            applied = last.get("applied_half_force_N")
+            lines.append(
+                f"| {res} | {label} | {last['half_force_N'] * 1e12:.2f} | "
+                f"{'—' if applied is None else f'{applied * 1e12:.2f}'} | "
+                f"{last['axial_m'] * 1e6:.3f} / {last['transverse_m'] * 1e6:.3f} / "
+                f"{last['polar_m'] * 1e6:.3f} | {100 * last['area_change']:+.3f} % | "
+                f"{100 * last['volume_change']:+.4f} % | "
+                f"{r['average_fixed_point_iterations']:.2f} | {r['wall_times_s']['total']:.0f} |")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resolutions", nargs="*", default=list(RESOLUTIONS))
     parser.add_argument("--accelerations", nargs="*", default=["none", "aitken", "anderson"])
     parser.add_argument("--refine", action="store_true",
                         help="also run the electric refinement study at paper resolution")
+    parser.add_argument("--end-point", action="store_true",
+                        help="only the §5.3 end point before → after the consistent loads → with "
+                             "the electrostatic tension (Aitken, --resolutions)")
     parser.add_argument("--from-json", action="store_true",
                         help="rebuild the tables from benchmarks/electrodeform_runs/")
     args = parser.parse_args()
@@ -103,6 +140,18 @@ def main() -> None:
             "cores; 8 quadratic potential steps to 2.5 V at 500 kHz, δ = 1e-3, Table 1 and "
             "Table 3 parameters. Overhead = (mesh update + traction transfer) / total.", "",
             "## Coupled experiment per resolution and acceleration", ""]
+    if args.end_point:
+        text[-2:] = ["## §5.3 end point (2.5 V, Aitken): load transfer and electrostatic tension",
+                     ""]
+        section = end_point_table(args.resolutions, args.from_json)
+        print("\n".join(section))
+        # replace this section of the results file, keep the other tables
+        path = HERE / "RESULTS_electrodeform.md"
+        head = path.read_text().split("\n## §5.3 end point")[0].rstrip("\n")
+        path.write_text(head + "\n\n" + "\n".join(text[-2:] + section) + "\n\nProduced by "
+                        f"`benchmarks/electrodeform.py --end-point --resolutions "
+                        f"{' '.join(args.resolutions)}`.\n")
+        return
     coupled = {(res, acc): run(Settings(resolution=res, acceleration=acc), args.from_json)
                for res in args.resolutions for acc in args.accelerations}
     text += coupled_table(coupled)

@@ -4,7 +4,8 @@ One membrane, two modules: the shell elements are exactly the membrane triangles
 mesh (:func:`rbc_ngs.geometry.membrane_surface`). Per potential step the fixed point of Fig. 4 is
 
     Γ  →  electric problem (16) on the domain bounded by Γ  →  tractions f_Γ (7)₂, (10)
-       →  consistent nodal loads (42) on the current triangles  →  equilibrium (40)  →  Γ_new,
+       →  consistent nodal loads (42) ∫ f_Γ λ_i dA on the current (curved) membrane
+       →  equilibrium (40)  →  Γ_new,
 
 iterated until the relative change of the nodal coordinates is below δ = 1e-3 (§4.3). The loads are
 recomputed on the current geometry at every iteration, so the load stiffness (45) is not needed.
@@ -226,7 +227,7 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     new.GenerateVolumeMesh(nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading))
     return ElectricDomain(mesh=Mesh(new), order=domain.order, field_axis=domain.field_axis,
                           symmetric=domain.symmetric, half_lengths=domain.half_lengths,
-                          unit=domain.unit)
+                          unit=domain.unit, positive_faces=domain.positive_faces)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -251,6 +252,42 @@ def consistent_nodal_loads(vertices, triangles, traction) -> np.ndarray:
     loads = np.zeros_like(f)
     for k in range(3):
         np.add.at(loads, tri[:, k], (area / 12.0)[:, None] * (f[tri[:, k]] + total))
+    return loads
+
+
+def area_gradients(vertices, triangles) -> np.ndarray:
+    """∂A_e/∂x_k (m) of the flat triangles' areas, shape (m, 3, 3): for triangle (x0, x1, x2) with
+    unit normal n̂, ∂A/∂x_k = ½ n̂ × (x_{k+2} − x_{k+1}) (indices mod 3) — half the in-plane
+    outward normal of the edge opposite vertex k times its length."""
+    x = np.asarray(vertices, dtype=float)[np.asarray(triangles, dtype=np.int64)]
+    normal = np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0])
+    unit = normal / np.linalg.norm(normal, axis=1, keepdims=True)
+    opposite = np.roll(x, -2, axis=1) - np.roll(x, -1, axis=1)       # x_{k+2} − x_{k+1}
+    return 0.5 * np.cross(unit[:, None, :], opposite)
+
+
+def tension_nodal_loads(vertices, triangles, tension) -> np.ndarray:
+    """Nodal loads (N, shape (n, 3)) of an isotropic in-plane membrane stress t_e (N/m, one value
+    per triangle) on the current triangles: q_i = −Σ_e t_e ∂A_e/∂x_i.
+
+    Eqs. (1) and (3): the membrane term of the electric energy varies as
+    δE = ∫_Γ t_Γ div_τ δs dA, and div_τ δs dA = δ(dA), so with t frozen (the fixed point
+    re-evaluates it on every geometry, as it does the tractions) δE = Σ_e t_e δA_e; by eq. (42)
+    −q·δa = δE, i.e. q_i = −Σ_e t_e ∂A_e/∂x_i. A negative t (eq. (5): ⟨t_Γ⟩ = −¼ C |[Ψ]|² < 0)
+    therefore pushes the vertices towards larger area. Each element's loads are those of a
+    function of its area, so they have zero resultant and zero moment (rigid-motion invariance);
+    on a closed triangulation inscribed in a sphere of radius R with uniform t,
+    Σ_i q_i·x_i/R = −2tA/R (A is homogeneous of degree 2 in x): the pressure-equivalent −2t/R.
+    """
+    t = np.asarray(tension, dtype=float)
+    tri = np.asarray(triangles, dtype=np.int64)
+    if t.shape != (len(tri),) or not np.all(np.isfinite(t)):
+        raise ValueError(f"tension must be a finite array of one value per triangle "
+                         f"({len(tri)},) in N/m, got shape {t.shape}")
+    element = -t[:, None, None] * area_gradients(vertices, tri)
+    loads = np.zeros(np.shape(vertices))
+    for k in range(3):
+        np.add.at(loads, tri[:, k], element[:, k])
     return loads
 
 

@@ -99,6 +99,10 @@ class ElectricDomain:
     symmetric: bool              # one-eighth model (symmetry planes x=y=z=0)
     half_lengths: np.ndarray     # half extents of the box (m)
     unit: float = LENGTH_UNIT    # metres per mesh unit
+    # face descriptor numbers (1-based) of the membrane faces on the positive side of the plane
+    # through the centre normal to the field axis (all of them in the one-eighth model), fixed when
+    # the mesh is built; None if a membrane face straddles that plane (see :func:`positive_faces`)
+    positive_faces: tuple | None = None
 
 
 def _outer_box(half_lengths, symmetric: bool, field_axis: int):
@@ -180,7 +184,27 @@ def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool 
     mesh = Mesh(ngmesh)
     mesh.Curve(int(order))
     return ElectricDomain(mesh=mesh, order=int(order), field_axis=field_axis, symmetric=symmetric,
-                          half_lengths=half_lengths)
+                          half_lengths=half_lengths, positive_faces=positive_faces(ngmesh, field_axis))
+
+
+def positive_faces(ngmesh, axis: int, bcname: str = "membrane") -> tuple | None:
+    """Face descriptor numbers (1-based) of the `bcname` faces with x_axis ≥ 0 on the mesh as it
+    stands (call it on the mesh as built, centred at the origin); None if a face has vertices on
+    both sides of the plane x_axis = 0 (tolerance 1e-9 × the membrane's extent).
+
+    The half of the membrane is then a set of faces: it is what the half-cell resultant
+    (:func:`rbc_ngs.electric.half_cell_force`) integrates, whatever the membrane's later motion,
+    and it survives a remesh (which keeps the face descriptors).
+    """
+    _, tris, face = membrane_elements(ngmesh, bcname)
+    coordinate = np.asarray(ngmesh.Coordinates())[:, axis][tris]
+    tol = 1e-9 * np.ptp(coordinate)
+    faces = np.unique(face)
+    low = np.array([coordinate[face == f].min() for f in faces])
+    high = np.array([coordinate[face == f].max() for f in faces])
+    if np.any((low < -tol) & (high > tol)):
+        return None
+    return tuple(int(f) for f in faces[low >= -tol])
 
 
 def ellipsoid_domain(semi_axes, *, box_factor: float = 80.0, **kwargs) -> ElectricDomain:
@@ -204,19 +228,23 @@ class MembraneSurface:
     vertex_numbers: np.ndarray
 
 
-def _surface_elements(ngmesh, bcname: str):
-    """(triangles as 0-based netgen point indices, face index) of the 2-D elements named `bcname`."""
-    faces = [i for i in range(ngmesh.GetNFaceDescriptors())
-             if ngmesh.FaceDescriptor(i + 1).bcname == bcname]
-    if not faces:
-        names = sorted({ngmesh.FaceDescriptor(i + 1).bcname
-                        for i in range(ngmesh.GetNFaceDescriptors())})
-        raise ValueError(f"boundary name {bcname!r} not in the mesh; available: {', '.join(names)}")
+def membrane_elements(ngmesh, bcname: str = "membrane"):
+    """The surface elements of boundary `bcname` of a netgen mesh: the one place that reads them.
+
+    Returns (element indices into ``ngmesh.Elements2D()`` — NGSolve's BND element numbers —,
+    triangles as 0-based netgen point indices = NGSolve vertex numbers, 1-based face descriptor
+    number of each element). Vectorised over the elements; ValueError naming `bcname` if absent.
+    """
+    names = np.array([ngmesh.FaceDescriptor(i + 1).bcname
+                      for i in range(ngmesh.GetNFaceDescriptors())])
+    if bcname not in names:
+        raise ValueError(f"boundary name {bcname!r} not in the mesh; available: "
+                         f"{', '.join(sorted(set(names)))}")
     els = ngmesh.Elements2D().NumPy()
-    index = np.asarray(els["index"]) - 1
-    keep = np.isin(index, faces)
-    tris = np.asarray(els["nodes"])[keep, :3].astype(np.int64) - 1
-    return tris, index[keep]
+    face = np.asarray(els["index"]).astype(np.int64)
+    elements = np.flatnonzero(names[face - 1] == bcname)
+    tris = np.asarray(els["nodes"])[elements, :3].astype(np.int64) - 1
+    return elements, tris, face[elements]
 
 
 def membrane_surface(mesh, bcname: str = "membrane", unit: float = LENGTH_UNIT) -> MembraneSurface:
@@ -229,16 +257,16 @@ def membrane_surface(mesh, bcname: str = "membrane", unit: float = LENGTH_UNIT) 
     deformed ones; tests/test_electric.py checks the rule on meshes of both orientations.)
     """
     ngmesh = mesh.ngmesh
-    tris, face_index = _surface_elements(ngmesh, bcname)
+    _, tris, face_number = membrane_elements(ngmesh, bcname)
     materials = ("",) + tuple(mesh.GetMaterials())  # netgen domain numbers are 1-based
     reverse = np.zeros(len(tris), dtype=bool)
-    for f in np.unique(face_index):
-        fd = ngmesh.FaceDescriptor(int(f) + 1)
+    for f in np.unique(face_number):
+        fd = ngmesh.FaceDescriptor(int(f))
         inner, outer = materials[fd.domin], materials[fd.domout]
         if "cell" not in (inner, outer) or inner == outer:
             raise ValueError(f"boundary {bcname!r} must separate the cell from another region; "
-                             f"face {f + 1} lies between {inner!r} and {outer!r}")
-        reverse[face_index == f] = outer == "cell"
+                             f"face {f} lies between {inner!r} and {outer!r}")
+        reverse[face_number == f] = outer == "cell"
     points = np.asarray(ngmesh.Coordinates())
     used, compact = np.unique(tris, return_inverse=True)
     compact = compact.reshape(tris.shape)
@@ -269,7 +297,7 @@ def cell_surface(shape: str = "biconcave", *, maxh: float = 0.27e-6, semi_axes=N
         face.name = "membrane"
     ngmesh = OCCGeometry(solid).GenerateMesh(maxh=maxh / LENGTH_UNIT,
                                              perfstepsend=nm.MeshingStep.MESHSURFACE)
-    tris, _ = _surface_elements(ngmesh, "membrane")
+    _, tris, _ = membrane_elements(ngmesh, "membrane")
     points = np.asarray(ngmesh.Coordinates())
     used, compact = np.unique(tris, return_inverse=True)
     compact = compact.reshape(tris.shape)

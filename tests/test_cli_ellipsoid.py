@@ -11,8 +11,10 @@ from rbc_ngs.cli import main
 
 def test_coarse_run_writes_json_csv_and_vtk(tmp_path, capsys):
     out, report, csv = tmp_path / "out", tmp_path / "result.json", tmp_path / "traction.csv"
+    loads_csv = tmp_path / "loads.csv"
     status = main(["ellipsoid", "--resolution", "coarse", "--json", str(report),
-                   "--export-traction", str(csv), "--out", str(out)])
+                   "--export-traction", str(csv), "--export-loads", str(loads_csv),
+                   "--out", str(out)])
     assert status == 0
     assert "half-cell force" in capsys.readouterr().out
     result = json.loads(report.read_text())
@@ -20,6 +22,7 @@ def test_coarse_run_writes_json_csv_and_vtk(tmp_path, capsys):
                 "error_traction_l2", "half_force_N", "analytic_half_force_N"):
         assert key in result
     assert set(result["wall_times_s"]) == {"mesh", "assemble", "solve", "post"}
+    # this package's Appendix B value (the paper's §5.1 COMSOL number is 231 pN)
     assert result["analytic_half_force_N"][0] == pytest.approx(230e-12, abs=1e-12)
     # coarse = p 2 with the paper's face conditions: force error 7.2e-4 (RESULTS_ellipsoid.md)
     assert result["half_force_N"][0] == pytest.approx(result["analytic_half_force_N"][0], rel=1e-3)
@@ -30,6 +33,12 @@ def test_coarse_run_writes_json_csv_and_vtk(tmp_path, capsys):
     axes = np.array(result["inputs"]["semi_axes_m"])
     assert np.allclose(((table[:, :3] / axes) ** 2).sum(axis=1), 1.0, atol=1e-9)
     assert (out / "ellipsoid_membrane.vtp").is_file()
+    # consistent nodal loads of the octant's elements at the octant's vertices: four times their
+    # x sum is the half-cell force (the same integral, Σ λ_i = 1), y and z are the octant's own
+    loads = np.loadtxt(loads_csv, delimiter=",", skiprows=1)
+    assert loads_csv.read_text().splitlines()[0] == "x,y,z,fx,fy,fz"
+    assert np.array_equal(loads[:, :3], table[:, :3])
+    assert 4.0 * loads[:, 3].sum() == pytest.approx(result["half_force_N"][0], rel=1e-9)
 
 
 @pytest.mark.parametrize("flags, field", [

@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from rbc_ngs.coupling import (FixedPointError, MeshMotion, MeshQualityError, consistent_nodal_loads,
-                              continuation, extrapolate, fixed_point, split_voltage,
-                              voltage_schedule)
+from rbc_ngs.coupling import (FixedPointError, MeshMotion, MeshQualityError, area_gradients,
+                              consistent_nodal_loads, continuation, extrapolate, fixed_point,
+                              split_voltage, tension_nodal_loads, voltage_schedule)
 from rbc_ngs.geometry import (biconcave_profile, cell_surface, chamber_domain, diameters,
                               membrane_surface)
 from rbc_ngs.mechanics import ShellModel
@@ -53,6 +53,61 @@ def test_loads_follow_rigid_motions(cell):
 def test_loads_reject_mismatched_traction(cell):
     with pytest.raises(ValueError, match="traction"):
         consistent_nodal_loads(cell.vertices, cell.triangles, np.zeros((3, 3)))
+
+
+def _areas(x, t):
+    p = x[t]
+    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+
+def test_area_gradients_match_finite_differences(cell):
+    x, t = cell.vertices, cell.triangles
+    g = area_gradients(x, t)
+    rng = np.random.default_rng(4)
+    h = 1e-6 * 1e-6                                   # 1e-6 of the 1 µm elements
+    for _ in range(5):
+        dx = rng.normal(size=x.shape)
+        exact = np.einsum("ekj,ekj->e", g, dx[t])
+        central = (_areas(x + h * dx, t) - _areas(x - h * dx, t)) / (2 * h)
+        # central differences: error O(h²) ~ 1e-12 of the derivative, round-off ~ 1e-10 here
+        assert np.allclose(central, exact, rtol=0, atol=1e-8 * np.abs(exact).max())
+
+
+def test_tension_loads_on_a_sphere_are_the_pressure_equivalent():
+    """Uniform t on a triangulation inscribed in a sphere of radius R: A is homogeneous of degree
+    2 in x, so Σ_i q_i·x_i/R = −2tA/R exactly (Laplace: the pressure −2t/R times the area). For a
+    non-uniform normal virtual displacement g n, g = (x/R)², the virtual work Σ_i q_i·g_i n_i
+    converges to the pressure's −(2t/R) ∫ g dA = −(2t/R) 4πR²/3 at second order in h (measured
+    relative errors 2.6e-2, 6.7e-3, 1.6e-3 at 252, 1,014, 4,050 triangles)."""
+    R, t = 3e-6, -4.5e-4                      # N/m: −¼ C |[Ψ]|² for C = 10 mF/m², |[Ψ]| ≈ 0.42 V
+    errors = []
+    for maxh in (1.0e-6, 0.5e-6):
+        sphere = cell_surface("ellipsoid", semi_axes=(R, R, R), maxh=maxh)
+        x, tri = sphere.vertices, sphere.triangles
+        x = R * x / np.linalg.norm(x, axis=1, keepdims=True)       # exactly on the sphere
+        q = tension_nodal_loads(x, tri, np.full(len(tri), t))
+        n = x / R
+        assert np.einsum("ij,ij->", q, n) == pytest.approx(-2 * t * _areas(x, tri).sum() / R,
+                                                           rel=1e-12)
+        assert np.all(np.einsum("ij,ij->i", q, n) > 0)              # t < 0 pushes outward
+        work = np.einsum("ij,ij->", q, (x[:, :1] / R) ** 2 * n)
+        errors.append(abs(work / (-(2 * t / R) * 4 * np.pi * R**2 / 3) - 1))
+    assert 1.8 < math.log2(errors[0] / errors[1]) < 2.2 and errors[1] < 1e-2
+
+
+def test_tension_loads_are_invariant_under_rigid_motions(cell):
+    x, t = cell.vertices, cell.triangles
+    tension = np.random.default_rng(5).uniform(-1e-3, 0.0, len(t))
+    q = tension_nodal_loads(x, t, tension)
+    scale = np.abs(q).max()
+    # each element's loads derive from its area, a rigid invariant: no net force, no net moment
+    assert np.allclose(q.sum(axis=0), 0.0, rtol=0, atol=1e-12 * scale)
+    assert np.allclose(np.cross(x, q).sum(axis=0), 0.0, rtol=0, atol=1e-12 * scale * 1e-5)
+    R = _rotation(6)
+    q_moved = tension_nodal_loads(x @ R.T + 2e-6, t, tension)
+    assert np.allclose(q_moved, q @ R.T, rtol=0, atol=1e-12 * scale)
+    with pytest.raises(ValueError, match="tension"):
+        tension_nodal_loads(x, t, tension[:-1])
 
 
 def test_volume_area_diameters_of_reference_cell(cell):

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from rbc_ngs.electric import (MembraneFields, evaluate, half_cell_force, membrane_points,
-                              membrane_quadrature, outward_normal, solve_potential,
-                              vertex_values)
+                              membrane_quadrature, nodal_loads, outward_normal, resultant,
+                              solve_potential, vertex_values)
 from rbc_ngs.electric.analytic import CoatedEllipsoid
 from rbc_ngs.experiments.ellipsoid import PAPER_FIELD, PAPER_SEMI_AXES, analytic_potential_cf, solve
 from rbc_ngs.geometry import ellipsoid_domain, membrane_surface
@@ -46,9 +46,72 @@ def test_numerical_matches_analytic(order, potential, traction, force, coarse):
     assert result["error_traction_l2_direct_En"] > 2.0 * result["error_traction_l2"]
 
 
-def test_analytic_half_force_is_the_papers():
+def test_appendix_b_half_force_is_230_pN():
+    """This package's Appendix B evaluation; the paper's §5.1 number, 231 pN, is COMSOL's."""
     exact = CoatedEllipsoid(AXES, PAPER_FIELD, ElectricalParameters())
     assert abs(exact.half_force()[0] - 230e-12) < 1e-12
+
+
+@pytest.mark.parametrize("model", ["coarse", "full"])
+def test_nodal_loads_of_the_half_sum_to_the_half_cell_force(model, request):
+    """q_i = ∫ f λ_i dA with Σ λ_i = 1: the loads of the half's faces add up to the reported
+    resultant to round-off (one-eighth model: 4 × the octant's x sum)."""
+    result = request.getfixturevalue(model)
+    objects = result["_objects"]
+    domain, traction = objects["domain"], objects["fields"].traction()
+    order = 2 * domain.order + 2                        # the rule of the reported force
+    q = nodal_loads(traction, domain.mesh, faces=domain.positive_faces, order=order).sum(axis=0)
+    force = result["half_force_N"]
+    if domain.symmetric:
+        assert 4.0 * q[0] == pytest.approx(force[0], rel=1e-9)
+    else:
+        assert np.allclose(q, force, rtol=0, atol=1e-9 * force[0])
+        # all faces: the two halves' resultants cancel to the discretisation (cf. the transverse
+        # components, measured 1.1e-4 of the half force)
+        total = nodal_loads(traction, domain.mesh, order=order).sum(axis=0)
+        assert np.abs(total).max() < 1e-3 * force[0]
+
+
+def test_nodal_loads_are_ngsolve_s_p1_load_vector(coarse):
+    """The vectorised quadrature against NGSolve's own assembly of ∫ f·e_k v ds with the P1
+    (vertex) functions of the membrane and the same integration rule: equal to round-off."""
+    from ngsolve import H1, TRIG, IntegrationRule, LinearForm, ds
+
+    domain = coarse["_objects"]["domain"]
+    mesh, traction = domain.mesh, coarse["_objects"]["fields"].traction()
+    surface = membrane_surface(mesh)
+    q = nodal_loads(traction, mesh, surface, order=6)
+    fes = H1(mesh, order=1, definedon=mesh.Boundaries("membrane"))   # dof i = vertex i
+    v = fes.TestFunction()
+    rule = {TRIG: IntegrationRule(TRIG, 6)}
+    for k in range(3):
+        f = LinearForm(fes)
+        f += 1e12 * traction[k] * v * ds("membrane", intrules=rule)   # µm² → m², scaled to pN
+        f.Assemble()
+        reference = 1e-24 * f.vec.FV().NumPy()[surface.vertex_numbers]
+        assert np.allclose(q[:, k], reference, rtol=0, atol=1e-10 * np.abs(q).max())
+
+
+def test_half_cell_force_follows_the_faces_not_the_coordinates(full):
+    """A rigid shift of the mesh across x = 0 (0.3 µm, more than the elements next to the plane)
+    leaves the half — a set of faces — and hence its resultant unchanged."""
+    from ngsolve import CF, GridFunction, VectorH1
+
+    objects = full["_objects"]
+    domain, traction = objects["domain"], objects["fields"].traction()
+    before = half_cell_force(traction, domain)
+    shift = GridFunction(VectorH1(domain.mesh, order=1))
+    shift.Set(CF((0.3, 0.0, 0.0)))
+    domain.mesh.SetDeformation(shift)
+    try:
+        after = half_cell_force(traction, domain)
+        _, points, _ = membrane_quadrature(domain.mesh, 2)
+        assert points[:, 0].min() > -7.05e-6 + 0.29e-6       # the mesh did move
+    finally:
+        domain.mesh.UnsetDeformation()
+    assert np.allclose(after, before, rtol=0, atol=1e-12 * before[0])
+    # the faces of the half: every membrane face of the split mesh is on one side
+    assert resultant(traction, domain.mesh, domain.positive_faces)[0] == pytest.approx(before[0])
 
 
 def test_outward_normal(coarse):

@@ -7,18 +7,20 @@ Typical use::
     solution = solve_potential(domain, params, {"electrode_1": V / 2, "electrode_2": -V / 2})
     fields = MembraneFields(solution)
     f = vertex_values(fields.traction(), domain.mesh)      # N/m² at the membrane vertices
+    q = nodal_loads(fields.traction(), domain.mesh)        # N, ∫ f λ_i dA on the vertices
 """
 from .analytic import CoatedEllipsoid, depolarization, ellipsoidal_xi
-from .fields import (MembraneFields, evaluate, half_cell_force, maxwell_traction,
-                     membrane_points, membrane_quadrature, outward_normal, resultant,
+from .fields import (MembraneFields, element_means, evaluate, half_cell_force, maxwell_traction,
+                     membrane_points, membrane_quadrature, nodal_loads, outward_normal, resultant,
                      vertex_values, volume_quadrature)
 from .solver import (LinearSolverError, PotentialSolution, si_coordinates, solve_potential,
                      two_level_preconditioner)
 
 __all__ = [
     "CoatedEllipsoid", "depolarization", "ellipsoidal_xi",
-    "MembraneFields", "evaluate", "half_cell_force", "maxwell_traction", "membrane_points",
-    "membrane_quadrature", "outward_normal", "resultant", "vertex_values", "volume_quadrature",
+    "MembraneFields", "element_means", "evaluate", "half_cell_force", "maxwell_traction",
+    "membrane_points", "membrane_quadrature", "nodal_loads", "outward_normal", "resultant",
+    "vertex_values", "volume_quadrature",
     "LinearSolverError", "PotentialSolution", "si_coordinates", "solve_potential",
     "two_level_preconditioner",
 ]

@@ -17,13 +17,15 @@ All CoefficientFunctions returned here are in SI units (V/m, N/m²) on the mesh 
 are in mesh units). Evaluation: :func:`membrane_points` locates SI points on Γ (vectorised),
 :func:`vertex_values` averages over the membrane elements around each vertex,
 :func:`membrane_quadrature` gives points and weights for integrals over Γ, :func:`resultant`
-integrates a force density over the part of Γ on one side of a plane.
+integrates a force density over a set of membrane faces, :func:`nodal_loads` gives its consistent
+nodal loads ∫ f λ_i dA on the membrane vertices.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import LENGTH_UNIT, ElectricDomain, MembraneSurface, membrane_surface
+from ..geometry import (LENGTH_UNIT, ElectricDomain, MembraneSurface, membrane_elements,
+                        membrane_surface)
 from .solver import PotentialSolution
 
 SIDES = ("cell", "medium")
@@ -36,13 +38,8 @@ def _check_side(side) -> str:
 
 
 def _membrane_elements(mesh, bcname: str = "membrane") -> np.ndarray:
-    """Indices of the surface elements of boundary `bcname` (ValueError naming it if absent)."""
-    if bcname not in mesh.GetBoundaries():
-        raise ValueError(f"boundary name {bcname!r} not in the mesh; available: "
-                         f"{', '.join(sorted(set(mesh.GetBoundaries())))}")
-    index = np.asarray(mesh.ngmesh.Elements2D().NumPy()["index"])
-    names = np.array([mesh.ngmesh.FaceDescriptor(int(i)).bcname for i in range(1, index.max() + 1)])
-    return np.flatnonzero(names[index - 1] == bcname)
+    """NGSolve BND element numbers of the membrane (:func:`rbc_ngs.geometry.membrane_elements`)."""
+    return membrane_elements(mesh.ngmesh, bcname)[0]
 
 
 def outward_normal(mesh, bcname: str = "membrane"):
@@ -126,6 +123,41 @@ class MembraneFields:
         return (maxwell_traction(self.field("medium"), self._permittivity("medium"), self.normal)
                 - maxwell_traction(self.field("cell"), self._permittivity("cell"), self.normal))
 
+    def electrostatic_tension(self):
+        """Time-averaged membrane stress ⟨t_Γ⟩ = −¼ C |[Ψ]|² (N/m, real scalar CF), eq. (5).
+
+        Eq. (5), t_Γ = −½ C [ψ]², for ψ(t) = Re(Ψ e^{iωt}): ⟨[ψ]²⟩ = ½ |[Ψ]|². C is the membrane
+        capacitance of Table 1. It is the isotropic in-plane stress dual to area changes in
+        eq. (3); its nodal loads are :func:`rbc_ngs.coupling.tension_nodal_loads`.
+        """
+        from ngsolve import Conj
+
+        return -0.25 * self.solution.params.membrane_capacitance * (self.jump * Conj(self.jump)).real
+
+
+def _membrane_rule(mesh, order: int, bcname: str = "membrane", faces=None):
+    """The rule of polynomial `order` on every membrane triangle (of the face descriptors `faces`,
+    default all): (mapped points, weights (m²), position of each point's element in
+    :func:`rbc_ngs.geometry.membrane_elements`, barycentric coordinates (n, 3) of the points with
+    respect to the element's vertices 0, 1, 2). The weights include the surface Jacobian
+    ``|∂x/∂ξ1 × ∂x/∂ξ2|`` of the curved (and possibly deformed) element map."""
+    from ngsolve import BND, TRIG, IntegrationRule, specialcf
+
+    if not (isinstance(order, int) and order >= 0):
+        raise ValueError(f"order must be an integer ≥ 0, got {order!r}")
+    elements, _, face = membrane_elements(mesh.ngmesh, bcname)
+    chosen = np.arange(len(elements)) if faces is None else np.flatnonzero(np.isin(face, faces))
+    rule = IntegrationRule(TRIG, order)
+    n = len(rule)
+    mips = mesh.MapToAllElements(rule, BND).reshape(-1, n)[elements[chosen]].ravel()
+    jac = specialcf.JacobianMatrix(3, 2)(mips).reshape(-1, 3, 2)
+    area = np.linalg.norm(np.cross(jac[:, :, 0], jac[:, :, 1]), axis=1)
+    weights = np.tile([w for w in rule.weights], len(chosen)) * area * LENGTH_UNIT**2
+    xi = np.array([tuple(p)[:2] for p in rule.points])
+    # NGSolve's vertex k of a trig sits at _CORNERS[k]: λ0 = ξ1, λ1 = ξ2, λ2 = 1 − ξ1 − ξ2
+    lam = np.column_stack([xi[:, 0], xi[:, 1], 1.0 - xi.sum(axis=1)])
+    return mips, weights, np.repeat(chosen, n), np.tile(lam, (len(chosen), 1))
+
 
 def membrane_quadrature(mesh, order: int = 8, bcname: str = "membrane"):
     """Quadrature on the (curved) membrane: (mapped points, coordinates (m), weights (m²)).
@@ -133,17 +165,10 @@ def membrane_quadrature(mesh, order: int = 8, bcname: str = "membrane"):
     The rule of the given polynomial `order` on each membrane triangle; the weights include the
     surface Jacobian ``|∂x/∂ξ1 × ∂x/∂ξ2|``.
     """
-    from ngsolve import BND, CF, TRIG, IntegrationRule, specialcf, x, y, z
+    from ngsolve import CF, x, y, z
 
-    rule = IntegrationRule(TRIG, order)
-    n = len(rule)
-    mips = mesh.MapToAllElements(rule, BND).reshape(-1, n)
-    mips = mips[_membrane_elements(mesh, bcname)].ravel()
-    jac = specialcf.JacobianMatrix(3, 2)(mips).reshape(-1, 3, 2)
-    area = np.linalg.norm(np.cross(jac[:, :, 0], jac[:, :, 1]), axis=1)
-    weights = np.tile([w for w in rule.weights], len(mips) // n) * area * LENGTH_UNIT**2
-    coords = CF((x, y, z))(mips) * LENGTH_UNIT
-    return mips, coords, weights
+    mips, weights, _, _ = _membrane_rule(mesh, order, bcname)
+    return mips, CF((x, y, z))(mips) * LENGTH_UNIT, weights
 
 
 def volume_quadrature(mesh, order: int = 8):
@@ -268,31 +293,60 @@ def vertex_values(cf, mesh, surface: MembraneSurface | None = None) -> np.ndarra
     return total[:, 0] if values.shape[1] == 1 else total
 
 
-def resultant(traction, mesh, axis: int = 0, side: float = 1.0, offset: float = 0.0,
-              order: int = 8) -> np.ndarray:
-    """Resultant (N) of the force density `traction` over the membrane part with
-    ``side·(x_axis − offset) > 0`` (offset in m).
-
-    Exact up to quadrature when no membrane element straddles the plane — the one-eighth model, or
-    a mesh split by the plane (``split_axis`` of :func:`rbc_ngs.geometry.electric_domain`).
-    """
-    if axis not in (0, 1, 2):
-        raise ValueError(f"axis must be 0, 1 or 2, got {axis!r}")
-    mips, coords, weights = membrane_quadrature(mesh, order)
-    keep = side * (coords[:, axis] - offset) > 0
-    return weights[keep] @ evaluate(traction, mips[keep])
+def resultant(traction, mesh, faces=None, order: int = 8) -> np.ndarray:
+    """Resultant ∫ f dA (N) of the force density `traction` over the membrane faces `faces`
+    (1-based face descriptor numbers, default all) of the curved, possibly deformed, mesh."""
+    mips, weights, _, _ = _membrane_rule(mesh, order, faces=faces)
+    return weights @ evaluate(traction, mips)
 
 
 def half_cell_force(traction, domain: ElectricDomain, order: int = 8) -> np.ndarray:
     """Resultant (N) of `traction` over the half membrane on the positive side of the plane
     through the centre normal to the field axis, eq. (7)₂ integrated.
 
-    In the one-eighth model the octant's resultant is reflected about the two other symmetry
-    planes: the half-cell force is 4 × its field component, the other components cancel.
+    The half is the set of membrane faces ``domain.positive_faces`` fixed when the mesh was built
+    (so it does not depend on where the membrane has moved since). In the one-eighth model the
+    octant's resultant is reflected about the two other symmetry planes: the half-cell force is
+    4 × its field component, the other components cancel.
     """
-    f = domain.field_axis
+    if domain.positive_faces is None:
+        raise ValueError("half_cell_force: a membrane face straddles the mid-plane normal to the "
+                         "field axis; build the domain with split_axis = field_axis")
+    force = resultant(traction, domain.mesh, domain.positive_faces, order)
     if not domain.symmetric:
-        return resultant(traction, domain.mesh, axis=f, side=1.0, order=order)
-    force = np.zeros(3)
-    force[f] = 4.0 * resultant(traction, domain.mesh, axis=f, side=1.0, order=order)[f]
-    return force
+        return force
+    f = domain.field_axis
+    return np.eye(3)[f] * 4.0 * force[f]
+
+
+def nodal_loads(traction, mesh, surface: MembraneSurface | None = None, faces=None,
+                order: int = 8) -> np.ndarray:
+    """Consistent nodal loads of the force density `traction` on the membrane (N), shape (n, 3).
+
+    ``q_i = ∫_Γ f_Γ λ_i dA`` with λ_i the P1 hat function of membrane vertex i, integrated at the
+    quadrature points of the curved (and possibly deformed) electric mesh: the loads
+    work-conjugate, eq. (42), to the vertex displacements of the shell under the surface force
+    f_Γ of eqs. (7)₂ and (10). Since Σ_i λ_i = 1, Σ_i q_i is the resultant ∫ f_Γ dA of the same
+    quadrature. `faces` (1-based face descriptor numbers) restricts the integral to those
+    membrane faces (e.g. ``domain.positive_faces``: the loads applied to one half). Rows follow
+    ``surface.vertices`` (default :func:`rbc_ngs.geometry.membrane_surface` of `mesh`).
+    """
+    surface = membrane_surface(mesh) if surface is None else surface
+    mips, weights, element, lam = _membrane_rule(mesh, order, faces=faces)
+    f = evaluate(traction, mips) * weights[:, None]                       # (points, 3)
+    _, tris, _ = membrane_elements(mesh.ngmesh)
+    row = np.full(mesh.nv, -1)
+    row[surface.vertex_numbers] = np.arange(len(surface.vertex_numbers))
+    loads = np.zeros((len(surface.vertex_numbers), 3))
+    for k in range(3):
+        np.add.at(loads, row[tris[element, k]], lam[:, k:k + 1] * f)
+    return loads
+
+
+def element_means(cf, mesh, order: int = 4) -> np.ndarray:
+    """Mean ∫_e cf dA / |e| of a scalar `cf` over each membrane element of the curved mesh, in the
+    order of :func:`rbc_ngs.geometry.membrane_surface`'s triangles."""
+    mips, weights, element, _ = _membrane_rule(mesh, order)
+    n = element.max() + 1
+    values = np.real(evaluate(cf, mips))
+    return np.bincount(element, weights * values, n) / np.bincount(element, weights, n)

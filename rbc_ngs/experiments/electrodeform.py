@@ -6,18 +6,23 @@ C_e). Its disc plane contains the field axis (`rotation` turns the cell about it
 the difference of the two electrode potentials matters, so Ψ is applied as ±Ψ/2). A voltage Ψ at `frequency` is raised in `steps`
 quadratically spaced potential steps to `voltage_max`; each step is solved by the fixed point of
 Fig. 4 (:mod:`rbc_ngs.coupling`): electric problem (16) on the current geometry → Maxwell tractions
-(7)₂, (10) at the membrane vertices → consistent nodal loads (42) → Newton equilibrium (40) from the
-previous equilibrium → new geometry, until the relative change of the nodal coordinates is < δ.
+(7)₂, (10) on the curved membrane → consistent nodal loads (42) ∫ f_Γ λ_i dA
+(:func:`rbc_ngs.electric.nodal_loads`) → Newton equilibrium (40) from the previous equilibrium →
+new geometry, until the relative change of the nodal coordinates is < δ. With
+``electrostatic_tension`` the loads of the membrane stress ⟨t_Γ⟩ = −¼ C |[Ψ]|² of eq. (5)
+(:func:`rbc_ngs.coupling.tension_nodal_loads`) are added; the paper drops it (§2.1).
 
 The shell elements are the membrane triangles of the electric mesh. The full cell is modelled (the
 shell model needs a closed surface); the mesh is split by the plane x = 0 so that the half-cell
-resultant is integrated over whole elements. Rigid-body motions are removed by six minimal
+resultant is integrated over whole elements (the faces of the half are fixed when the mesh is
+built, ``ElectricDomain.positive_faces``); ``applied_half_force_N`` is the x component of the sum of
+the Maxwell nodal loads of that half, which equals the resultant to round-off. Rigid-body motions are removed by six minimal
 constraints (:func:`minimal_constraints`), which leave the cell centred between the electrodes.
 
 Outputs (``--out DIR``): ``state.json`` (written after every converged step: inputs, the step table
 and the displacement and load of the last step — ``--resume`` continues from it), a VTK series
 ``electrodeform.pvd`` of ``membrane_NNN.vtp`` (displacement, traction, transmembrane potential
-[Ψ]), ``electrodeform.csv`` (the step table) and ``fig10.png`` (diameters and half-cell force
+[Ψ], nodal_load_N), ``electrodeform.csv`` (the step table) and ``fig10.png`` (diameters and half-cell force
 versus Ψ, the paper's Fig. 10).
 """
 from __future__ import annotations
@@ -47,7 +52,10 @@ RESOLUTIONS = {
 PREDICTOR_DEGREE = 1
 REMESH_QUALITY = 0.3  # remesh after a converged step whose mesh quality fell below this
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
-         "average_fixed_point_iterations": 3.4, "analytic_ellipsoid_half_force_N": 230e-12}
+         "average_fixed_point_iterations": 3.4,
+         # §5.1: the paper's COMSOL value for the ellipsoid of the 2.5 V diameters (this package's
+         # Appendix B evaluation of the same ellipsoid gives 230.0 pN)
+         "section_5_1_ellipsoid_half_force_N": 231e-12}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +76,7 @@ class Settings:
     tolerance: float = 1e-3           # δ of §4.3
     max_iterations: int = 10          # fixed-point iterations before a step is split
     max_splits: int = 4               # splits of one scheduled step
+    electrostatic_tension: bool = False  # add the membrane stress of eq. (5) (the paper drops it)
 
     def __post_init__(self):
         if not (isinstance(self.voltage_max, (int, float)) and math.isfinite(self.voltage_max)
@@ -91,6 +100,9 @@ class Settings:
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0 m, got {value!r}")
+        if not isinstance(self.electrostatic_tension, bool):
+            raise ValueError(f"electrostatic_tension must be true or false, "
+                             f"got {self.electrostatic_tension!r}")
         if not 0 < self.tolerance < 1:
             raise ValueError(f"tolerance must lie in (0, 1), got {self.tolerance!r}")
         ElectricalParameters(frequency=self.frequency)  # validates the frequency
@@ -180,10 +192,16 @@ class ElectroDeformation:
         self.counts = {"electric_solves": 0, "mechanical_solves": 0, "mesh_updates": 0,
                        "remeshes": 0}
         self.last = {}  # fields of the last electric solve (at the membrane vertices)
+        # membrane quadrature of the loads and of the half-cell resultant (the same rule, so that
+        # the nodal loads of a half sum to the reported force to round-off): 2p + 2 as in §5.1
+        self.load_order = 2 * self.domain.order + 2
 
     def loads(self, u, voltage: float) -> np.ndarray:
-        """Nodal loads (42) of the Maxwell tractions on the geometry Γ(u) at potential Ψ."""
-        from ..electric import MembraneFields, solve_potential, vertex_values
+        """Nodal loads (42) ∫ f_Γ λ_i dA of the Maxwell tractions on the curved membrane of the
+        electric mesh, geometry Γ(u), at potential Ψ (plus, with ``electrostatic_tension``, those
+        of eq. (5) on the shell's triangles)."""
+        from ..electric import (MembraneFields, element_means, nodal_loads, solve_potential,
+                                vertex_values)
 
         t0 = time.perf_counter()
         quality = self.motion.apply(u)["quality"]
@@ -194,9 +212,13 @@ class ElectroDeformation:
         t2 = time.perf_counter()
         fields = MembraneFields(solution)
         traction = fields.traction()
-        f = vertex_values(traction, self.domain.mesh, self.membrane)
-        load = coupling.consistent_nodal_loads(self.surface.vertices + u, self.surface.triangles, f)
-        self.last = {"traction": f, "fields": fields, "ndof": solution.ndof, "quality": quality}
+        load = nodal_loads(traction, self.domain.mesh, self.membrane, order=self.load_order)
+        if self.settings.electrostatic_tension:
+            tension = element_means(fields.electrostatic_tension(), self.domain.mesh,
+                                    self.load_order)
+            load = load + coupling.tension_nodal_loads(self.surface.vertices + u,
+                                                       self.surface.triangles, tension)
+        self.last = {"fields": fields, "ndof": solution.ndof, "quality": quality}
         t3 = time.perf_counter()
         self.timings["motion"] += t1 - t0
         self.timings["electric"] += t2 - t1
@@ -270,12 +292,17 @@ class ElectroDeformation:
     def _report_fields(self) -> None:
         """Half-cell resultant and transmembrane potential [Ψ] at the vertices of the last electric
         solve, on its geometry: reported per converged step, not needed by the iteration."""
-        from ..electric import half_cell_force, vertex_values
+        from ..electric import half_cell_force, nodal_loads, vertex_values
 
         t0 = time.perf_counter()
-        fields = self.last["fields"]
-        self.last["half_force"] = half_cell_force(fields.traction(), self.domain)
-        self.last["jump"] = vertex_values(fields.jump, self.domain.mesh, self.membrane)
+        fields, mesh = self.last["fields"], self.domain.mesh
+        traction = fields.traction()
+        self.last["half_force"] = half_cell_force(traction, self.domain, self.load_order)
+        self.last["applied_half_force"] = nodal_loads(
+            traction, mesh, self.membrane, self.domain.positive_faces,
+            self.load_order).sum(axis=0)[self.domain.field_axis]
+        self.last["traction"] = vertex_values(traction, mesh, self.membrane)
+        self.last["jump"] = vertex_values(fields.jump, mesh, self.membrane)
         self.timings["post"] += time.perf_counter() - t0
 
     def remesh(self, u) -> None:
@@ -310,7 +337,8 @@ class ElectroDeformation:
                                              self.polar_axis)
         half = self.last["half_force"]
         return {"voltage_V": state.voltage, "half_force_N": float(np.linalg.norm(half)),
-                "half_force_vector_N": half, "axial_m": axial, "transverse_m": transverse,
+                "half_force_vector_N": half,
+                "applied_half_force_N": float(self.last["applied_half_force"]), "axial_m": axial, "transverse_m": transverse,
                 "polar_m": polar, "fixed_point_iterations": iterations,
                 "relative_changes": changes, "newton_iterations": newton_iterations,
                 "electric_ndof": self.last["ndof"], "mesh_quality": self.last["quality"],
@@ -367,7 +395,8 @@ def _write_vtk(out: Path, problem: ElectroDeformation, state: State, index: int)
     name = f"membrane_{index:03d}.vtp"
     write_surface_vtk(out / name, problem.surface.vertices + state.u, problem.surface.triangles,
                       point_data={"displacement": state.u, "traction": problem.last["traction"],
-                                  "transmembrane_potential": problem.last["jump"]})
+                                  "transmembrane_potential": problem.last["jump"],
+                                  "nodal_load_N": state.load})
     return name
 
 
@@ -456,7 +485,7 @@ def _result(problem: ElectroDeformation, inputs: dict, steps: list, total: float
 def _write_outputs(out: Path, steps: list) -> None:
     from ..io import write_csv
 
-    columns = ("voltage_V", "half_force_N", "axial_m", "transverse_m", "polar_m",
+    columns = ("voltage_V", "half_force_N", "applied_half_force_N", "axial_m", "transverse_m", "polar_m",
                "fixed_point_iterations", "newton_iterations", "electric_ndof", "area_change",
                "volume_change")
     write_csv(out / "electrodeform.csv", {c: [s[c] for s in steps] for c in columns})
@@ -490,6 +519,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fixed-point iterations before a step is split")
     parser.add_argument("--max-splits", type=int, default=d.max_splits,
                         help="splits allowed per scheduled step")
+    parser.add_argument("--electrostatic-tension", action="store_true",
+                        help="add the membrane stress <t> = -C|[psi]|^2/4 of eq. (5) to the loads "
+                             "(default off, as in the paper)")
     parser.add_argument("--resume", action="store_true",
                         help="continue from the last converged step in --out")
     parser.add_argument("--no-progress", "--quiet", dest="progress", action="store_false",
@@ -520,13 +552,18 @@ def summary(result: dict) -> str:
                      f"{s['transverse_m'] * 1e6:7.3f} {s['polar_m'] * 1e6:7.3f}      "
                      f"{s['fixed_point_iterations']:8d} {s['newton_iterations']:6d}")
     p = result["paper"]
+    last = result["steps"][-1]
+    lines.append(f"applied half-cell load (sum of the nodal loads of the half, x) "
+                 f"{last['applied_half_force_N'] * 1e12:.2f} pN"
+                 + ("; electrostatic tension of eq. (5) on"
+                    if result["inputs"]["electrostatic_tension"] else ""))
     lines.append(f"area change {result['area_change']:+.2e}, volume change "
                  f"{result['volume_change']:+.2e}; average fixed-point iterations "
                  f"{result['average_fixed_point_iterations']:.2f} (paper {p['average_fixed_point_iterations']})")
     if "analytic_ellipsoid_half_force_N" in result:
         lines.append(f"analytic force on the ellipsoid of these diameters in the uniform field "
                      f"Ψ/gap: {result['analytic_ellipsoid_half_force_N'] * 1e12:.1f} pN "
-                     f"(paper at 2.5 V: 252 pN computed, 230 pN analytic)")
+                     f"(paper at 2.5 V: 252 pN computed; §5.1 ellipsoid 231 pN, COMSOL)")
     t = result["wall_times_s"]
     lines.append(f"wall time {t['total']:.1f} s: mesh {t['mesh']:.1f}, electric "
                  f"{t['electric']:.1f}, mechanics {t['mechanics']:.1f}, mesh motion "

@@ -10,9 +10,16 @@ the outer faces, which isolates the discretisation error (the finite box alone c
 membrane jump by ~1e-4, see benchmarks/RESULTS_ellipsoid.md). By default the one-eighth model is
 solved (the paper's); ``--full`` meshes the whole box, split at x = 0.
 
-Reported errors are relative L² errors: of Ψ over the domain (computed at the integration points
-against eq. (A.24)), and of f_Γ over the membrane (numerical traction at the integration points of
-the curved membrane versus eqs. (A.28)–(A.29) at the same points scaled onto the ellipsoid). The
+Reported errors are relative L² errors, at the integration points of the curved mesh against the
+analytic solution (eq. (A.24) for Ψ, eqs. (A.28)–(A.29) for f_Γ at the membrane points scaled onto
+the ellipsoid):
+
+- ``error_potential_l2``: Ψ over the whole domain — the paper's metric (§5.1). It is dominated by
+  the far field, where Ψ ≈ −E∞·x: a cell potential Ψ ≡ 0 would register as ~3e-5;
+- ``error_potential_near_l2``: Ψ over the near field, cell plus medium with
+  Σ (x_i / (2 a_i))² < 1 (within twice the semi-axes), which the cell's solution dominates;
+- ``error_jump_l2``: the transmembrane potential [Ψ] over Γ;
+- ``error_traction_l2``: f_Γ over Γ, E_n from eq. (36) (and ``_direct_En`` from −∇Ψ·n). The
 benchmark is run with ideal electrodes (Ce = ∞): the analytic problem has no electrode layer.
 """
 from __future__ import annotations
@@ -62,6 +69,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "preconditioner) or auto (direct up to 25,000 dofs, else cg)")
     parser.add_argument("--export-traction", metavar="FILE.csv",
                         help="write x,y,z,fx,fy,fz (SI) at the membrane vertices")
+    parser.add_argument("--export-loads", metavar="FILE.csv",
+                        help="write x,y,z (m), fx,fy,fz (N): the consistent nodal loads ∫ f λ_i dA "
+                             "at the membrane vertices of the meshed domain (one-eighth model: "
+                             "4 × Σ fx is the half-cell force)")
 
 
 def analytic_potential_cf(exact, coordinates, n_terms: int = 8):
@@ -173,7 +184,10 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
         in_cell = evaluate(domain.mesh.MaterialCF({"cell": 1.0}, default=0.0), vmips) > 0.5
         psi_exact = np.where(in_cell, exact.potential(vpoints, side="cell"),
                              exact.potential(vpoints, side="medium"))
-        error_potential = _relative_l2(vweights, evaluate(solution.potential(), vmips), psi_exact)
+        psi = evaluate(solution.potential(), vmips)
+        error_potential = _relative_l2(vweights, psi, psi_exact)
+        near = ((vpoints / (2.0 * exact.semi_axes)) ** 2).sum(axis=1) < 1.0
+        error_near = _relative_l2(vweights[near], psi[near], psi_exact[near])
         force = half_cell_force(fields.traction(), domain, quad)
     analytic_force = exact.half_force()
     t_post = time.perf_counter() - t0
@@ -195,6 +209,7 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
         "iterations": int(solution.iterations),
         "wall_times_s": {"mesh": t_mesh, **solution.timings, "post": t_post},
         "error_potential_l2": error_potential,
+        "error_potential_near_l2": error_near,
         "error_traction_l2": error_traction,
         "error_traction_l2_direct_En": error_direct,
         "error_jump_l2": error_jump,
@@ -208,7 +223,7 @@ def solve(semi_axes=PAPER_SEMI_AXES, field=PAPER_FIELD, frequency=500e3, *, orde
 
 def run(args) -> dict:
     """The benchmark for parsed CLI `args`; writes --export-traction and --out files."""
-    from ..electric.fields import vertex_values
+    from ..electric.fields import nodal_loads, vertex_values
     from ..geometry import membrane_surface
     from ..io import write_csv, write_surface_vtk
 
@@ -218,9 +233,16 @@ def run(args) -> dict:
                    solver=args.solver, **settings)
     objects = result.pop("_objects")
     result["inputs"]["resolution"] = args.resolution
-    if args.export_traction or args.out:
+    if args.export_traction or args.export_loads or args.out:
         mesh, fields = objects["domain"].mesh, objects["fields"]
         surface = membrane_surface(mesh)
+        if args.export_loads:
+            loads = nodal_loads(fields.traction(), mesh, surface, order=2 * settings["order"] + 2)
+            write_csv(args.export_loads, {
+                "x": surface.vertices[:, 0], "y": surface.vertices[:, 1],
+                "z": surface.vertices[:, 2], "fx": loads[:, 0], "fy": loads[:, 1],
+                "fz": loads[:, 2]})
+            result["loads_csv"] = str(args.export_loads)
         traction = vertex_values(fields.traction(), mesh, surface)
         if args.export_traction:
             write_csv(args.export_traction, {
@@ -248,15 +270,18 @@ def summary(result: dict) -> str:
         f"coated ellipsoid (paper §5.1): p = {inputs['order']}, {model} model, "
         f"bc = {inputs['bc']}, {result['ndof']} dofs, {result['solver']} solver"
         + (f" ({result['iterations']} CG iterations)" if result["iterations"] else ""),
-        f"  relative L2 error   potential {result['error_potential_l2']:.3e}   traction "
-        f"{result['error_traction_l2']:.3e} (eq. 36)   {result['error_traction_l2_direct_En']:.3e}"
-        " (E_n = -grad psi . n)"
+        f"  relative L2 error   potential {result['error_potential_l2']:.3e} (domain, the paper's "
+        f"metric)   {result['error_potential_near_l2']:.3e} (near field, within 2 x the "
+        f"semi-axes)   jump [psi] {result['error_jump_l2']:.3e}",
+        f"  relative L2 error   traction {result['error_traction_l2']:.3e} (eq. 36)   "
+        f"{result['error_traction_l2_direct_En']:.3e} (E_n = -grad psi . n)"
         + ("\n  (bc = faces: includes the finite-box error, ~2e-5 in the potential at box factor "
            "80; --bc exact gives the discretisation error alone)" if inputs["bc"] == "faces"
            else ""),
-        f"  half-cell force x > 0   {result['half_force_N'][0] * 1e12:.3f} pN   analytic "
-        f"{result['analytic_half_force_N'][0] * 1e12:.3f} pN   "
-        f"(relative error {result['half_force_relative_error']:+.2e})",
+        f"  half-cell force x > 0   {result['half_force_N'][0] * 1e12:.3f} pN   Appendix B "
+        f"(this package) {result['analytic_half_force_N'][0] * 1e12:.3f} pN   "
+        f"(relative error {result['half_force_relative_error']:+.2e}; the paper's COMSOL "
+        "value: 231 pN)",
         f"  wall time (s)   mesh {t['mesh']:.2f}   assemble {t['assemble']:.2f}   solve "
         f"{t['solve']:.2f}   post {t['post']:.2f}",
     ]
