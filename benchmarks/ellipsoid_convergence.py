@@ -5,10 +5,13 @@ netgen's curvature-based refinement at p = 4 (the `--resolution` presets), the e
 finite box with the paper's face conditions, and the full model. Every row is the one-eighth
 model with the exact potential on the outer faces unless marked; the solver is CG with the
 two-level additive Schwarz preconditioner, so that iterations are comparable. Each row reports
-both tractions: E_n from eq. (36) and from the direct −∇Ψ·n (§4.1).
+both tractions: E_n from eq. (36) and from the direct −∇Ψ·n (§4.1), and three potential errors:
+over the whole domain (the paper's metric, dominated by the far field), over the near field
+(cell and medium with Σ (x_i/(2a_i))² < 1) and of the transmembrane potential [Ψ] over Γ.
 
 Prints a Markdown table (also written to benchmarks/RESULTS_ellipsoid.md) and saves a log-log
-plot to results/ellipsoid_convergence.png.  Usage: python benchmarks/ellipsoid_convergence.py
+plot to results/ellipsoid_convergence.png.
+Usage: python benchmarks/ellipsoid_convergence.py [--quick]  (--quick: the rows up to ~50k dofs)
 """
 from __future__ import annotations
 
@@ -36,11 +39,23 @@ RUNS = [  # (series, keyword arguments of rbc_ngs.experiments.ellipsoid.solve ov
     ("full model", dict(order=2, symmetric=False)),
 ]
 BASE = dict(membrane_h=0.5e-6, curvature_safety=2.0, bc="exact", solver="cg")
+QUICK = {"h, p = 2": 1, "h, p = 3": 1, "p": 4, "curvature, p = 4": 3.0}  # largest row kept
 
 
-def run_all():
+def _quick(series, kwargs) -> bool:
+    """The coarse/medium rows (≤ ~70k dofs): for a shared machine."""
+    if series.startswith("faces") or series == "preset fine":
+        return False
+    key = {"h, p = 2": "refinements", "h, p = 3": "refinements", "p": "order",
+           "curvature, p = 4": "curvature_safety"}.get(series)
+    return key is None or kwargs.get(key, 0) <= QUICK[series]
+
+
+def run_all(quick: bool = False):
     rows = []
     for series, kwargs in RUNS:
+        if quick and not _quick(series, kwargs):
+            continue
         t0 = time.perf_counter()
         result = solve(**{**BASE, **kwargs})
         result.pop("_objects")
@@ -53,7 +68,8 @@ def run_all():
 
 def table(rows) -> str:
     head = ("| series | p | refinements | curvaturesafety | bc | box | ndof | CG its | solve s | "
-            "total s | error Ψ | error f_Γ (36) | error f_Γ direct | half force pN | force error |")
+            "total s | error Ψ (domain, paper's) | error Ψ near | error [Ψ] | error f_Γ (36) | "
+            "error f_Γ direct | half force pN | force error |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         i = r["inputs"]
@@ -62,12 +78,13 @@ def table(rows) -> str:
             f"{i['bc']}{'' if i['symmetric'] else ', full'} | {i['box_factor']:g} | "
             f"{r['ndof']:,} | "
             f"{r['iterations']} | {r['wall_times_s']['solve']:.1f} | {r['total_s']:.1f} | "
-            f"{r['error_potential_l2']:.2e} | {r['error_traction_l2']:.2e} | "
+            f"{r['error_potential_l2']:.2e} | {r['error_potential_near_l2']:.2e} | "
+            f"{r['error_jump_l2']:.2e} | {r['error_traction_l2']:.2e} | "
             f"{r['error_traction_l2_direct_En']:.2e} | {r['half_force_N'][0] * 1e12:.3f} | "
             f"{r['half_force_relative_error']:+.1e} |")
     for name, ndof, e_psi, e_f in PAPER:
-        lines.append(f"| {name} | 2 | | | faces | 80 | {ndof:,} | | | | {e_psi:.1e} | {e_f:.1e} "
-                     "| | 231 | |")
+        lines.append(f"| {name} | 2 | | | faces | 80 | {ndof:,} | | | | {e_psi:.1e} | | | "
+                     f"{e_f:.1e} | | 231 (COMSOL) | |")
     return "\n".join(lines)
 
 
@@ -78,12 +95,14 @@ def rates(rows) -> str:
         sel = [r for r in rows if r["series"] == series]
         h = 0.5 ** np.array([r["inputs"]["refinements"] for r in sel], dtype=float)
         fit = {key: np.polyfit(np.log(h), np.log([r[key] for r in sel]), 1)[0]
-               for key in ("error_potential_l2", "error_traction_l2",
-                           "error_traction_l2_direct_En")}
+               for key in ("error_potential_l2", "error_potential_near_l2", "error_jump_l2",
+                           "error_traction_l2", "error_traction_l2_direct_En")}
         its, ndof = [r["iterations"] for r in sel], [r["ndof"] for r in sel]
         growth = ", ".join(f"{b / a:.2f}× for {n2 / n1:.1f}× ndof"
                            for a, b, n1, n2 in zip(its, its[1:], ndof, ndof[1:]))
-        out.append(f"- {series}: error Ψ ~ h^{fit['error_potential_l2']:.2f}, f_Γ (36) ~ "
+        out.append(f"- {series}: error Ψ ~ h^{fit['error_potential_l2']:.2f} (near field "
+                   f"h^{fit['error_potential_near_l2']:.2f}, [Ψ] h^{fit['error_jump_l2']:.2f}), "
+                   f"f_Γ (36) ~ "
                    f"h^{fit['error_traction_l2']:.2f}, f_Γ direct ~ "
                    f"h^{fit['error_traction_l2_direct_En']:.2f}; CG iterations {its} "
                    f"(growth {growth})")
@@ -94,10 +113,19 @@ def notes(rows) -> str:
     """What the table shows, with the numbers taken from it."""
     by = {r["series"]: r for r in rows}
     ratio = np.median([r["error_traction_l2_direct_En"] / r["error_traction_l2"] for r in rows])
-    f80, f160 = by["faces, box 80"], by["faces, box 160"]
-    return "\n".join([
+    near = np.median([r["error_potential_near_l2"] / r["error_potential_l2"] for r in rows])
+    jump = np.median([r["error_jump_l2"] / r["error_potential_l2"] for r in rows])
+    lines = [
         f"- §4.1: E_n from eq. (36) gives a traction error {ratio:.1f}× smaller (median over the "
         "rows) than the direct −∇Ψ·n, at the same convergence rate.",
+        f"- The domain-wide potential error (the paper's metric) is dominated by the far field: "
+        f"the near-field error is {near:.0f}× and the error of the transmembrane potential [Ψ] "
+        f"{jump:.0f}× larger (medians over the rows).",
+    ]
+    if "faces, box 80" not in by:
+        return "\n".join(lines)
+    f80, f160 = by["faces, box 80"], by["faces, box 160"]
+    return "\n".join(lines + [
         f"- The paper's face conditions (finite box) add an error of their own: with box factor 80 "
         f"the potential error is {f80['error_potential_l2']:.1e} and the force error "
         f"{f80['half_force_relative_error']:+.1e} whatever the mesh; doubling the box divides "
@@ -142,7 +170,8 @@ def plot(rows, path: Path) -> None:
 
 
 def main() -> None:
-    rows = run_all()
+    quick = "--quick" in sys.argv[1:]
+    rows = run_all(quick)
     text = (table(rows) + "\n\nFitted rates (uniform refinement, h ∝ 2^-refinements):\n\n"
             + rates(rows) + "\n\n" + notes(rows))
     print(text)
@@ -150,8 +179,11 @@ def main() -> None:
         "# Coated ellipsoid (§5.1): convergence, iterations, timings\n\n"
         "Generated by `python benchmarks/ellipsoid_convergence.py` (2 cores, shared machine: "
         "timings are indicative). One-eighth model, exact potential on the outer faces, "
-        "membrane_h = 0.5 µm, curvaturesafety 2 unless stated; errors are relative L² over the "
-        "domain (Ψ) and over Γ (f_Γ).\n\n" + text + "\n")
+        "membrane_h = 0.5 µm, curvaturesafety 2 unless stated; errors are relative L²: Ψ over "
+        "the whole domain (the paper's metric), Ψ over the near field Σ (x_i/(2a_i))² < 1, the "
+        "transmembrane potential [Ψ] and f_Γ over Γ."
+        + (" Run with `--quick` (rows up to ~70k dofs; the larger ones were not re-run on the "
+           "shared machine)." if quick else "") + "\n\n" + text + "\n")
     plot(rows, ROOT / "results" / "ellipsoid_convergence.png")
 
 

@@ -242,9 +242,10 @@ def test_traction_matches_appendix_formula(paper):
     assert np.abs(f - expected).max() < ROUND_OFF * np.abs(expected).max()
 
 
-def test_paper_half_force(paper):
+def test_appendix_b_half_force_of_the_section_5_1_ellipsoid_is_230_pN(paper):
     force = paper.half_force()
-    # §5.1 reports 231 pN from the finite-element solution; the analytic value is 230 ± 1 pN
+    # this package's Appendix B value: 230.0 pN; the paper's §5.1 number, 231 pN, is its COMSOL
+    # finite-element result
     assert force[0] == pytest.approx(230e-12, abs=1e-12)
     # y and z components cancel by the symmetry of the quadrature nodes (φ → −φ, φ → π − φ)
     assert np.abs(force[1:]).max() < ROUND_OFF * force[0]

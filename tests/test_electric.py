@@ -94,24 +94,27 @@ def test_nodal_loads_are_ngsolve_s_p1_load_vector(coarse):
 
 def test_half_cell_force_follows_the_faces_not_the_coordinates(full):
     """A rigid shift of the mesh across x = 0 (0.3 µm, more than the elements next to the plane)
-    leaves the half — a set of faces — and hence its resultant unchanged."""
+    leaves the half — a set of faces — unchanged: the resultant of a uniform density f = e_x
+    (N/m²) is the area of the half membrane before and after (a split by the current x would
+    gain or lose the elements that crossed the plane)."""
     from ngsolve import CF, GridFunction, VectorH1
 
-    objects = full["_objects"]
-    domain, traction = objects["domain"], objects["fields"].traction()
-    before = half_cell_force(traction, domain)
+    domain, exact = full["_objects"]["domain"], full["_objects"]["exact"]
+    uniform = CF((1.0, 0.0, 0.0))
+    before = half_cell_force(uniform, domain)
     shift = GridFunction(VectorH1(domain.mesh, order=1))
     shift.Set(CF((0.3, 0.0, 0.0)))
     domain.mesh.SetDeformation(shift)
     try:
-        after = half_cell_force(traction, domain)
+        after = half_cell_force(uniform, domain)
         _, points, _ = membrane_quadrature(domain.mesh, 2)
-        assert points[:, 0].min() > -7.05e-6 + 0.29e-6       # the mesh did move
+        assert points[:, 0].min() > -AXES[0] + 0.29e-6        # the mesh did move
     finally:
         domain.mesh.UnsetDeformation()
     assert np.allclose(after, before, rtol=0, atol=1e-12 * before[0])
-    # the faces of the half: every membrane face of the split mesh is on one side
-    assert resultant(traction, domain.mesh, domain.positive_faces)[0] == pytest.approx(before[0])
+    # half the ellipsoid's area |Γ| = 4πabc/⟨p⟩ (Appendix B), to the p = 2 geometry error
+    assert before[0] == pytest.approx(0.5 * 4 * np.pi * AXES.prod() / exact.mean_support,
+                                      rel=1e-3)
 
 
 def test_outward_normal(coarse):

@@ -52,6 +52,13 @@ def test_tiny_case_converges(tiny):
     assert abs(result["area_change"]) < 1e-2 and abs(result["volume_change"]) < 5e-3
     written = json.loads((out / "state.json").read_text())
     assert len(written["steps"]) == 2
+    # the load applied to the half (sum of its faces' nodal loads ∫ f λ_i dA) is the reported
+    # resultant to round-off; both integrate the traction of the same solve at the same points
+    for s in steps:
+        assert s["applied_half_force_N"] == pytest.approx(s["half_force_vector_N"][0], rel=1e-9)
+    import pyvista
+    vtp = pyvista.read(out / "membrane_001.vtp")
+    assert np.array_equal(vtp.point_data["nodal_load_N"], written["state"]["load_N"])
     for name in ("electrodeform.csv", "electrodeform.pvd", "fig10.png", "membrane_000.vtp",
                  "membrane_001.vtp"):
         assert (out / name).stat().st_size > 0
@@ -119,10 +126,23 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
     (dict(acceleration="magic"), "acceleration"),
     (dict(resolution="ultra"), "resolution"),
     (dict(rotation=((1, 0, 0), (0, 1, 0), (0, 0, -1))), "rotation"),  # a reflection
+    (dict(electrostatic_tension="yes"), "electrostatic_tension"),
 ])
 def test_bad_inputs_name_the_field(changes, field):
     with pytest.raises(ValueError, match=field):
         Settings(**changes)
+
+
+def test_electrostatic_tension_grows_the_area(tiny):
+    """⟨t_Γ⟩ = −¼ C |[Ψ]|² < 0 (eq. (5)) pushes the membrane towards larger area: at the same
+    voltage the cell's area grows more than under the Maxwell tractions alone, while the loads it
+    adds are self-equilibrated (the cell stays centred; the half-cell force is the Maxwell one)."""
+    result = simulate(Settings(**dict(TINY, electrostatic_tension=True)), progress=False)
+    plain, tense = tiny[0]["steps"][-1], result["steps"][-1]
+    assert tense["area_change"] > plain["area_change"] > 0
+    assert tense["applied_half_force_N"] == pytest.approx(tense["half_force_vector_N"][0],
+                                                          rel=1e-9)
+    assert result["inputs"]["electrostatic_tension"] is True
 
 
 def test_cli_bad_input_is_one_line_and_exit_2(capsys, tmp_path):
