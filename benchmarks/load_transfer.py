@@ -13,7 +13,7 @@ force:
 Both sums are taken over the loads assembled from the elements of the half (one-eighth model:
 4 × the octant's x sum, or the positive-x faces of the full model split at x = 0).
 
-    python benchmarks/load_transfer.py [--full] [--membrane-h 0.6e-6 0.35e-6 0.17e-6]
+    python benchmarks/load_transfer.py [--full] [--membrane-h 1.0e-6 0.6e-6 0.3e-6]
 """
 from __future__ import annotations
 
@@ -48,7 +48,7 @@ def half_sums(result) -> tuple[int, float, float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--full", action="store_true", help="full model split at x = 0")
-    parser.add_argument("--membrane-h", nargs="*", type=float, default=[0.6e-6, 0.35e-6, 0.17e-6])
+    parser.add_argument("--membrane-h", nargs="*", type=float, default=[1.0e-6, 0.6e-6, 0.3e-6])
     args = parser.parse_args()
     model = "full model, split at x = 0" if args.full else "one-eighth model"
     print(f"ellipsoid {' × '.join(f'{a * 1e6:g}' for a in SEMI_AXES)} µm, p = 2, {model}")
