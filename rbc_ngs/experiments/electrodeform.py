@@ -15,15 +15,16 @@ new geometry, until the relative change of the nodal coordinates is < δ. With
 The shell elements are the membrane triangles of the electric mesh. The full cell is modelled (the
 shell model needs a closed surface); the mesh is split by the plane x = 0 so that the half-cell
 resultant is integrated over whole elements (the faces of the half are fixed when the mesh is
-built, ``ElectricDomain.positive_faces``); ``applied_half_force_N`` is the x component of the sum of
-the Maxwell nodal loads of that half, which equals the resultant to round-off. Rigid-body motions are removed by six minimal
-constraints (:func:`minimal_constraints`), which leave the cell centred between the electrodes.
+built, ``ElectricDomain.positive_faces``); ``applied_half_force_N`` is the x component of the sum
+of the Maxwell nodal loads of that half, which equals the resultant to round-off. Rigid-body
+motions are removed by six minimal constraints (:func:`minimal_constraints`), which leave the
+cell centred between the electrodes.
 
 Outputs (``--out DIR``): ``state.json`` (written after every converged step: inputs, the step table
 and the displacement and load of the last step — ``--resume`` continues from it), a VTK series
 ``electrodeform.pvd`` of ``membrane_NNN.vtp`` (displacement, traction, transmembrane potential
-[Ψ], nodal_load_N), ``electrodeform.csv`` (the step table) and ``fig10.png`` (diameters and half-cell force
-versus Ψ, the paper's Fig. 10).
+[Ψ], nodal_load_N), ``electrodeform.csv`` (the step table) and ``fig10.png`` (diameters and
+half-cell force versus Ψ, the paper's Fig. 10).
 """
 from __future__ import annotations
 
