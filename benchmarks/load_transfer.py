@@ -23,7 +23,7 @@ import numpy as np
 
 from rbc_ngs.coupling import consistent_nodal_loads
 from rbc_ngs.electric import nodal_loads, vertex_values
-from rbc_ngs.experiments.ellipsoid import solve
+from rbc_ngs.experiments.ellipsoid import Settings, simulate
 from rbc_ngs.geometry import membrane_elements, membrane_surface
 
 SEMI_AXES = (3e-6, 2e-6, 1.5e-6)
@@ -31,8 +31,7 @@ SEMI_AXES = (3e-6, 2e-6, 1.5e-6)
 
 def half_sums(result) -> tuple[int, float, float, float]:
     """(membrane triangles, integrated half force, before, after) in N, x components."""
-    objects = result["_objects"]
-    domain, traction = objects["domain"], objects["fields"].traction()
+    domain, traction = result.domain, result.fields.traction()
     mesh = domain.mesh
     surface = membrane_surface(mesh)
     faces = np.asarray(domain.positive_faces)
@@ -41,7 +40,7 @@ def half_sums(result) -> tuple[int, float, float, float]:
     averaged = vertex_values(traction, mesh, surface)
     before = consistent_nodal_loads(surface.vertices, surface.triangles[half], averaged)
     after = nodal_loads(traction, mesh, surface, faces, order=2 * domain.order + 2)
-    return (len(surface.triangles), result["half_force_N"][0],
+    return (len(surface.triangles), result.data["half_force_N"][0],
             factor * before[:, 0].sum(), factor * after[:, 0].sum())
 
 
@@ -56,7 +55,8 @@ def main() -> None:
           "before − force | after: Σ loads (pN) | after − force |")
     print("|---" * 7 + "|")
     for h in args.membrane_h:
-        result = solve(SEMI_AXES, order=2, membrane_h=h, bc="exact", symmetric=not args.full)
+        result = simulate(Settings(semi_axes=SEMI_AXES, order=2, membrane_h=h, bc="exact",
+                                   symmetric=not args.full))
         n, force, before, after = half_sums(result)
         print(f"| {h * 1e6:g} | {n:,} | {force * 1e12:.3f} | {before * 1e12:.3f} | "
               f"{before / force - 1:+.2e} | {after * 1e12:.3f} | {after / force - 1:+.1e} |",
