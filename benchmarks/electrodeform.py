@@ -29,8 +29,10 @@ import json
 import os
 from pathlib import Path
 
+from rbc_ngs import coupling
 from rbc_ngs.experiments.electrodeform import RESOLUTIONS, Settings, simulate
 from rbc_ngs.io import write_json
+from rbc_ngs.mechanics.newton import ConvergenceError
 
 HERE = Path(__file__).resolve().parent
 RUNS = HERE / "electrodeform_runs"
@@ -39,6 +41,7 @@ REFINEMENTS = [(2, 2.5e-6), (2, 1.5e-6), (3, 2.5e-6), (3, 1.5e-6)]
 
 
 COMPUTED = set()  # names of the runs computed by this invocation
+FAILURES = (coupling.FixedPointError, coupling.MeshQualityError, ConvergenceError)
 
 
 def run(settings: Settings, from_json: bool) -> dict:
@@ -47,9 +50,14 @@ def run(settings: Settings, from_json: bool) -> dict:
     name = (f"{settings.resolution}_{settings.acceleration}_p{mesh['order']}_"
             f"h{mesh['far_h'] * 1e6:g}{'_tension' if settings.electrostatic_tension else ''}")
     path = RUNS / f"{name}.json"
+    if from_json and not path.exists():
+        return {"failed": "not run"}
     if not (from_json or name in COMPUTED):
         print(f"running {name} ...", flush=True)
-        write_json(path, simulate(settings).to_dict())
+        try:
+            write_json(path, simulate(settings).to_dict())
+        except FAILURES as error:  # a run that stops short is a result too (end-point table)
+            write_json(path, {"failed": f"{type(error).__name__}: {error}"})
         COMPUTED.add(name)
     return json.loads(path.read_text())
 
@@ -110,6 +118,9 @@ def end_point_table(resolutions, from_json: bool) -> list[str]:
                   run(Settings(resolution=res, acceleration="aitken",
                                electrostatic_tension=True), from_json))]
         for label, r in rows:
+            if "failed" in r:
+                lines.append(f"| {res} | {label} | failed: {r['failed'][:160]} |" + " |" * 6)
+                continue
             last = r["steps"][-1]
             applied = last.get("applied_half_force_N")
             lines.append(
