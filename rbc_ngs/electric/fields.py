@@ -37,11 +37,6 @@ def _check_side(side) -> str:
     return side
 
 
-def _membrane_elements(mesh, bcname: str = "membrane") -> np.ndarray:
-    """NGSolve BND element numbers of the membrane (:func:`rbc_ngs.geometry.membrane_elements`)."""
-    return membrane_elements(mesh.ngmesh, bcname)[0]
-
-
 def outward_normal(mesh, bcname: str = "membrane"):
     """Unit normal on the membrane pointing from the cell into the medium (CoefficientFunction).
 
@@ -53,7 +48,7 @@ def outward_normal(mesh, bcname: str = "membrane"):
     """
     from ngsolve import BND, GridFunction, SurfaceL2, specialcf
 
-    elements = _membrane_elements(mesh, bcname)
+    elements = membrane_elements(mesh.ngmesh, bcname)[0]
     surface = membrane_surface(mesh, bcname)           # same element order as `elements`
     tri = surface.vertices[surface.triangles]
     outward = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -222,7 +217,7 @@ def membrane_points(mesh, points, bcname: str = "membrane", newton_steps: int = 
     if p.ndim != 2 or p.shape[1] != 3 or not np.all(np.isfinite(p)):
         raise ValueError(f"points must be a finite array of shape (n, 3) in m, got shape {p.shape}")
     p = p / LENGTH_UNIT
-    elements = _membrane_elements(mesh, bcname)
+    elements = membrane_elements(mesh.ngmesh, bcname)[0]
     _, corners = _corner_points(mesh, elements)                            # (m, 3, 3)
     k = min(8, len(elements))
     _, candidates = cKDTree(corners.mean(axis=1)).query(p, k=k)
@@ -278,7 +273,7 @@ def vertex_values(cf, mesh, surface: MembraneSurface | None = None) -> np.ndarra
     from ngsolve import BND
 
     surface = membrane_surface(mesh) if surface is None else surface
-    elements = _membrane_elements(mesh)
+    elements = membrane_elements(mesh.ngmesh)[0]
     corners, xyz = _corner_points(mesh, elements)
     values = np.asarray(cf(corners)).reshape(len(elements) * 3, -1)
     nodes = np.asarray(mesh.ngmesh.Elements2D().NumPy()["nodes"])[elements, :3] - 1
