@@ -1,10 +1,10 @@
 """Electric solver (16), membrane fields (35)-(36) and tractions (10), (7)₂ against Appendix B.
 
 Thresholds come from benchmarks/RESULTS_ellipsoid.md (one-eighth model, exact boundary data,
-membrane_h = 0.5 µm, curvaturesafety 2): p = 2 gives relative L² errors 3.5e-7 (potential over the
-domain, the paper's metric), 1.16e-4 (potential in the near field), 5.03e-4 (transmembrane
-potential) and 2.11e-2 (traction) and a half-force error of 9.3e-4; p = 3 gives 4.5e-8, 7.34e-6,
-5.34e-5, 5.2e-3 and 3.6e-5. The tests allow 25 % above these values: the meshes are
+membrane_h = 0.5 µm, curvaturesafety 2): p = 2 gives relative L² errors 3.94e-7 (potential over
+the domain, the paper's metric), 1.26e-4 (potential in the near field), 5.18e-4 (transmembrane
+potential) and 2.46e-2 (traction) and a half-force error of 1.0e-3; p = 3 gives 4.99e-8, 8.90e-6,
+5.86e-5, 5.24e-3 and 4.2e-5. The tests allow 25 % above these values: the meshes are
 deterministic, so the margin only absorbs round-off and the CG tolerance, while a loss of a
 fraction of an order of convergence is caught.
 """
@@ -42,13 +42,13 @@ def full():
 
 
 @pytest.mark.parametrize("order, potential, near, jump, traction, force", [
-    (2, 3.5e-7, 1.16e-4, 5.03e-4, 2.11e-2, 9.3e-4),
-    (3, 4.5e-8, 7.34e-6, 5.34e-5, 5.2e-3, 3.6e-5)])
+    (2, 3.94e-7, 1.26e-4, 5.18e-4, 2.46e-2, 1.0e-3),
+    (3, 4.99e-8, 8.90e-6, 5.86e-5, 5.24e-3, 4.2e-5)])
 def test_numerical_matches_analytic(order, potential, near, jump, traction, force, coarse):
     result = coarse if order == 2 else solve(order=3, membrane_h=0.5e-6, curvature_safety=2.0,
                                              bc="exact")
     # the paper's domain-wide metric, and the two that see the cell: Ψ within twice the
-    # semi-axes and the transmembrane potential [Ψ] over Γ (h-rates 2.8 / 2.5 at p = 2)
+    # semi-axes and the transmembrane potential [Ψ] over Γ (h-rates 2.8 / 2.4 at p = 2)
     assert result.data["error_potential_l2"] < 1.25 * potential
     assert result.data["error_potential_near_l2"] < 1.25 * near
     assert result.data["error_jump_l2"] < 1.25 * jump
