@@ -57,7 +57,7 @@ def run(settings: Settings, from_json: bool) -> dict:
         try:
             write_json(path, simulate(settings).to_dict())
         except FAILURES as error:  # a run that stops short is a result too (end-point table)
-            write_json(path, {"failed": f"{type(error).__name__}: {error}"})
+            write_json(path, {"failed": f"failed: {type(error).__name__}: {error}"})
         COMPUTED.add(name)
     return json.loads(path.read_text())
 
@@ -119,7 +119,7 @@ def end_point_table(resolutions, from_json: bool) -> list[str]:
                                electrostatic_tension=True), from_json))]
         for label, r in rows:
             if "failed" in r:
-                lines.append(f"| {res} | {label} | failed: {r['failed'][:160]} |" + " |" * 6)
+                lines.append(f"| {res} | {label} | {r['failed'][:160]} |" + " |" * 6)
                 continue
             last = r["steps"][-1]
             applied = last.get("applied_half_force_N")
