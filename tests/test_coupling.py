@@ -7,8 +7,8 @@ import pytest
 from rbc_ngs.coupling import (FixedPointError, MeshMotion, MeshQualityError, area_gradients,
                               consistent_nodal_loads, continuation, extrapolate, fixed_point,
                               split_voltage, tension_nodal_loads, voltage_schedule)
-from rbc_ngs.geometry import (biconcave_profile, cell_surface, chamber_domain, diameters,
-                              membrane_surface)
+from rbc_ngs.geometry import (CellShape, biconcave_profile, cell_surface, chamber_domain,
+                              diameters, membrane_surface)
 from rbc_ngs.mechanics import ShellModel
 
 
@@ -78,11 +78,11 @@ def test_tension_loads_on_a_sphere_are_the_pressure_equivalent():
     2 in x, so Σ_i q_i·x_i/R = −2tA/R exactly (Laplace: the pressure −2t/R times the area). For a
     non-uniform normal virtual displacement g n, g = (x/R)², the virtual work Σ_i q_i·g_i n_i
     converges to the pressure's −(2t/R) ∫ g dA = −(2t/R) 4πR²/3 at second order in h (measured
-    relative errors 2.6e-2, 6.7e-3, 1.6e-3 at 252, 1,014, 4,050 triangles)."""
+    relative errors 2.5e-2 and 6.0e-3 at 252 and 1,008 triangles; 1.6e-3 at 4,050)."""
     R, t = 3e-6, -4.5e-4                      # N/m: −¼ C |[Ψ]|² for C = 10 mF/m², |[Ψ]| ≈ 0.42 V
     errors = []
     for maxh in (1.0e-6, 0.5e-6):
-        sphere = cell_surface("ellipsoid", semi_axes=(R, R, R), maxh=maxh)
+        sphere = cell_surface(CellShape("sphere", radius=R), maxh=maxh)
         x, tri = sphere.vertices, sphere.triangles
         x = R * x / np.linalg.norm(x, axis=1, keepdims=True)       # exactly on the sphere
         q = tension_nodal_loads(x, tri, np.full(len(tri), t))
