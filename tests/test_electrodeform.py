@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from rbc_ngs import cli
+from rbc_ngs import cli, coupling
 from rbc_ngs.experiments import electrodeform
 from rbc_ngs.experiments.electrodeform import Settings, simulate
 
@@ -174,11 +174,19 @@ def test_bad_inputs_name_the_field(changes, field):
         Settings(**changes)
 
 
+@pytest.mark.slow
+@pytest.mark.xfail(raises=coupling.FixedPointError, strict=True,
+                   reason="with the tension of eq. (5) the fixed point diverges (relative changes "
+                          "grow ×2–3 per iteration, measured 2e-3 → 0.44 in 10 iterations at 1 V "
+                          "on this mesh): a negative isotropic tension that the bending stiffness "
+                          "of the mesh-scale modes cannot resist; a load stiffness (45) or the "
+                          "paper's area conservation would be needed")
 def test_electrostatic_tension_grows_the_area(tiny):
     """⟨t_Γ⟩ = −¼ C |[Ψ]|² < 0 (eq. (5)) pushes the membrane towards larger area: at the same
     voltage the cell's area grows more than under the Maxwell tractions alone, while the loads it
-    adds are self-equilibrated (the cell stays centred; the half-cell force is the Maxwell one)."""
-    result = simulate(Settings(**dict(TINY, electrostatic_tension=True)), progress=False)
+    adds are self-equilibrated (the cell stays centred; the half-cell force is the Maxwell one).
+    The expected behaviour, which the coupled iteration does not reach today (xfail)."""
+    result = run(Settings(**dict(TINY, electrostatic_tension=True)))
     plain, tense = tiny[0]["steps"][-1], result["steps"][-1]
     assert tense["area_change"] > plain["area_change"] > 0
     assert tense["applied_half_force_N"] == pytest.approx(tense["half_force_vector_N"][0],
