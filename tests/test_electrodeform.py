@@ -138,9 +138,13 @@ def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, monkeypatch):
 
 
 def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
-    # remesh after every converged step (threshold 1: the quality of a moved mesh is < 1)
+    # remesh after every converged step (threshold 1: the quality of a moved mesh is < 1).
+    # On the netgen chamber mesh: netgen's volume mesh of a mirror-symmetric surface is decided
+    # by round-off ties, so a crashed run's remesh and the uninterrupted one's differ (the steps
+    # then agree to the discretisation, 5e-5 relative, not to round-off)
     monkeypatch.setattr(electrodeform, "REMESH_QUALITY", 1.0)
-    uninterrupted = run(Settings(**TINY))
+    netgen = dict(TINY, chamber_mesh="netgen")
+    uninterrupted = run(Settings(**netgen))
     assert uninterrupted["counts"]["remeshes"] == 2
     # the same mechanics on another electric mesh: same physics up to the electric discretisation
     for a, b in zip(uninterrupted["steps"], tiny[0]["steps"]):
@@ -153,11 +157,51 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
 
     monkeypatch.setattr(electrodeform, "_checkpoint", crash_after_first)
     with pytest.raises(KeyboardInterrupt):
-        run(Settings(**TINY), out=tmp_path)
+        run(Settings(**netgen), out=tmp_path)
     monkeypatch.setattr(electrodeform, "_checkpoint", original)
     assert (tmp_path / "electric_mesh_000.vol").exists()
-    resumed = run(Settings(**TINY), out=tmp_path, resume=True)
+    resumed = run(Settings(**netgen), out=tmp_path, resume=True)
     assert _same(_table(resumed["steps"]), _table(uninterrupted["steps"]))
+
+
+def test_degraded_mesh_inside_a_step_is_remeshed_not_split():
+    # a mesh motion that fails inside a step (here: any motion, threshold ~1) must lead to a
+    # remesh at the converged state and the step solved on the new mesh, not to a split step
+    problem = electrodeform.ElectroDeformation(Settings(**TINY))
+    zero = np.zeros_like(problem.surface.vertices)
+    first = problem.step(electrodeform.State(0.0, zero, zero), 0.5)
+    assert problem.counts["remeshes"] == 0
+    problem.motion.min_quality = 1.0 - 1e-13
+    second = problem.step(first, 1.0)
+    assert second.voltage == 1.0 and problem.counts["remeshes"] == 1
+    assert second.record["relative_changes"][-1] < 1e-3
+    # a fresh mesh (quality 1 at its base) is not remeshed again: the step fails (and
+    # continuation splits it)
+    problem.remesh(second.u)
+    problem.motion.min_quality = 1.0 - 1e-13
+    with pytest.raises(coupling.MeshQualityError):
+        problem.step(second, 1.2)
+    assert problem.counts["remeshes"] == 2
+
+
+def _mirror_partners(points, signs):
+    key = {tuple(k): i for i, k in enumerate(np.round(points / 1e-15).astype(np.int64))}
+    return np.array([key[tuple(k)] for k in np.round(points * signs / 1e-15).astype(np.int64)])
+
+
+def test_mirrored_chamber_gives_a_mirror_symmetric_cell(tiny):
+    # the default chamber mesh is mirror-symmetric: so is the deformation, to solver tolerance
+    result, _ = tiny
+    assert result["mesh"]["chamber"] == "mirrored"
+    problem = electrodeform.ElectroDeformation(Settings(**TINY))
+    state = problem.step(electrodeform.State(0.0, *(np.zeros_like(problem.surface.vertices),) * 2),
+                         1.0)
+    x, u = problem.surface.vertices, state.u
+    for signs in (np.array([-1, 1, 1]), np.array([1, -1, 1]), np.array([1, 1, -1])):
+        partner = _mirror_partners(x, signs)
+        assert np.abs(u[partner] - u * signs).max() < 1e-9 * np.abs(u).max()
+    low, high = state.record["polar_extent_m"]
+    assert abs(low + high) < 1e-9 * high
 
 
 @pytest.mark.parametrize("changes, field", [
