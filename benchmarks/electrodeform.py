@@ -132,6 +132,7 @@ def end_point_table(resolutions, from_json: bool) -> list[str]:
                 f"{last['polar_m'] * 1e6:.3f} | {100 * last['area_change']:+.3f} % | "
                 f"{100 * last['volume_change']:+.4f} % | "
                 f"{r['average_fixed_point_iterations']:.2f} | {r['wall_times_s']['total']:.0f} |")
+    return lines
 
 
 def fidelity_table(resolutions, from_json: bool) -> list[str]:
