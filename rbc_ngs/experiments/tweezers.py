@@ -103,12 +103,14 @@ class Settings:
 @dataclasses.dataclass
 class Result:
     """A finished (or, attached to a ConvergenceError, partial) run: `data` (every reported
-    number, :meth:`to_dict`), the mesh, the model and the load path."""
+    number, :meth:`to_dict`), the mesh, the model, the load path and the constraints u = T ũ
+    (rigid beads, symmetry) under which it was solved."""
 
     data: dict
     surface: MembraneSurface
     model: ShellModel
     path: LoadPath
+    constraints: LinearConstraints
 
     def to_dict(self) -> dict:
         """Every reported number (SI, JSON-ready): the JSON of ``rbc-ngs tweezers --json``."""
@@ -247,15 +249,16 @@ def compare_with_mills(steps: list[dict]) -> dict:
     return out
 
 
-def load_factors(steps: int, force_max: float) -> np.ndarray:
-    """F/F_max of the load path: the uniform steps k/steps and the forces of the Mills (2004)
-    measurements below F_max, so that the comparison needs no interpolation."""
-    measured = load_mills2004()["force_N"] / force_max
+def load_factors(steps: int, force_max: float, forces=None) -> np.ndarray:
+    """F/F_max of the load path: the uniform steps k/steps and the measured `forces` (N; default: those
+    of Mills (2004)) below F_max, so that the comparison needs no interpolation."""
+    measured = np.asarray(load_mills2004()["force_N"] if forces is None else forces,
+                          dtype=float) / force_max
     return np.union1d(np.linspace(0.0, 1.0, steps + 1), measured[(measured > 0) & (measured < 1)])
 
 
 def simulate(settings: Settings, out=None, *, progress: bool = False,
-             surface: MembraneSurface | None = None) -> Result:
+             surface: MembraneSurface | None = None, forces=None) -> Result:
     """Stretch the cell by two rigid beads with forces F = F_max k/steps, k = 0..steps (§5.2).
 
     The membrane mesh has the size `maxh` (from `resolution` unless given): the mirrored eighth
@@ -264,7 +267,8 @@ def simulate(settings: Settings, out=None, *, progress: bool = False,
     z, in m; mirror symmetric if ``symmetry="eighth"``). With `out`, writes the outputs of
     :func:`write_outputs` there (also of the converged steps when a step fails). Raises
     :class:`~rbc_ngs.mechanics.newton.ConvergenceError` if a load step cannot be completed; the
-    error's ``solution`` (a :class:`Result`) holds the converged steps.
+    error's ``solution`` (a :class:`Result`) holds the converged steps. The load path also stops at
+    the `forces` (N) of a measurement (default: those of Mills 2004).
     """
     from .. import config
 
@@ -300,7 +304,7 @@ def simulate(settings: Settings, out=None, *, progress: bool = False,
     echo = dict(config.echo(s), mesh=mesh)
     timings = {"mesh": t_mesh, "model_setup": t_model}
     t0 = time.perf_counter()
-    factors = load_factors(s.steps, s.force_max)
+    factors = load_factors(s.steps, s.force_max, forces)
     bar = tqdm(total=factors.size - 1, disable=not progress, desc="load steps", leave=False)
 
     def report(state):
@@ -316,13 +320,13 @@ def simulate(settings: Settings, out=None, *, progress: bool = False,
     except ConvergenceError as exc:  # hand the converged steps back with the error
         timings["solve"] = time.perf_counter() - t0
         exc.solution = Result(_result(s, echo, X, model, constraints, beads, supports, exc.path,
-                                      timings), surface, model, exc.path)
+                                      timings), surface, model, exc.path, constraints)
         if out is not None:
             write_outputs(exc.solution, out)
         raise
     timings["solve"] = time.perf_counter() - t0
     result = Result(_result(s, echo, X, model, constraints, beads, supports, path, timings),
-                    surface, model, path)
+                    surface, model, path, constraints)
     if out is not None:
         write_outputs(result, out)
     return result

@@ -1,0 +1,123 @@
+"""Inverse analysis (issue 10): cost of the sensitivity Jacobian and the Mills (2004) fits.
+
+    PYTHONPATH=. python benchmarks/inverse.py [--resolution medium] [--skip-fits]
+
+1. Cost, in one run at the Mills forces: one forward run (load path only) against one forward run
+   with the Jacobian by sensitivities, for 1 and 2 parameters (best of `--repeat`); a forward-
+   difference Jacobian costs 1 + n_params forward runs.
+2. Fits of the shipped Mills et al. (2004) data (σ = half the error bar, changes from the zero-force
+   row): `shear_modulus` alone (with its misfit profile) and the two network parameters
+   `persistence_length` and `contour_length`. JSON to benchmarks/inverse_*.json.
+3. ``--electrodeform``: synthetic diameters-vs-voltage data at two frequencies made by the coupled
+   model at `coarse` with C = 1.2 × Table 1 and µ0 = 0.8 × Table 3, fitted for
+   `membrane_capacitance` and `shear_modulus` from the defaults (Jacobian by forward differences;
+   in parallel on a dask LocalCluster of `--workers` processes when given).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from rbc_ngs import inverse
+from rbc_ngs.experiments import tweezers
+from rbc_ngs.io import write_json
+from rbc_ngs.params import ElectricalParameters, MembraneParameters
+
+HERE = Path(__file__).resolve().parent
+MILLS = resources.files("rbc_ngs").joinpath("data", "mills2004_optical_tweezers.csv")
+
+
+def cost(resolution: str, repeat: int) -> dict:
+    data = inverse.read_data(MILLS, "tweezers")
+    M, E = MembraneParameters(), ElectricalParameters()
+    out = {"resolution": resolution}
+    for names in (["shear_modulus"], ["persistence_length", "contour_length"]):
+        pars = inverse.make_parameters("tweezers", names, M, E)
+        forward = inverse.TweezersForward(data, pars, tweezers.Settings(
+            resolution=resolution, force_max=float(data.load.max())))
+        x = np.array([p.to_fitted(p.start) for p in pars])
+        forward(x, False)  # compile / warm caches
+        t_fwd, t_jac = [], []
+        for _ in range(repeat):  # interleaved, so that a change of the machine's load hits both
+            t = time.perf_counter(); forward(x, False); t_fwd.append(time.perf_counter() - t)
+            t = time.perf_counter(); forward(x, True); t_jac.append(time.perf_counter() - t)
+        out[" ".join(names)] = {"forward_s": min(t_fwd), "forward_with_jacobian_s": min(t_jac),
+                                "ratio": min(t_jac) / min(t_fwd),
+                                "finite_difference_ratio": 1 + len(names),
+                                "all_forward_s": t_fwd, "all_with_jacobian_s": t_jac}
+        print(f"{resolution} {names}: forward {min(t_fwd):.2f} s, forward + Jacobian "
+              f"{min(t_jac):.2f} s, ratio {min(t_jac) / min(t_fwd):.3f} (FD: {1 + len(names)})",
+              flush=True)
+    return out
+
+
+def electrodeform(workers: int) -> dict:
+    import tempfile
+
+    from rbc_ngs import config
+    from rbc_ngs.mechanics.constitutive import small_strain_moduli
+
+    E, M = ElectricalParameters(), MembraneParameters()
+    mu0 = small_strain_moduli(M)["shear_modulus"]
+    truth = {"membrane_capacitance": 1.2 * E.membrane_capacitance, "shear_modulus": 0.8 * mu0}
+    pars = inverse.make_parameters("electrodeform", list(truth), M, E)
+    m_true, e_true = inverse.apply_parameters(pars, list(truth.values()), M, E)
+    options = {"resolution": "coarse", "steps": 4, "tolerance": 1e-6, "max_iterations": 40}
+    electrical = {k: v for k, v in dataclasses.asdict(e_true).items() if k != "frequency"}
+    rows = ["voltage_V,frequency_Hz,axial_um,transverse_um"]
+    for f in (100e3, 1e6):
+        r = config.run("electrodeform", dict(options, frequency=f, electrical=electrical,
+                                             membrane=dataclasses.asdict(m_true)))
+        if not rows[1:]:
+            ref = r["reference_diameters_m"]
+            rows.append(f"0,{f:g},{ref[0] * 1e6:.9f},{ref[1] * 1e6:.9f}")
+        rows += [f"{s['voltage_V']:.9g},{f:g},{s['axial_m'] * 1e6:.9f},{s['transverse_m'] * 1e6:.9f}"
+                 for s in r["steps"] if s.get("scheduled", True)]
+    client = None
+    if workers:
+        from dask.distributed import Client, LocalCluster
+
+        client = Client(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True))
+    with tempfile.NamedTemporaryFile("w", suffix=".csv", delete=False) as f:
+        f.write("\n".join(rows) + "\n")
+    result = inverse.run_fit("electrodeform", f.name, list(truth), config=options, client=client)
+    result["truth"] = truth
+    result["relative_errors"] = {k: result["estimates"][k] / v - 1 for k, v in truth.items()}
+    print(inverse.summary(result), "\nrelative errors:", result["relative_errors"], flush=True)
+    return result
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--resolution", default="medium")
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=16,
+                        help="uniform load steps of the fits (the path also stops at every "
+                             "measured force; the equilibria there do not depend on it)")
+    parser.add_argument("--skip-cost", action="store_true")
+    parser.add_argument("--skip-fits", action="store_true")
+    parser.add_argument("--electrodeform", action="store_true")
+    parser.add_argument("--workers", type=int, default=0)
+    args = parser.parse_args()
+    if args.electrodeform:
+        write_json(HERE / "inverse_electrodeform_coarse.json", electrodeform(args.workers))
+        return
+    if not args.skip_cost:
+        write_json(HERE / f"inverse_cost_{args.resolution}.json", cost(args.resolution, args.repeat))
+    if args.skip_fits:
+        return
+    for names in (["shear_modulus"], ["persistence_length", "contour_length"]):
+        result = inverse.run_fit("tweezers", MILLS, names,
+                                 config={"resolution": args.resolution, "steps": args.steps})
+        write_json(HERE / f"inverse_mills_{args.resolution}_{'_'.join(names)}.json", result)
+        print(inverse.summary(result), flush=True)
+
+
+if __name__ == "__main__":
+    main()
