@@ -199,9 +199,12 @@ def test_vertex_values_and_point_evaluation(coarse):
     at_vertices = vertex_values(traction, mesh, surface)
     reference = exact.traction(surface.vertices)
     assert at_vertices.shape == (len(surface.vertices), 3)
-    # vertex averages of the element-wise traction: measured 3.3e-2 at p = 2 (p = 3: 7.8e-3),
-    # the same order as the L² error 2.1e-2 (vertices weigh the strongly curved tips more)
-    assert np.linalg.norm(at_vertices - reference) < 4e-2 * np.linalg.norm(reference)
+    # vertex averages of the element-wise traction: measured 4.3e-2 at p = 2, the same order as
+    # the L² error 2.5e-2 (vertices weigh the strongly curved tips more). The ellipsoid solid with
+    # its poles off the cut planes (geometry.ellipsoid_solid) meshes the tips more coarsely than
+    # the former OCC ellipsoid, whose octant could not be meshed for some shapes: 3.3e-2 and
+    # 2.1e-2 there.
+    assert np.linalg.norm(at_vertices - reference) < 5e-2 * np.linalg.norm(reference)
     # points on the true ellipsoid are located on the curved mesh surface (~ geometry error)
     mips = membrane_points(mesh, surface.vertices)
     from ngsolve import CF, x, y, z
