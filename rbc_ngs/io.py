@@ -16,6 +16,7 @@ DISPLACEMENT = "displacement_m"
 TRACTION = "traction_N_per_m2"                     # Maxwell traction f_Γ, eq. (36)
 TRACTION_ANALYTIC = "traction_analytic_N_per_m2"   # Appendix B, eqs. (A.28)–(A.29)
 TRANSMEMBRANE_POTENTIAL = "transmembrane_potential_V"  # [Ψ]
+NODAL_LOAD = "nodal_load_N"                      # consistent nodal loads ∫ f_Γ λ_i dA, eq. (42)
 ELECTRIC_FIELD_CELL = "E_cell_V_per_m"
 ELECTRIC_FIELD_MEDIUM = "E_medium_V_per_m"
 PRINCIPAL_STRETCHES = "principal_stretches"

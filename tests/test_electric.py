@@ -1,10 +1,12 @@
 """Electric solver (16), membrane fields (35)-(36) and tractions (10), (7)₂ against Appendix B.
 
 Thresholds come from benchmarks/RESULTS_ellipsoid.md (one-eighth model, exact boundary data,
-membrane_h = 0.5 µm, curvaturesafety 2): p = 2 gives relative L² errors 3.5e-7 (potential) and
-2.11e-2 (traction) and a half-force error of 9.3e-4; p = 3 gives 4.5e-8, 5.2e-3 and 3.6e-5. The
-tests allow 25 % above these values: the meshes are deterministic, so the margin only absorbs
-round-off and the CG tolerance, while a loss of a fraction of an order of convergence is caught.
+membrane_h = 0.5 µm, curvaturesafety 2): p = 2 gives relative L² errors 3.94e-7 (potential over
+the domain, the paper's metric), 1.26e-4 (potential in the near field), 5.18e-4 (transmembrane
+potential) and 2.46e-2 (traction) and a half-force error of 1.0e-3; p = 3 gives 4.99e-8, 8.90e-6,
+5.86e-5, 5.24e-3 and 4.2e-5. The tests allow 25 % above these values: the meshes are
+deterministic, so the margin only absorbs round-off and the CG tolerance, while a loss of a
+fraction of an order of convergence is caught.
 """
 import math
 
@@ -12,8 +14,8 @@ import numpy as np
 import pytest
 
 from rbc_ngs.electric import (MembraneFields, evaluate, half_cell_force, membrane_points,
-                              membrane_quadrature, outward_normal, solve_potential,
-                              vertex_values)
+                              membrane_quadrature, nodal_loads, outward_normal, resultant,
+                              solve_potential, vertex_values)
 from rbc_ngs.electric.analytic import CoatedEllipsoid
 from rbc_ngs.experiments.ellipsoid import (PAPER_FIELD, PAPER_SEMI_AXES, Settings,
                                           analytic_potential_cf, simulate)
@@ -39,21 +41,90 @@ def full():
     return solve(order=2, membrane_h=0.5e-6, curvature_safety=2.0, bc="exact", symmetric=False)
 
 
-@pytest.mark.parametrize("order, potential, traction, force", [(2, 3.5e-7, 2.11e-2, 9.3e-4),
-                                                               (3, 4.5e-8, 5.2e-3, 3.6e-5)])
-def test_numerical_matches_analytic(order, potential, traction, force, coarse):
+@pytest.mark.parametrize("order, potential, near, jump, traction, force", [
+    (2, 3.94e-7, 1.26e-4, 5.18e-4, 2.46e-2, 1.0e-3),
+    (3, 4.99e-8, 8.90e-6, 5.86e-5, 5.24e-3, 4.2e-5)])
+def test_numerical_matches_analytic(order, potential, near, jump, traction, force, coarse):
     result = coarse if order == 2 else solve(order=3, membrane_h=0.5e-6, curvature_safety=2.0,
                                              bc="exact")
+    # the paper's domain-wide metric, and the two that see the cell: Ψ within twice the
+    # semi-axes and the transmembrane potential [Ψ] over Γ (h-rates 2.8 / 2.4 at p = 2)
     assert result.data["error_potential_l2"] < 1.25 * potential
+    assert result.data["error_potential_near_l2"] < 1.25 * near
+    assert result.data["error_jump_l2"] < 1.25 * jump
     assert result.data["error_traction_l2"] < 1.25 * traction
     assert abs(result.data["half_force_relative_error"]) < 1.25 * force
     # §4.1: E_n from eq. (36) beats the direct −∇Ψ·n
     assert result.data["error_traction_l2_direct_En"] > 2.0 * result.data["error_traction_l2"]
 
 
-def test_analytic_half_force_is_the_papers():
+def test_appendix_b_half_force_is_230_pN():
+    """This package's Appendix B evaluation; the paper's §5.1 number, 231 pN, is COMSOL's."""
     exact = CoatedEllipsoid(AXES, PAPER_FIELD, ElectricalParameters())
     assert abs(exact.half_force()[0] - 230e-12) < 1e-12
+
+
+@pytest.mark.parametrize("model", ["coarse", "full"])
+def test_nodal_loads_of_the_half_sum_to_the_half_cell_force(model, request):
+    """q_i = ∫ f λ_i dA with Σ λ_i = 1: the loads of the half's faces add up to the reported
+    resultant to round-off (one-eighth model: 4 × the octant's x sum)."""
+    result = request.getfixturevalue(model)
+    domain, traction = result.domain, result.fields.traction()
+    order = 2 * domain.order + 2                        # the rule of the reported force
+    q = nodal_loads(traction, domain.mesh, faces=domain.positive_faces, order=order).sum(axis=0)
+    force = result.data["half_force_N"]
+    if domain.symmetric:
+        assert 4.0 * q[0] == pytest.approx(force[0], rel=1e-9)
+    else:
+        assert np.allclose(q, force, rtol=0, atol=1e-9 * force[0])
+        # all faces: the two halves' resultants cancel to the discretisation (cf. the transverse
+        # components, measured 1.1e-4 of the half force)
+        total = nodal_loads(traction, domain.mesh, order=order).sum(axis=0)
+        assert np.abs(total).max() < 1e-3 * force[0]
+
+
+def test_nodal_loads_are_ngsolve_s_p1_load_vector(coarse):
+    """The vectorised quadrature against NGSolve's own assembly of ∫ f·e_k v ds with the P1
+    (vertex) functions of the membrane and the same integration rule: equal to round-off."""
+    from ngsolve import H1, TRIG, IntegrationRule, LinearForm, ds
+
+    mesh, traction = coarse.domain.mesh, coarse.fields.traction()
+    surface = membrane_surface(mesh)
+    q = nodal_loads(traction, mesh, surface, order=6)
+    fes = H1(mesh, order=1, definedon=mesh.Boundaries("membrane"))   # dof i = vertex i
+    v = fes.TestFunction()
+    rule = {TRIG: IntegrationRule(TRIG, 6)}
+    for k in range(3):
+        f = LinearForm(fes)
+        f += 1e12 * traction[k] * v * ds("membrane", intrules=rule)   # µm² → m², scaled to pN
+        f.Assemble()
+        reference = 1e-24 * f.vec.FV().NumPy()[surface.vertex_numbers]
+        assert np.allclose(q[:, k], reference, rtol=0, atol=1e-10 * np.abs(q).max())
+
+
+def test_half_cell_force_follows_the_faces_not_the_coordinates(full):
+    """A rigid shift of the mesh across x = 0 (0.3 µm, more than the elements next to the plane)
+    leaves the half — a set of faces — unchanged: the resultant of a uniform density f = e_x
+    (N/m²) is the area of the half membrane before and after (a split by the current x would
+    gain or lose the elements that crossed the plane)."""
+    from ngsolve import CF, GridFunction, VectorH1
+
+    domain, exact = full.domain, full.exact
+    uniform = CF((1.0, 0.0, 0.0))
+    before = half_cell_force(uniform, domain)
+    shift = GridFunction(VectorH1(domain.mesh, order=1))
+    shift.Set(CF((0.3, 0.0, 0.0)))
+    domain.mesh.SetDeformation(shift)
+    try:
+        after = half_cell_force(uniform, domain)
+        _, points, _ = membrane_quadrature(domain.mesh, 2)
+        assert points[:, 0].min() > -AXES[0] + 0.29e-6        # the mesh did move
+    finally:
+        domain.mesh.UnsetDeformation()
+    assert np.allclose(after, before, rtol=0, atol=1e-12 * before[0])
+    # half the ellipsoid's area |Γ| = 4πabc/⟨p⟩ (Appendix B), to the p = 2 geometry error
+    assert before[0] == pytest.approx(0.5 * 4 * np.pi * AXES.prod() / exact.mean_support,
+                                      rel=1e-3)
 
 
 def test_outward_normal(coarse):
@@ -128,9 +199,12 @@ def test_vertex_values_and_point_evaluation(coarse):
     at_vertices = vertex_values(traction, mesh, surface)
     reference = exact.traction(surface.vertices)
     assert at_vertices.shape == (len(surface.vertices), 3)
-    # vertex averages of the element-wise traction: measured 3.3e-2 at p = 2 (p = 3: 7.8e-3),
-    # the same order as the L² error 2.1e-2 (vertices weigh the strongly curved tips more)
-    assert np.linalg.norm(at_vertices - reference) < 4e-2 * np.linalg.norm(reference)
+    # vertex averages of the element-wise traction: measured 4.3e-2 at p = 2, the same order as
+    # the L² error 2.5e-2 (vertices weigh the strongly curved tips more). The ellipsoid solid with
+    # its poles off the cut planes (geometry.ellipsoid_solid) meshes the tips more coarsely than
+    # the former OCC ellipsoid, whose octant could not be meshed for some shapes: 3.3e-2 and
+    # 2.1e-2 there.
+    assert np.linalg.norm(at_vertices - reference) < 5e-2 * np.linalg.norm(reference)
     # points on the true ellipsoid are located on the curved mesh surface (~ geometry error)
     mips = membrane_points(mesh, surface.vertices)
     from ngsolve import CF, x, y, z

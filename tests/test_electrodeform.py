@@ -67,6 +67,10 @@ def test_tiny_case_converges(tiny):
     assert abs(result["area_change"]) < 1e-2 and abs(result["volume_change"]) < 5e-3
     written = json.loads((out / "state.json").read_text())
     assert len(written["steps"]) == 2
+    # the load applied to the half (sum of its faces' nodal loads ∫ f λ_i dA) is the reported
+    # resultant to round-off; both integrate the traction of the same solve at the same points
+    for s in steps:
+        assert s["applied_half_force_N"] == pytest.approx(s["half_force_vector_N"][0], rel=1e-9)
     # the checkpoint's inputs (compared on --resume) include the sections, as dotted keys
     assert written["inputs"]["voltage_max_V"] == 1.0 and written["inputs"]["membrane_h_m"] == 1.5e-6
     assert written["inputs"]["electrical.electrode_capacitance"] == 144e-3
@@ -78,10 +82,13 @@ def test_tiny_case_converges(tiny):
     assert result["membrane"]["temperature"] == 296.0
     import pyvista as pv
 
-    from rbc_ngs.io import DISPLACEMENT, TRACTION, TRANSMEMBRANE_POTENTIAL
+    from rbc_ngs.io import DISPLACEMENT, NODAL_LOAD, TRACTION, TRANSMEMBRANE_POTENTIAL
 
-    arrays = set(pv.read(out / "membrane_001.vtp").point_data)
-    assert {DISPLACEMENT, TRACTION, TRANSMEMBRANE_POTENTIAL + "_re"} <= arrays
+    vtp = pv.read(out / "membrane_001.vtp")
+    arrays = set(vtp.point_data)
+    assert {DISPLACEMENT, TRACTION, TRANSMEMBRANE_POTENTIAL + "_re", NODAL_LOAD} <= arrays
+    # the nodal loads the shell was given at the last step (the checkpoint's), in N
+    assert np.array_equal(vtp.point_data[NODAL_LOAD], written["state"]["load_N"])
     for name in ("electrodeform.csv", "electrodeform.pvd", "fig10.png", "membrane_000.vtp",
                  "membrane_001.vtp"):
         assert (out / name).stat().st_size > 0
@@ -204,10 +211,31 @@ def test_mirrored_chamber_gives_a_mirror_symmetric_cell(tiny):
     (dict(acceleration="magic"), "acceleration"),
     (dict(resolution="ultra"), "resolution"),
     (dict(rotation=((1, 0, 0), (0, 1, 0), (0, 0, -1))), "rotation"),  # a reflection
+    (dict(electrostatic_tension="yes"), "electrostatic_tension"),
 ])
 def test_bad_inputs_name_the_field(changes, field):
     with pytest.raises(ValueError, match=field):
         Settings(**changes)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(raises=coupling.FixedPointError, strict=True,
+                   reason="with the tension of eq. (5) the fixed point diverges (relative changes "
+                          "grow ×2–3 per iteration, measured 2e-3 → 0.44 in 10 iterations at 1 V "
+                          "on this mesh): a negative isotropic tension that the bending stiffness "
+                          "of the mesh-scale modes cannot resist; a load stiffness (45) or the "
+                          "paper's area conservation would be needed")
+def test_electrostatic_tension_grows_the_area(tiny):
+    """⟨t_Γ⟩ = −¼ C |[Ψ]|² < 0 (eq. (5)) pushes the membrane towards larger area: at the same
+    voltage the cell's area grows more than under the Maxwell tractions alone, while the loads it
+    adds are self-equilibrated (the cell stays centred; the half-cell force is the Maxwell one).
+    The expected behaviour, which the coupled iteration does not reach today (xfail)."""
+    result = run(Settings(**dict(TINY, electrostatic_tension=True)))
+    plain, tense = tiny[0]["steps"][-1], result["steps"][-1]
+    assert tense["area_change"] > plain["area_change"] > 0
+    assert tense["applied_half_force_N"] == pytest.approx(tense["half_force_vector_N"][0],
+                                                          rel=1e-9)
+    assert result["inputs"]["electrostatic_tension"] is True
 
 
 def test_cli_bad_input_is_one_line_and_exit_2(capsys, tmp_path):
@@ -349,7 +377,7 @@ def test_failed_run_keeps_its_steps_and_resumes_with_other_solver_controls(tiny,
     assert "(to Ψ = 0.25 V)" in line and str(tmp_path) in line and "--resume" in line
     assert ".path" not in line and f"fixed point not converged in {allowed} iterations" in line
     table = np.loadtxt(tmp_path / "electrodeform.csv", delimiter=",", skiprows=1, ndmin=2)
-    assert table.shape == (1, 10) and table[0, 0] == 0.25
+    assert table.shape == (1, len(electrodeform.CSV_COLUMNS)) and table[0, 0] == 0.25
     assert 'file="membrane_000.vtp"' in (tmp_path / "electrodeform.pvd").read_text()
     assert (tmp_path / "fig10.png").stat().st_size > 0
     failed = json.loads((tmp_path / "state.json").read_text())

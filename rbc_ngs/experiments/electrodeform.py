@@ -7,25 +7,34 @@ C_e). Its disc plane contains the field axis (`rotation` turns the cell about it
 the difference of the two electrode potentials matters, so Ψ is applied as ±Ψ/2). A voltage Ψ at `frequency` is raised in `steps`
 quadratically spaced potential steps to `voltage_max`; each step is solved by the fixed point of
 Fig. 4 (:mod:`rbc_ngs.coupling`): electric problem (16) on the current geometry → Maxwell tractions
-(7)₂, (10) at the membrane vertices → consistent nodal loads (42) → Newton equilibrium (40) from the
-previous equilibrium → new geometry, until the relative change of the nodal coordinates is < δ.
+(7)₂, (10) on the curved membrane → consistent nodal loads (42) ∫ f_Γ λ_i dA
+(:func:`rbc_ngs.electric.nodal_loads`) → Newton equilibrium (40) from the previous equilibrium →
+new geometry, until the relative change of the nodal coordinates is < δ. With
+``electrostatic_tension`` the loads of the membrane stress ⟨t_Γ⟩ = −¼ C |[Ψ]|² of eq. (5)
+(:func:`rbc_ngs.coupling.tension_nodal_loads`) are added; the paper drops it (§2.1). With it the
+fixed point diverged on the meshes tried (1 V, tiny chamber mesh: relative changes growing ×2–3
+per iteration), see benchmarks/RESULTS_electrodeform.md.
 
 The shell elements are the membrane triangles of the electric mesh. The full cell is modelled (the
 shell model needs a closed surface); the mesh is split by the plane x = 0 so that the half-cell
-resultant is integrated over whole elements. Rigid-body motions are removed by six minimal
-constraints (:func:`minimal_constraints`), which leave the cell centred between the electrodes.
+resultant is integrated over whole elements (the faces of the half are fixed when the mesh is
+built, ``ElectricDomain.positive_faces``); ``applied_half_force_N`` is the x component of the sum
+of the Maxwell nodal loads of that half, which equals the resultant to round-off. Rigid-body
+motions are removed by six minimal constraints (:func:`minimal_constraints`), which leave the
+cell centred between the electrodes.
 
 Outputs (``--out DIR``): ``state.json`` (written after every converged step: inputs, the step table
 and the displacement and load of the last step — ``--resume`` continues from it), a VTK series
 ``electrodeform.pvd`` of ``membrane_NNN.vtp`` (displacement, traction, transmembrane potential
-[Ψ]), ``electrodeform.csv`` (the step table) and ``fig10.png`` (diameters and half-cell force
-versus Ψ, the paper's Fig. 10), also of the converged steps of a run that fails or is
-interrupted. A folder holding the outputs of an earlier run is refused unless ``--resume`` (the
+[Ψ], nodal_load_N), ``electrodeform.csv`` (the step table) and ``fig10.png`` (diameters and
+half-cell force versus Ψ, the paper's Fig. 10), also of the converged steps of a run that fails or
+is interrupted. A folder holding the outputs of an earlier run is refused unless ``--resume`` (the
 same inputs; the solver controls ``--max-splits``, ``--max-iterations``, ``--acceleration`` may
 change, e.g. to get through the step that failed) or ``--overwrite`` (removes them, and only them).
 After a resume the wall times and counts cover the whole run (``resumed``: the part before it).
 
-Python: ``simulate(Settings(...), out=None, resume=False, overwrite=False) -> Result``; ``Result.to_dict()`` is the
+Python: ``simulate(Settings(...), out=None, resume=False, overwrite=False) -> Result``;
+``Result.to_dict()`` is the
 JSON of ``rbc-ngs electrodeform --json``.
 """
 from __future__ import annotations
@@ -57,7 +66,10 @@ PREDICTOR_DEGREE = 1
 CHAMBER_MESHES = ("mirrored", "netgen")
 REMESH_QUALITY = 0.3  # remesh after a converged step whose mesh quality fell below this
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
-         "average_fixed_point_iterations": 3.4, "analytic_ellipsoid_half_force_N": 230e-12}
+         "average_fixed_point_iterations": 3.4,
+         # §5.1: the paper's COMSOL value for the ellipsoid of the 2.5 V diameters (this package's
+         # Appendix B evaluation of the same ellipsoid gives 230.0 pN)
+         "section_5_1_ellipsoid_half_force_N": 231e-12}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,6 +92,7 @@ class Settings:
     tolerance: float = 1e-3           # δ of §4.3
     max_iterations: int = 10          # fixed-point iterations before a step is split
     max_splits: int = 4               # splits of one scheduled step
+    electrostatic_tension: bool = False  # add the membrane stress of eq. (5) (the paper drops it)
     # "mirrored": the octant meshed and reflected (mirror-symmetric mesh, unrotated cell only);
     # "netgen": the whole chamber meshed by netgen; None: mirrored unless the cell is rotated
     chamber_mesh: str | None = None
@@ -114,6 +127,8 @@ class Settings:
             raise ValueError(f"membrane must be MembraneParameters, got {self.membrane!r}")
         if not isinstance(self.cell, CellShape):
             raise ValueError(f"cell must be a CellShape, got {self.cell!r}")
+        put("electrostatic_tension", checks.flag("electrostatic_tension",
+                                                 self.electrostatic_tension))
         if self.rotation is not None:
             put("rotation", tuple(map(tuple, check_rotation(self.rotation).tolist())))
         if self.chamber_mesh is not None:
@@ -217,10 +232,15 @@ class ElectroDeformation:
         self.counts = {"electric_solves": 0, "mechanical_solves": 0, "mesh_updates": 0,
                        "remeshes": 0}
         self.last = {}  # fields of the last electric solve (at the membrane vertices)
+        # membrane quadrature of the loads and of the half-cell resultant (the same rule, so that
+        # the nodal loads of a half sum to the reported force to round-off): 2p + 2 as in §5.1
+        self.load_order = 2 * self.domain.order + 2
 
     def loads(self, u, voltage: float) -> np.ndarray:
-        """Nodal loads (42) of the Maxwell tractions on the geometry Γ(u) at potential Ψ."""
-        from ..electric import MembraneFields, solve_potential, vertex_values
+        """Nodal loads (42) ∫ f_Γ λ_i dA of the Maxwell tractions on the curved membrane of the
+        electric mesh, geometry Γ(u), at potential Ψ (plus, with ``electrostatic_tension``, those
+        of eq. (5) on the shell's triangles)."""
+        from ..electric import MembraneFields, element_means, nodal_loads, solve_potential
 
         t0 = time.perf_counter()
         quality = self.motion.apply(u)["quality"]
@@ -231,9 +251,13 @@ class ElectroDeformation:
         t2 = time.perf_counter()
         fields = MembraneFields(solution)
         traction = fields.traction()
-        f = vertex_values(traction, self.domain.mesh, self.membrane)
-        load = coupling.consistent_nodal_loads(self.surface.vertices + u, self.surface.triangles, f)
-        self.last = {"traction": f, "fields": fields, "ndof": solution.ndof, "quality": quality}
+        load = nodal_loads(traction, self.domain.mesh, self.membrane, order=self.load_order)
+        if self.settings.electrostatic_tension:
+            tension = element_means(fields.electrostatic_tension(), self.domain.mesh,
+                                    self.load_order)
+            load = load + coupling.tension_nodal_loads(self.surface.vertices + u,
+                                                       self.surface.triangles, tension)
+        self.last = {"fields": fields, "ndof": solution.ndof, "quality": quality}
         t3 = time.perf_counter()
         self.timings["motion"] += t1 - t0
         self.timings["electric"] += t2 - t1
@@ -319,12 +343,17 @@ class ElectroDeformation:
     def _report_fields(self) -> None:
         """Half-cell resultant and transmembrane potential [Ψ] at the vertices of the last electric
         solve, on its geometry: reported per converged step, not needed by the iteration."""
-        from ..electric import half_cell_force, vertex_values
+        from ..electric import half_cell_force, nodal_loads, vertex_values
 
         t0 = time.perf_counter()
-        fields = self.last["fields"]
-        self.last["half_force"] = half_cell_force(fields.traction(), self.domain)
-        self.last["jump"] = vertex_values(fields.jump, self.domain.mesh, self.membrane)
+        fields, mesh = self.last["fields"], self.domain.mesh
+        traction = fields.traction()
+        self.last["half_force"] = half_cell_force(traction, self.domain, self.load_order)
+        self.last["applied_half_force"] = nodal_loads(
+            traction, mesh, self.membrane, self.domain.positive_faces,
+            self.load_order).sum(axis=0)[self.domain.field_axis]
+        self.last["traction"] = vertex_values(traction, mesh, self.membrane)
+        self.last["jump"] = vertex_values(fields.jump, mesh, self.membrane)
         self.timings["post"] += time.perf_counter() - t0
 
     def remesh(self, u) -> None:
@@ -366,7 +395,9 @@ class ElectroDeformation:
         polar_extent = x @ self.polar_axis  # min and max: the mid-plane symmetry
         return {"voltage_V": state.voltage, "half_force_N": float(np.linalg.norm(half)),
                 "polar_extent_m": (float(polar_extent.min()), float(polar_extent.max())),
-                "half_force_vector_N": half, "axial_m": axial, "transverse_m": transverse,
+                "half_force_vector_N": half,
+                "applied_half_force_N": float(self.last["applied_half_force"]),
+                "axial_m": axial, "transverse_m": transverse,
                 "polar_m": polar, "fixed_point_iterations": iterations,
                 "relative_changes": changes, "newton_iterations": newton_iterations,
                 "electric_ndof": self.last["ndof"], "mesh_quality": self.last["quality"],
@@ -385,9 +416,9 @@ SOLVER_CONTROLS = ("acceleration", "max_iterations", "max_splits")
 # every file a run writes to its folder (`overwrite` removes these and nothing else)
 OUTPUT_FILES = re.compile(r"(state\.json(\.tmp)?|electrodeform\.(csv|pvd)|fig10\.png"
                           r"|membrane_\d{3,}\.vtp|electric_mesh_\d{3,}\.vol)\Z")
-CSV_COLUMNS = ("voltage_V", "half_force_N", "axial_m", "transverse_m", "polar_m",
-               "fixed_point_iterations", "newton_iterations", "electric_ndof", "area_change",
-               "volume_change")
+CSV_COLUMNS = ("voltage_V", "half_force_N", "applied_half_force_N", "axial_m", "transverse_m",
+               "polar_m", "fixed_point_iterations", "newton_iterations", "electric_ndof",
+               "area_change", "volume_change")
 STEP_KEYS = (*CSV_COLUMNS, "scheduled", "vtk")  # of a step record, read back from a checkpoint
 STATE_KEYS = ("voltage_V", "u_m", "load_N", "history", "mesh_motion", "remeshed")
 
@@ -548,12 +579,14 @@ def _restore(out: Path, data: dict, state: State, problem: ElectroDeformation) -
 
 
 def _write_vtk(out: Path, problem: ElectroDeformation, state: State, index: int) -> str:
-    from ..io import DISPLACEMENT, TRACTION, TRANSMEMBRANE_POTENTIAL, write_surface_vtk
+    from ..io import (DISPLACEMENT, NODAL_LOAD, TRACTION, TRANSMEMBRANE_POTENTIAL,
+                      write_surface_vtk)
 
     name = f"membrane_{index:03d}.vtp"
     write_surface_vtk(out / name, problem.surface.vertices + state.u, problem.surface.triangles,
                       point_data={DISPLACEMENT: state.u, TRACTION: problem.last["traction"],
-                                  TRANSMEMBRANE_POTENTIAL: problem.last["jump"]})
+                                  TRANSMEMBRANE_POTENTIAL: problem.last["jump"],
+                                  NODAL_LOAD: state.load})
     return name
 
 
@@ -800,6 +833,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fixed-point iterations before a step is split")
     parser.add_argument("--max-splits", type=int, default=d.max_splits,
                         help="splits allowed per scheduled step")
+    parser.add_argument("--electrostatic-tension", action="store_true",
+                        help="add the membrane stress <t> = -C|[psi]|^2/4 of eq. (5) to the loads "
+                             "(default off, as in the paper)")
     parser.add_argument("--chamber-mesh", choices=CHAMBER_MESHES,
                         help="mirrored: the octant meshed and reflected (mirror-symmetric; the "
                              "default for the unrotated cell); netgen: the whole chamber meshed "
@@ -831,13 +867,18 @@ def summary(result: dict) -> str:
                      f"{s['transverse_m'] * 1e6:7.3f} {s['polar_m'] * 1e6:7.3f}      "
                      f"{s['fixed_point_iterations']:8d} {s['newton_iterations']:6d}")
     p = result["paper"]
+    last = result["steps"][-1]
+    lines.append(f"applied half-cell load (sum of the nodal loads of the half, x) "
+                 f"{last['applied_half_force_N'] * 1e12:.2f} pN"
+                 + ("; electrostatic tension of eq. (5) on"
+                    if result["inputs"]["electrostatic_tension"] else ""))
     lines.append(f"area change {result['area_change']:+.2e}, volume change "
                  f"{result['volume_change']:+.2e}; average fixed-point iterations "
                  f"{result['average_fixed_point_iterations']:.2f} (paper {p['average_fixed_point_iterations']})")
     if "analytic_ellipsoid_half_force_N" in result:
         lines.append(f"analytic force on the ellipsoid of these diameters in the uniform field "
                      f"Ψ/gap: {result['analytic_ellipsoid_half_force_N'] * 1e12:.1f} pN "
-                     f"(paper at 2.5 V: 252 pN computed, 230 pN analytic)")
+                     f"(paper at 2.5 V: 252 pN computed; §5.1 ellipsoid 231 pN, COMSOL)")
     t = result["wall_times_s"]
     lines.append(f"wall time {t['total']:.1f} s: mesh {t['mesh']:.1f}, electric "
                  f"{t['electric']:.1f}, mechanics {t['mechanics']:.1f}, mesh motion "

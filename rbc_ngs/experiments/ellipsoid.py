@@ -10,11 +10,19 @@ the outer faces, which isolates the discretisation error (the finite box alone c
 membrane jump by ~1e-4, see benchmarks/RESULTS_ellipsoid.md). By default the one-eighth model is
 solved (the paper's); ``--full`` meshes the whole box, split at x = 0.
 
-Reported errors are relative L² errors: of Ψ over the domain (computed at the integration points
-against eq. (A.24)), and of f_Γ over the membrane (numerical traction at the integration points of
-the curved membrane versus eqs. (A.28)–(A.29) at the same points scaled onto the ellipsoid). The
-benchmark is run with ideal electrodes (Ce = ∞): the analytic problem has no electrode layer, so
-an ``electrical.electrode_capacitance`` other than ``inf`` is rejected (ValueError).
+Reported errors are relative L² errors, at the integration points of the curved mesh against the
+analytic solution (eq. (A.24) for Ψ, eqs. (A.28)–(A.29) for f_Γ at the membrane points scaled onto
+the ellipsoid):
+
+- ``error_potential_l2``: Ψ over the whole domain — the paper's metric (§5.1). It is dominated by
+  the far field, where Ψ ≈ −E∞·x: a cell potential Ψ ≡ 0 would register as ~3e-5;
+- ``error_potential_near_l2``: Ψ over the near field, cell plus medium with
+  Σ (x_i / (2 a_i))² < 1 (within twice the semi-axes), which the cell's solution dominates;
+- ``error_jump_l2``: the transmembrane potential [Ψ] over Γ;
+- ``error_traction_l2``: f_Γ over Γ, E_n from eq. (36) (and ``_direct_En`` from −∇Ψ·n).
+
+The benchmark is run with ideal electrodes (Ce = ∞): the analytic problem has no electrode layer,
+so an ``electrical.electrode_capacitance`` other than ``inf`` is rejected (ValueError).
 
 Python: ``simulate(Settings(...), out=None) -> Result``; ``Result.to_dict()`` is the JSON of
 ``rbc-ngs ellipsoid --json``.
@@ -52,7 +60,8 @@ class Settings:
     `curvature_safety` None: from `resolution`; `far_h` None: a tenth of the largest box half
     length. `frequency` is an alias of ``electrical.frequency``; `electrical` must have ideal
     electrodes (Appendix B has no electrode layer). `export_traction`: CSV file of the vertex
-    tractions, or None. `refinements`: uniform refinements of the generated mesh.
+    tractions, or None; `export_loads`: CSV file of the consistent nodal loads (N), or None.
+    `refinements`: uniform refinements of the generated mesh.
 
     `moved_from` (semi-axes, m): mesh that ellipsoid instead and move the mesh with the coupled
     experiment's mesh motion (:class:`rbc_ngs.coupling.MeshMotion`, one increment) so that the
@@ -77,11 +86,12 @@ class Settings:
     moved_from: tuple | None = None       # m
     remesh: bool = False
     export_traction: str | None = None
+    export_loads: str | None = None
     electrical: ElectricalParameters | None = None
 
     UNITS: ClassVar[dict] = {"semi_axes": "m", "field": "V_per_m", "frequency": "Hz",
                              "membrane_h": "m", "far_h": "m", "moved_from": "m"}
-    PATHS: ClassVar[tuple] = ("export_traction",)  # relative to a config file that gives them
+    PATHS: ClassVar[tuple] = ("export_traction", "export_loads")  # relative to the config file
 
     def __post_init__(self):
         def put(name, value):
@@ -114,6 +124,7 @@ class Settings:
         if self.remesh and self.moved_from is None:
             raise ValueError("remesh needs moved_from (the remesh of a moved mesh)")
         put("export_traction", checks.optional_path("export_traction", self.export_traction))
+        put("export_loads", checks.optional_path("export_loads", self.export_loads))
 
     @property
     def mesh(self) -> dict:
@@ -173,6 +184,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --moved-from: remesh the moved mesh as electrodeform does")
     parser.add_argument("--export-traction", metavar="FILE.csv",
                         help="write x,y,z,fx,fy,fz (SI) at the membrane vertices")
+    parser.add_argument("--export-loads", metavar="FILE.csv",
+                        help="write x,y,z (m), fx,fy,fz (N): the consistent nodal loads ∫ f λ_i dA "
+                             "at the membrane vertices of the meshed domain (one-eighth model: "
+                             "4 × Σ fx is the half-cell force)")
 
 
 def analytic_potential_cf(exact, coordinates, n_terms: int = 8):
@@ -298,7 +313,10 @@ def simulate(settings: Settings, out=None, *, progress: bool = False) -> Result:
         in_cell = evaluate(domain.mesh.MaterialCF({"cell": 1.0}, default=0.0), vmips) > 0.5
         psi_exact = np.where(in_cell, exact.potential(vpoints, side="cell"),
                              exact.potential(vpoints, side="medium"))
-        error_potential = _relative_l2(vweights, evaluate(solution.potential(), vmips), psi_exact)
+        psi = evaluate(solution.potential(), vmips)
+        error_potential = _relative_l2(vweights, psi, psi_exact)
+        near = ((vpoints / (2.0 * exact.semi_axes)) ** 2).sum(axis=1) < 1.0
+        error_near = _relative_l2(vweights[near], psi[near], psi_exact[near])
         force = half_cell_force(fields.traction(), domain, quad)
     analytic_force = exact.half_force()
     t_post = time.perf_counter() - t0
@@ -316,6 +334,7 @@ def simulate(settings: Settings, out=None, *, progress: bool = False) -> Result:
         "iterations": int(solution.iterations),
         "wall_times_s": {"mesh": t_mesh, **solution.timings, "post": t_post},
         "error_potential_l2": error_potential,
+        "error_potential_near_l2": error_near,
         "error_traction_l2": error_traction,
         "error_traction_l2_direct_En": error_direct,
         "error_jump_l2": error_jump,
@@ -326,20 +345,28 @@ def simulate(settings: Settings, out=None, *, progress: bool = False) -> Result:
         "mesh_quality": quality,
     }
     result = Result(data, domain, solution, fields, exact)
-    if s.export_traction or out is not None:
-        _write_outputs(result, s.export_traction, out)
+    if s.export_traction or s.export_loads or out is not None:
+        _write_outputs(result, s, out)
     return result
 
 
-def _write_outputs(result: Result, export_traction, out) -> None:
-    from ..electric.fields import vertex_values
+def _write_outputs(result: Result, settings: Settings, out) -> None:
+    from ..electric.fields import nodal_loads, vertex_values
     from ..geometry import membrane_surface
     from ..io import (ELECTRIC_FIELD_CELL, ELECTRIC_FIELD_MEDIUM, TRACTION, TRACTION_ANALYTIC,
                       TRANSMEMBRANE_POTENTIAL, write_csv, write_surface_vtk)
 
     mesh, fields = result.domain.mesh, result.fields
     surface = membrane_surface(mesh)
+    if settings.export_loads:
+        loads = nodal_loads(fields.traction(), mesh, surface, order=2 * result.domain.order + 2)
+        write_csv(settings.export_loads, {
+            "x": surface.vertices[:, 0], "y": surface.vertices[:, 1],
+            "z": surface.vertices[:, 2], "fx": loads[:, 0], "fy": loads[:, 1],
+            "fz": loads[:, 2]})
+        result.data["loads_csv"] = str(settings.export_loads)
     traction = vertex_values(fields.traction(), mesh, surface)
+    export_traction = settings.export_traction
     if export_traction:
         write_csv(export_traction, {
             "x": surface.vertices[:, 0], "y": surface.vertices[:, 1],
@@ -369,19 +396,21 @@ def summary(result: dict) -> str:
         f"coated ellipsoid (paper §5.1): p = {result['mesh']['order']}, {model} model, "
         f"bc = {inputs['bc']}, {result['ndof']} dofs, {result['solver']} solver"
         + (f" ({result['iterations']} CG iterations)" if result["iterations"] else ""),
-        f"  relative L2 error   potential {_format(result['error_potential_l2'], '.3e')}   "
-        f"traction {_format(result['error_traction_l2'], '.3e')} (eq. 36)   "
-        f"{_format(result['error_traction_l2_direct_En'], '.3e')}"
-        " (E_n = -grad psi . n)"
+        f"  relative L2 error   potential {_format(result['error_potential_l2'], '.3e')} (domain, "
+        f"the paper's metric)   {_format(result['error_potential_near_l2'], '.3e')} (near "
+        f"field, within 2 x the semi-axes)   jump [psi] {_format(result['error_jump_l2'], '.3e')}",
+        f"  relative L2 error   traction {_format(result['error_traction_l2'], '.3e')} (eq. 36)   "
+        f"{_format(result['error_traction_l2_direct_En'], '.3e')} (E_n = -grad psi . n)"
         + ("\n  (bc = faces: includes the finite-box error, ~2e-5 in the potential at box factor "
            "80; --bc exact gives the discretisation error alone)" if inputs["bc"] == "faces"
            else ""),
         *([f"  mesh moved from semi-axes {inputs['moved_from_m']} m (quality "
            f"{result['mesh_quality']:.3f})" + (", remeshed" if inputs["remesh"] else "")]
           if inputs.get("moved_from_m") else []),
-        f"  half-cell force x > 0   {result['half_force_N'][0] * 1e12:.3f} pN   analytic "
-        f"{result['analytic_half_force_N'][0] * 1e12:.3f} pN   "
-        f"(relative error {_format(result['half_force_relative_error'], '+.2e')})",
+        f"  half-cell force x > 0   {result['half_force_N'][0] * 1e12:.3f} pN   Appendix B "
+        f"(this package) {result['analytic_half_force_N'][0] * 1e12:.3f} pN   (relative error "
+        f"{_format(result['half_force_relative_error'], '+.2e')}; the paper's COMSOL value: "
+        "231 pN)",
         f"  wall time (s)   mesh {t['mesh']:.2f}   assemble {t['assemble']:.2f}   solve "
         f"{t['solve']:.2f}   post {t['post']:.2f}",
     ]
