@@ -135,6 +135,42 @@ def end_point_table(resolutions, from_json: bool) -> list[str]:
     return lines
 
 
+def default_table(resolutions, from_json: bool) -> list[str]:
+    """The 2.5 V end point (Aitken) of the default model against commit b63133d.
+
+    before: the stored runs of b63133d (netgen chamber mesh, loads from vertex-averaged tractions
+    on the flat facets, straight elements after a remesh); after: the default of this code
+    (mirror-symmetric chamber mesh, consistent loads ∫ f λ_i dA, membrane kept curved through
+    motion and remesh; electrostatic tension off, as in the paper).
+    """
+    lines = ["| resolution | code | F½ (pN) | applied F½ (pN) | axial / transverse / polar (µm) | "
+             "area change | volume change | z max / z min (µm) | fixed-point its per step | "
+             "remeshes |", "|---" * 10 + "|"]
+    for res in resolutions:
+        mesh = Settings(resolution=res).mesh
+        name = f"{res}_aitken_p{mesh['order']}_h{mesh['far_h'] * 1e6:g}.json"
+        before = BEFORE / name
+        rows = [("b63133d", json.loads(before.read_text()) if before.exists() else None),
+                ("default", run(Settings(resolution=res, acceleration="aitken"), from_json))]
+        for label, r in rows:
+            if r is None or "failed" in r:
+                lines.append(f"| {res} | {label} | {'not run' if r is None else r['failed']} |"
+                             + " |" * 7)
+                continue
+            last = r["steps"][-1]
+            applied, z = last.get("applied_half_force_N"), last.get("polar_extent_m")
+            lines.append(
+                f"| {res} | {label} | {last['half_force_N'] * 1e12:.2f} | "
+                f"{'—' if applied is None else f'{applied * 1e12:.2f}'} | "
+                f"{last['axial_m'] * 1e6:.3f} / {last['transverse_m'] * 1e6:.3f} / "
+                f"{last['polar_m'] * 1e6:.3f} | {100 * last['area_change']:+.3f} % | "
+                f"{100 * last['volume_change']:+.4f} % | "
+                + (f"{z[1] * 1e6:+.4f} / {z[0] * 1e6:+.4f} | " if z else "— | ")
+                + f"{r['average_fixed_point_iterations']:.2f} | "
+                f"{r['counts'].get('remeshes', 0)} |")
+    return lines
+
+
 def fidelity_table(resolutions, from_json: bool) -> list[str]:
     """The 2.5 V end point (Aitken) before → after the curved remesh and the mirrored chamber.
 
@@ -185,10 +221,17 @@ def main() -> None:
                              "the electrostatic tension (Aitken, --resolutions)")
     parser.add_argument("--fidelity", action="store_true",
                         help="only the before → after table of the 2.5 V end point (Aitken)")
+    parser.add_argument("--default", action="store_true",
+                        help="only the 2.5 V end point of the default model against b63133d")
     parser.add_argument("--from-json", action="store_true",
                         help="rebuild the tables from benchmarks/electrodeform_runs/")
     args = parser.parse_args()
     RUNS.mkdir(exist_ok=True)
+    if args.default:
+        print("\n".join(["## The 2.5 V end point of the default model against b63133d", "",
+                         default_table.__doc__.split("\n\n")[1].strip(), "",
+                         *default_table(args.resolutions, args.from_json)]))
+        return
     if args.fidelity:
         text = ["## The 2.5 V end point before → after (curved remesh, mirrored chamber mesh)",
                 "", fidelity_table.__doc__.split("\n\n")[1].strip(), "",
