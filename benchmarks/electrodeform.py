@@ -229,7 +229,7 @@ def main() -> None:
     RUNS.mkdir(exist_ok=True)
     if args.default:
         print("\n".join(["## The 2.5 V end point of the default model against b63133d", "",
-                         default_table.__doc__.split("\n\n")[1].strip(), "",
+                         " ".join(default_table.__doc__.split("\n\n")[1].split()), "",
                          *default_table(args.resolutions, args.from_json)]))
         return
     if args.fidelity:

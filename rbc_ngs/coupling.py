@@ -307,7 +307,7 @@ def tension_nodal_loads(vertices, triangles, tension) -> np.ndarray:
     Eqs. (1) and (3): the membrane term of the electric energy varies as
     δE = ∫_Γ t_Γ div_τ δs dA, and div_τ δs dA = δ(dA), so with t frozen (the fixed point
     re-evaluates it on every geometry, as it does the tractions) δE = Σ_e t_e δA_e; by eq. (42)
-    −q·δa = δE, i.e. q_i = −Σ_e t_e ∂A_e/∂x_i. A negative t (eq. (5): ⟨t_Γ⟩ = −¼ C |[Ψ]|² < 0)
+    −q·δa = δE, i.e. q_i = −Σ_e t_e ∂A_e/∂x_i. A negative t (eq. (5): ⟨t_Γ⟩ = −¼ C ``|[Ψ]|²`` < 0)
     therefore pushes the vertices towards larger area. Each element's loads are those of a
     function of its area, so they have zero resultant and zero moment (rigid-motion invariance);
     on a closed triangulation inscribed in a sphere of radius R with uniform t,

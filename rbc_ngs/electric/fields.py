@@ -120,9 +120,9 @@ class MembraneFields:
                 - maxwell_traction(self.field("cell"), self._permittivity("cell"), self.normal))
 
     def electrostatic_tension(self):
-        """Time-averaged membrane stress ⟨t_Γ⟩ = −¼ C |[Ψ]|² (N/m, real scalar CF), eq. (5).
+        """Time-averaged membrane stress ⟨t_Γ⟩ = −¼ C ``|[Ψ]|²`` (N/m, real scalar CF), eq. (5).
 
-        Eq. (5), t_Γ = −½ C [ψ]², for ψ(t) = Re(Ψ e^{iωt}): ⟨[ψ]²⟩ = ½ |[Ψ]|². C is the membrane
+        Eq. (5), t_Γ = −½ C [ψ]², for ψ(t) = Re(Ψ e^{iωt}): ⟨[ψ]²⟩ = ½ ``|[Ψ]|²``. C is the membrane
         capacitance of Table 1. It is the isotropic in-plane stress dual to area changes in
         eq. (3); its nodal loads are :func:`rbc_ngs.coupling.tension_nodal_loads`.
         """
@@ -340,7 +340,7 @@ def nodal_loads(traction, mesh, surface: MembraneSurface | None = None, faces=No
 
 
 def element_means(cf, mesh, order: int = 4) -> np.ndarray:
-    """Mean ∫_e cf dA / |e| of a scalar `cf` over each membrane element of the curved mesh, in the
+    """Mean ``∫_e cf dA / |e|`` of a scalar `cf` over each membrane element of the curved mesh, in the
     order of :func:`rbc_ngs.geometry.membrane_surface`'s triangles."""
     mips, weights, element, _ = _membrane_rule(mesh, order)
     n = element.max() + 1

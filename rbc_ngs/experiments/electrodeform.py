@@ -10,7 +10,7 @@ Fig. 4 (:mod:`rbc_ngs.coupling`): electric problem (16) on the current geometry 
 (7)₂, (10) on the curved membrane → consistent nodal loads (42) ∫ f_Γ λ_i dA
 (:func:`rbc_ngs.electric.nodal_loads`) → Newton equilibrium (40) from the previous equilibrium →
 new geometry, until the relative change of the nodal coordinates is < δ. With
-``electrostatic_tension`` the loads of the membrane stress ⟨t_Γ⟩ = −¼ C |[Ψ]|² of eq. (5)
+``electrostatic_tension`` the loads of the membrane stress ⟨t_Γ⟩ = −¼ C ``|[Ψ]|²`` of eq. (5)
 (:func:`rbc_ngs.coupling.tension_nodal_loads`) are added; the paper drops it (§2.1). With it the
 fixed point diverged on the meshes tried (1 V, tiny chamber mesh: relative changes growing ×2–3
 per iteration), see benchmarks/RESULTS_electrodeform.md.
