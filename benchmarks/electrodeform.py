@@ -105,6 +105,19 @@ def refinement_table(results: dict) -> list[str]:
 BEFORE = RUNS / "b63133d"  # the runs of commit b63133d (loads from vertex-averaged tractions)
 
 
+def _end_state(r: dict) -> list[str]:
+    """Table cells of a run's last step: F½, applied F½ (pN), diameters (µm), area and volume
+    change, and the extent along the cell's axis z max / z min (µm)."""
+    last = r["steps"][-1]
+    applied, z = last.get("applied_half_force_N"), last.get("polar_extent_m")
+    return [f"{last['half_force_N'] * 1e12:.2f}",
+            "—" if applied is None else f"{applied * 1e12:.2f}",
+            f"{last['axial_m'] * 1e6:.3f} / {last['transverse_m'] * 1e6:.3f} / "
+            f"{last['polar_m'] * 1e6:.3f}",
+            f"{100 * last['area_change']:+.3f} %", f"{100 * last['volume_change']:+.4f} %",
+            f"{z[1] * 1e6:+.4f} / {z[0] * 1e6:+.4f}" if z else "—"]
+
+
 def end_point_table(resolutions, from_json: bool) -> list[str]:
     """The 2.5 V end point before → after the consistent loads → with the tension of eq. (5)."""
     lines = ["| resolution | loads | F½ (pN) | applied F½ (pN) | axial / transverse / polar (µm) "
@@ -123,15 +136,9 @@ def end_point_table(resolutions, from_json: bool) -> list[str]:
             if "failed" in r:
                 lines.append(f"| {res} | {label} | {r['failed'][:160]} |" + " |" * 6)
                 continue
-            last = r["steps"][-1]
-            applied = last.get("applied_half_force_N")
-            lines.append(
-                f"| {res} | {label} | {last['half_force_N'] * 1e12:.2f} | "
-                f"{'—' if applied is None else f'{applied * 1e12:.2f}'} | "
-                f"{last['axial_m'] * 1e6:.3f} / {last['transverse_m'] * 1e6:.3f} / "
-                f"{last['polar_m'] * 1e6:.3f} | {100 * last['area_change']:+.3f} % | "
-                f"{100 * last['volume_change']:+.4f} % | "
-                f"{r['average_fixed_point_iterations']:.2f} | {r['wall_times_s']['total']:.0f} |")
+            lines.append(f"| {res} | {label} | {' | '.join(_end_state(r)[:5])} | "
+                         f"{r['average_fixed_point_iterations']:.2f} | "
+                         f"{r['wall_times_s']['total']:.0f} |")
     return lines
 
 
@@ -157,17 +164,9 @@ def default_table(resolutions, from_json: bool) -> list[str]:
                 lines.append(f"| {res} | {label} | {'not run' if r is None else r['failed']} |"
                              + " |" * 7)
                 continue
-            last = r["steps"][-1]
-            applied, z = last.get("applied_half_force_N"), last.get("polar_extent_m")
-            lines.append(
-                f"| {res} | {label} | {last['half_force_N'] * 1e12:.2f} | "
-                f"{'—' if applied is None else f'{applied * 1e12:.2f}'} | "
-                f"{last['axial_m'] * 1e6:.3f} / {last['transverse_m'] * 1e6:.3f} / "
-                f"{last['polar_m'] * 1e6:.3f} | {100 * last['area_change']:+.3f} % | "
-                f"{100 * last['volume_change']:+.4f} % | "
-                + (f"{z[1] * 1e6:+.4f} / {z[0] * 1e6:+.4f} | " if z else "— | ")
-                + f"{r['average_fixed_point_iterations']:.2f} | "
-                f"{r['counts'].get('remeshes', 0)} |")
+            lines.append(f"| {res} | {label} | {' | '.join(_end_state(r))} | "
+                         f"{r['average_fixed_point_iterations']:.2f} | "
+                         f"{r['counts'].get('remeshes', 0)} |")
     return lines
 
 
