@@ -118,6 +118,18 @@ def _end_state(r: dict) -> list[str]:
             f"{z[1] * 1e6:+.4f} / {z[0] * 1e6:+.4f}" if z else "—"]
 
 
+def _end_rows(res: str, rows, cells) -> list[str]:
+    """Table rows `| res | label | cells(r) |` of (label, run) pairs; a run that failed (or is
+    None: not run) gets its message in the first cell."""
+    lines = []
+    for label, r in rows:
+        if r is None or "failed" in r:
+            lines.append(f"| {res} | {label} | {'not run' if r is None else r['failed'][:160]} |")
+        else:
+            lines.append(f"| {res} | {label} | {' | '.join(cells(r))} |")
+    return lines
+
+
 def end_point_table(resolutions, from_json: bool) -> list[str]:
     """The 2.5 V end point before → after the consistent loads → with the tension of eq. (5)."""
     lines = ["| resolution | loads | F½ (pN) | applied F½ (pN) | axial / transverse / polar (µm) "
@@ -132,13 +144,9 @@ def end_point_table(resolutions, from_json: bool) -> list[str]:
                  ("consistent + tension (5)",
                   run(Settings(resolution=res, acceleration="aitken", chamber_mesh="netgen",
                                electrostatic_tension=True), from_json, "_loads_tension"))]
-        for label, r in rows:
-            if "failed" in r:
-                lines.append(f"| {res} | {label} | {r['failed'][:160]} |" + " |" * 6)
-                continue
-            lines.append(f"| {res} | {label} | {' | '.join(_end_state(r)[:5])} | "
-                         f"{r['average_fixed_point_iterations']:.2f} | "
-                         f"{r['wall_times_s']['total']:.0f} |")
+        lines += _end_rows(res, rows, lambda r: [*_end_state(r)[:5],
+                                                  f"{r['average_fixed_point_iterations']:.2f}",
+                                                  f"{r['wall_times_s']['total']:.0f}"])
     return lines
 
 
@@ -159,14 +167,9 @@ def default_table(resolutions, from_json: bool) -> list[str]:
         before = BEFORE / name
         rows = [("b63133d", json.loads(before.read_text()) if before.exists() else None),
                 ("default", run(Settings(resolution=res, acceleration="aitken"), from_json))]
-        for label, r in rows:
-            if r is None or "failed" in r:
-                lines.append(f"| {res} | {label} | {'not run' if r is None else r['failed']} |"
-                             + " |" * 7)
-                continue
-            lines.append(f"| {res} | {label} | {' | '.join(_end_state(r))} | "
-                         f"{r['average_fixed_point_iterations']:.2f} | "
-                         f"{r['counts'].get('remeshes', 0)} |")
+        lines += _end_rows(res, rows, lambda r: [*_end_state(r),
+                                                  f"{r['average_fixed_point_iterations']:.2f}",
+                                                  str(r["counts"].get("remeshes", 0))])
     return lines
 
 
