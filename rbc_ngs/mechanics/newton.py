@@ -384,8 +384,8 @@ def solve_load_steps(model, load: Callable[[float], np.ndarray], load_factors: S
                 if cuts > options.max_cuts:
                     raise ConvergenceError(
                         f"load step {lam0:g} -> {lam1:g} failed at load factor {target:g} after "
-                        f"{options.max_cuts} sub-step halvings: {exc}; the last converged state "
-                        f"(load factor {path.steps[-1].load_factor:g}) is in .path",
+                        f"{options.max_cuts} sub-step halvings: {exc}; the last converged state is "
+                        f"at load factor {path.steps[-1].load_factor:g}",
                         path, float(target)) from None
                 size = 0.5 * (target - lam)
                 continue
