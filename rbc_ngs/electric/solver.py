@@ -123,7 +123,7 @@ def _check_electrodes(domain: ElectricDomain, electrode_potentials) -> dict:
 def solve_potential(domain: ElectricDomain, params: ElectricalParameters, electrode_potentials,
                     *, admittance=None, boundary_potential=None, solver: str = "auto",
                     tol: float = 1e-10, maxiter: int = 1000) -> PotentialSolution:
-    """Solve the weak form (16) on `domain` for the electrode potentials Ψ_i (V).
+    """Solve the weak form (16) on `domain` for the electrode potentials Ψ_i (V), once.
 
     `electrode_potentials`: ``{"electrode_1": Ψ1, "electrode_2": Ψ2}`` (a subset for the full
     model; both for the one-eighth model, where the symmetry plane normal to the field carries
@@ -134,97 +134,213 @@ def solve_potential(domain: ElectricDomain, params: ElectricalParameters, electr
     `boundary_potential`: a CoefficientFunction (V) imposed as Dirichlet data on every outer face
     (electrodes and insulated faces, not symmetry planes) instead of (14)–(15) — used to isolate the
     discretisation error against an exact solution. `solver`: ``"direct"``, ``"cg"`` or ``"auto"``
-    (direct up to ``DIRECT_LIMIT`` dofs); `tol` is CG's relative residual.
+    (direct up to ``DIRECT_LIMIT`` dofs); `tol` is CG's relative residual. Repeated solves on a
+    moving mesh: :class:`PotentialSolver`.
     """
-    from ngsolve import (H1, BilinearForm, CF, Compress, GridFunction, LinearForm, TaskManager,
-                         ds, dx, grad)
-
-    if solver not in ("auto", "direct", "cg"):
-        raise ValueError(f"solver must be 'auto', 'direct' or 'cg', got {solver!r}")
-    if not (isinstance(tol, numbers.Real) and 0 < tol < 1):
-        raise ValueError(f"tol must lie in (0, 1), got {tol!r}")
-    potentials = _check_electrodes(domain, electrode_potentials)
-    mesh, unit, p = domain.mesh, domain.unit, domain.order
-    boundaries = set(mesh.GetBoundaries())
-    Y = _admittance_cf(params, admittance)
-
-    electrodes = [name for name in potentials if name in boundaries]
-    outer = [name for name in (*ELECTRODES, "insulated") if name in boundaries]
-    plane = f"symmetry_{'xyz'[domain.field_axis]}" if domain.symmetric else None
-    if boundary_potential is not None:
-        dirichlet = list(outer)
-    elif params.ideal_electrodes:
-        dirichlet = list(electrodes)
-    else:
-        dirichlet = []
-    dirichlet_medium = dirichlet + ([plane] if plane else [])
-    fes = (Compress(H1(mesh, order=p, complex=True, definedon="cell", dirichlet=plane or ""))
-           * Compress(H1(mesh, order=p, complex=True, definedon="medium",
-                         dirichlet="|".join(dirichlet_medium))))
-    (uc, um), (vc, vm) = fes.TnT()
-    s1, s2 = params.sigma_star_cell, params.sigma_star_medium
-    condense = p >= 4
-
-    t0 = time.perf_counter()
-    # eq. (16), divided by the length unit L: σ* ∇'Ψ·∇'Φ dV' + (L Y)[Ψ][Φ] dA' + (L Y_e) Ψ Φ dA'
-    a = BilinearForm(fes, symmetric=True, condense=condense)
-    a += s1 * grad(uc) * grad(vc) * dx("cell") + s2 * grad(um) * grad(vm) * dx("medium")
-    a += unit * Y * (um - uc) * (vm - vc) * ds("membrane")
-    f = LinearForm(fes)
-    Ye = unit * params.electrode_admittance
-    for name in (name for name in electrodes if name not in dirichlet):      # eq. (15)
-        a += Ye * um * vm * ds(name)
-        f += Ye * potentials[name] * vm * ds(name)
-    gfu = GridFunction(fes)
-    with TaskManager():
-        a.Assemble()
-        f.Assemble()
-        # Dirichlet data (one Set per component: Set overwrites the whole component)
-        values = {name: boundary_potential if boundary_potential is not None
-                  else CF(potentials[name]) for name in dirichlet}
-        if plane:  # antisymmetry: the midpoint potential on the plane normal to the field
-            values[plane] = CF(0.5 * (potentials["electrode_1"] + potentials["electrode_2"]))
-            gfu.components[0].Set(values[plane], definedon=mesh.Boundaries(plane))
-        if values:
-            gfu.components[1].Set(mesh.BoundaryCF(values),
-                                  definedon=mesh.Boundaries("|".join(values)))
-    t1 = time.perf_counter()
-    iterations, used = _solve(a, f, gfu, fes, condense, solver, tol, maxiter)
-    t2 = time.perf_counter()
-    return PotentialSolution(domain=domain, params=params, gfu=gfu, admittance=Y, ndof=fes.ndof,
-                             iterations=iterations, solver=used,
-                             timings={"assemble": t1 - t0, "solve": t2 - t1})
+    return PotentialSolver(domain, params, electrodes=electrode_potentials, admittance=admittance,
+                           boundary_potential=boundary_potential, solver=solver, tol=tol,
+                           maxiter=maxiter).solve(electrode_potentials)
 
 
-def _solve(a, f, gfu, fes, condense: bool, solver: str, tol: float, maxiter: int):
-    """Solve a u = f for the free dofs, u's Dirichlet values given; returns (iterations, solver)."""
-    from ngsolve import TaskManager
-    from ngsolve.krylovspace import CGSolver
+class PotentialSolver:
+    """Repeated solves of (16) on the mesh of `domain`, which may move between them.
 
-    free = fes.FreeDofs(coupling=condense)
-    if solver == "auto":
-        solver = "direct" if fes.ndof <= DIRECT_LIMIT else "cg"
-    with TaskManager():
-        r = f.vec.CreateVector()
-        r.data = f.vec - a.mat * gfu.vec
-        if condense:
-            r.data += a.harmonic_extension_trans * r
-        if solver == "direct":
-            inverse, iterations = a.mat.Inverse(free, inverse="sparsecholesky"), 0
+    The mesh keeps its dofs while it is moved by ``mesh.SetDeformation`` (the coupled problem of
+    Fig. 4), so the spaces and forms are built once and each :meth:`solve` re-assembles the
+    matrix on the current geometry. `electrodes`: the names of the electrodes that carry a
+    potential (an insulated face otherwise; default: those of the mesh, both for the one-eighth
+    model); every solve gives a potential for each of them. Options as in
+    :func:`solve_potential`, and for CG:
+
+    - warm start: CG starts from the last solution scaled by the ratio of the potentials (the
+      solution is linear in them). The stopping criterion does not depend on the start: CG stops
+      when the preconditioned residual norm ``|r·Cr|^½`` is below `tol` times that of the zero
+      start (today's relative residual of a cold start, which is what the first solve does);
+    - `preconditioner`: ``"two_level"`` (:func:`two_level_preconditioner`) or ``"factorisation"``
+      (a sparse Cholesky factorisation of the whole matrix), built on the matrix of an earlier
+      solve and kept while CG needs at most `refresh_iterations` iterations (0: rebuilt for every
+      solve); it is rebuilt before the next solve once a solve needed more.
+
+    `stats`: counts (``solves``, ``cg_iterations``, ``preconditioner_builds``) and accumulated wall
+    times (s: ``assemble``, ``preconditioner``, ``cg``) for benchmarks.
+    """
+
+    PRECONDITIONERS = ("two_level", "factorisation")
+
+    def __init__(self, domain: ElectricDomain, params: ElectricalParameters, *, electrodes=None,
+                 admittance=None, boundary_potential=None, solver: str = "auto", tol: float = 1e-10,
+                 maxiter: int = 1000, preconditioner: str = "two_level",
+                 refresh_iterations: int = 0):
+        from ngsolve import (H1, BilinearForm, Compress, GridFunction, LinearForm, ParameterC,
+                             ds, dx, grad)
+
+        if solver not in ("auto", "direct", "cg"):
+            raise ValueError(f"solver must be 'auto', 'direct' or 'cg', got {solver!r}")
+        if not (isinstance(tol, numbers.Real) and 0 < tol < 1):
+            raise ValueError(f"tol must lie in (0, 1), got {tol!r}")
+        if not (isinstance(maxiter, numbers.Integral) and maxiter >= 1):
+            raise ValueError(f"maxiter must be an integer ≥ 1, got {maxiter!r}")
+        if preconditioner not in self.PRECONDITIONERS:
+            raise ValueError(f"preconditioner must be one of {', '.join(self.PRECONDITIONERS)}, "
+                             f"got {preconditioner!r}")
+        if not (isinstance(refresh_iterations, numbers.Integral) and refresh_iterations >= 0):
+            raise ValueError(f"refresh_iterations must be an integer ≥ 0, "
+                             f"got {refresh_iterations!r}")
+        self.domain, self.params = domain, params
+        self.tol, self.maxiter = tol, maxiter
+        self.preconditioner, self.refresh_iterations = preconditioner, refresh_iterations
+        self.boundary_potential = boundary_potential
+        mesh, unit, p = domain.mesh, domain.unit, domain.order
+        boundaries = set(mesh.GetBoundaries())
+        self.admittance = Y = _admittance_cf(params, admittance)
+        if electrodes is None:
+            electrodes = [name for name in ELECTRODES
+                          if name in boundaries or domain.symmetric]
+        self.electrodes = tuple(_check_electrodes(domain, dict.fromkeys(electrodes, 0.0)))
+        # the electrode potentials enter the forms as Parameters, set by each solve
+        self._potentials = {name: ParameterC(0j) for name in self.electrodes}
+        electrodes = [name for name in self.electrodes if name in boundaries]
+        outer = [name for name in (*ELECTRODES, "insulated") if name in boundaries]
+        self._plane = f"symmetry_{'xyz'[domain.field_axis]}" if domain.symmetric else None
+        if boundary_potential is not None:
+            self._dirichlet = list(outer)
+        elif params.ideal_electrodes:
+            self._dirichlet = list(electrodes)
         else:
-            inverse = CGSolver(a.mat, two_level_preconditioner(a, fes, free), conjugate=False,
-                               tol=tol, maxiter=maxiter)
-        du = gfu.vec.CreateVector()
-        du.data = inverse * r
-        if solver == "cg":
-            iterations = inverse.iterations
-            if iterations >= maxiter:
-                raise LinearSolverError(f"CG did not reach tol={tol:g} in {maxiter} iterations")
-        if condense:
-            du.data += a.harmonic_extension * du
-            du.data += a.inner_solve * r
-        gfu.vec.data += du
-    return iterations, solver
+            self._dirichlet = []
+        dirichlet_medium = self._dirichlet + ([self._plane] if self._plane else [])
+        fes = (Compress(H1(mesh, order=p, complex=True, definedon="cell",
+                           dirichlet=self._plane or ""))
+               * Compress(H1(mesh, order=p, complex=True, definedon="medium",
+                             dirichlet="|".join(dirichlet_medium))))
+        (uc, um), (vc, vm) = fes.TnT()
+        s1, s2 = params.sigma_star_cell, params.sigma_star_medium
+        self.condense = p >= 4
+        # eq. (16), divided by the length unit L: σ* ∇'Ψ·∇'Φ dV' + (L Y)[Ψ][Φ] dA' + (L Y_e) Ψ Φ dA'
+        a = BilinearForm(fes, symmetric=True, condense=self.condense)
+        a += s1 * grad(uc) * grad(vc) * dx("cell") + s2 * grad(um) * grad(vm) * dx("medium")
+        a += unit * Y * (um - uc) * (vm - vc) * ds("membrane")
+        f = LinearForm(fes)
+        Ye = unit * params.electrode_admittance
+        for name in (name for name in electrodes if name not in self._dirichlet):  # eq. (15)
+            a += Ye * um * vm * ds(name)
+            f += Ye * self._potentials[name] * vm * ds(name)
+        self.fes, self._a, self._f = fes, a, f
+        self.solver = solver if solver != "auto" else ("direct" if fes.ndof <= DIRECT_LIMIT
+                                                       else "cg")
+        self._free = fes.FreeDofs(coupling=self.condense)
+        self._gfu = GridFunction(fes)          # the Dirichlet lift of the current solve
+        self._last = None                      # (potentials, correction) of the last solve
+        self._pre = None
+        self.stats = {"solves": 0, "cg_iterations": 0, "preconditioner_builds": 0,
+                      "assemble": 0.0, "preconditioner": 0.0, "cg": 0.0}
+
+    def solve(self, electrode_potentials) -> PotentialSolution:
+        """Solve (16) on the current (possibly deformed) mesh for the electrode potentials Ψ_i (V),
+        as :func:`solve_potential`."""
+        from ngsolve import CF, GridFunction, TaskManager
+
+        potentials = _check_electrodes(self.domain, electrode_potentials)
+        if set(potentials) != set(self.electrodes):
+            raise ValueError(f"electrode_potentials: this solver needs potentials for exactly "
+                             f"{', '.join(self.electrodes)}, got {', '.join(potentials)}")
+        mesh, a, f, gfu = self.domain.mesh, self._a, self._f, self._gfu
+        t0 = time.perf_counter()
+        for name, value in self._potentials.items():
+            value.Set(potentials[name])
+        with TaskManager():
+            a.Assemble()
+            f.Assemble()
+            # Dirichlet data (one Set per component: Set overwrites the whole component)
+            gfu.vec[:] = 0
+            values = {name: self.boundary_potential if self.boundary_potential is not None
+                      else CF(potentials[name]) for name in self._dirichlet}
+            if self._plane:  # antisymmetry: the midpoint potential on the plane normal to the field
+                values[self._plane] = CF(0.5 * (potentials["electrode_1"]
+                                                + potentials["electrode_2"]))
+                gfu.components[0].Set(values[self._plane],
+                                      definedon=mesh.Boundaries(self._plane))
+            if values:
+                gfu.components[1].Set(mesh.BoundaryCF(values),
+                                      definedon=mesh.Boundaries("|".join(values)))
+        t1 = time.perf_counter()
+        self.stats["assemble"] += t1 - t0
+        du, iterations = self._correction(potentials)
+        solution = GridFunction(self.fes)
+        solution.vec.data = gfu.vec + du
+        self._last = (potentials, du)
+        self.stats["solves"] += 1
+        return PotentialSolution(domain=self.domain, params=self.params, gfu=solution,
+                                 admittance=self.admittance, ndof=self.fes.ndof,
+                                 iterations=iterations, solver=self.solver,
+                                 timings={"assemble": t1 - t0,
+                                          "solve": time.perf_counter() - t1})
+
+    def _start(self, potentials: dict) -> float:
+        """Factor c of the warm start c × (last correction): the least-squares ratio of the
+        potentials (the correction is linear in them unless a boundary potential is imposed)."""
+        if self._last is None:
+            return 0.0
+        if self.boundary_potential is not None:
+            return 1.0
+        old = np.array([self._last[0].get(name, 0j) for name in ELECTRODES])
+        new = np.array([potentials.get(name, 0j) for name in ELECTRODES])
+        norm = np.vdot(old, old).real
+        return complex(np.vdot(old, new) / norm) if norm > 0 else 0.0
+
+    def _correction(self, potentials: dict):
+        """The free-dof correction du of the lift: A du = f − A u_D; returns (du, iterations)."""
+        from ngsolve import Projector, TaskManager
+        from ngsolve.krylovspace import CGSolver
+
+        a, free = self._a, self._free
+        with TaskManager():
+            r = self._f.vec.CreateVector()
+            r.data = self._f.vec - a.mat * self._gfu.vec
+            if self.condense:
+                r.data += a.harmonic_extension_trans * r
+            du = r.CreateVector()
+            t0 = time.perf_counter()
+            if self.solver == "direct":
+                du.data = a.mat.Inverse(free, inverse="sparsecholesky") * r
+                iterations = 0
+                self.stats["preconditioner"] += time.perf_counter() - t0
+            else:
+                if self._pre is None:
+                    self._pre = self._build_preconditioner()
+                t1 = time.perf_counter()
+                self.stats["preconditioner"] += t1 - t0
+                # the stopping threshold of a cold start, whatever the start
+                w = r.CreateVector()
+                w.data = self._pre * r
+                threshold = self.tol * math.sqrt(abs(w.InnerProduct(r, conjugate=False)))
+                c = self._start(potentials)
+                if c:
+                    du.data = c * (Projector(free, True) * self._last[1])
+                else:
+                    du[:] = 0
+                cg = CGSolver(a.mat, self._pre, conjugate=False, tol=None, atol=threshold,
+                              maxiter=self.maxiter)
+                if threshold > 0:
+                    cg.Solve(rhs=r, sol=du, initialize=False)
+                iterations = cg.iterations
+                self.stats["cg"] += time.perf_counter() - t1
+                self.stats["cg_iterations"] += iterations
+                if iterations >= self.maxiter:
+                    raise LinearSolverError(f"CG did not reach tol={self.tol:g} in "
+                                            f"{self.maxiter} iterations")
+                if iterations > self.refresh_iterations:
+                    self._pre = None   # too slow: the next solve builds a new one
+            if self.condense:
+                du.data += a.harmonic_extension * du
+                du.data += a.inner_solve * r
+        return du, iterations
+
+    def _build_preconditioner(self):
+        self.stats["preconditioner_builds"] += 1
+        if self.preconditioner == "factorisation":
+            return self._a.mat.Inverse(self._free, inverse="sparsecholesky")
+        return two_level_preconditioner(self._a, self.fes, self._free)
 
 
 def vertex_dofs(fes):
