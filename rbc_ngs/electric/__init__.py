@@ -10,17 +10,18 @@ Typical use::
     q = nodal_loads(fields.traction(), domain.mesh)        # N, ∫ f λ_i dA on the vertices
 """
 from .analytic import CoatedEllipsoid, depolarization, ellipsoidal_xi
-from .fields import (MembraneFields, element_means, evaluate, half_cell_force, maxwell_traction,
-                     membrane_points, membrane_quadrature, nodal_loads, outward_normal, resultant,
-                     vertex_values, volume_quadrature)
-from .solver import (LinearSolverError, PotentialSolution, si_coordinates, solve_potential,
-                     two_level_preconditioner)
+from .fields import (MembraneFields, MembraneSample, element_means, evaluate, half_cell_force,
+                     maxwell_traction, membrane_points, membrane_quadrature, membrane_sample,
+                     nodal_loads, outward_normal, resultant, vertex_values, volume_quadrature)
+from .solver import (LinearSolverError, PotentialSolution, PotentialSolver, si_coordinates,
+                     solve_potential, two_level_preconditioner)
 
 __all__ = [
     "CoatedEllipsoid", "depolarization", "ellipsoidal_xi",
-    "MembraneFields", "element_means", "evaluate", "half_cell_force", "maxwell_traction",
-    "membrane_points", "membrane_quadrature", "nodal_loads", "outward_normal", "resultant",
-    "vertex_values", "volume_quadrature",
-    "LinearSolverError", "PotentialSolution", "si_coordinates", "solve_potential",
+    "MembraneFields", "MembraneSample", "element_means", "evaluate", "half_cell_force",
+    "maxwell_traction", "membrane_points", "membrane_quadrature", "membrane_sample",
+    "nodal_loads", "outward_normal", "resultant", "vertex_values", "volume_quadrature",
+    "LinearSolverError", "PotentialSolution", "PotentialSolver", "si_coordinates",
+    "solve_potential",
     "two_level_preconditioner",
 ]

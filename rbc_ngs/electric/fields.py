@@ -18,9 +18,12 @@ are in mesh units). Evaluation: :func:`membrane_points` locates SI points on Γ 
 :func:`vertex_values` averages over the membrane elements around each vertex,
 :func:`membrane_quadrature` gives points and weights for integrals over Γ, :func:`resultant`
 integrates a force density over a set of membrane faces, :func:`nodal_loads` gives its consistent
-nodal loads ∫ f λ_i dA on the membrane vertices.
+nodal loads ∫ f λ_i dA on the membrane vertices; :func:`membrane_sample` evaluates a force density
+once and gives all three from the same values (:class:`MembraneSample`).
 """
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -289,54 +292,113 @@ def vertex_values(cf, mesh, surface: MembraneSurface | None = None) -> np.ndarra
     return total[:, 0] if values.shape[1] == 1 else total
 
 
+@dataclasses.dataclass
+class MembraneSample:
+    """A force density evaluated once at the quadrature points of the membrane (SI): every
+    integral of it over the membrane (:meth:`resultant`, :meth:`nodal_loads`,
+    :meth:`half_cell_force`) from the same values. Made by :func:`membrane_sample`.
+
+    `values` (points, 3) N/m², `weights` (points,) m² (with the surface Jacobian of the curved,
+    possibly deformed, elements), `element` the position of each point's element in
+    :func:`rbc_ngs.geometry.membrane_elements`, `barycentric` (points, 3) its coordinates with
+    respect to the element's vertices 0, 1, 2, `face` the element's face descriptor (1-based).
+    """
+
+    mesh: object
+    values: np.ndarray
+    weights: np.ndarray
+    element: np.ndarray
+    barycentric: np.ndarray
+    face: np.ndarray
+
+    def _points(self, faces):
+        """The points on the membrane faces `faces` (all points if None)."""
+        return slice(None) if faces is None else np.isin(self.face, faces)
+
+    def resultant(self, faces=None) -> np.ndarray:
+        """∫ f dA (N) over the membrane faces `faces` (1-based face descriptor numbers, default
+        those sampled)."""
+        chosen = self._points(faces)
+        return self.weights[chosen] @ self.values[chosen]
+
+    def half_cell_force(self, domain: ElectricDomain) -> np.ndarray:
+        """Resultant (N) over the half membrane on the positive side of the plane through the
+        centre normal to the field axis, eq. (7)₂ integrated.
+
+        The half is the set of membrane faces ``domain.positive_faces`` fixed when the mesh was
+        built (so it does not depend on where the membrane has moved since). In the one-eighth
+        model the octant's resultant is reflected about the two other symmetry planes: the
+        half-cell force is 4 × its field component, the other components cancel.
+        """
+        force = self.resultant(_positive_faces(domain))
+        if not domain.symmetric:
+            return force
+        f = domain.field_axis
+        return np.eye(3)[f] * 4.0 * force[f]
+
+    def nodal_loads(self, surface: MembraneSurface | None = None, faces=None) -> np.ndarray:
+        """Consistent nodal loads (N), shape (n, 3): ``q_i = ∫_Γ f_Γ λ_i dA`` with λ_i the P1 hat
+        function of membrane vertex i, over the membrane faces `faces` (default those sampled).
+
+        They are work-conjugate, eq. (42), to the vertex displacements of the shell under the
+        surface force f_Γ of eqs. (7)₂ and (10). Since Σ_i λ_i = 1, Σ_i q_i is the
+        :meth:`resultant` of the same faces. Rows follow ``surface.vertices`` (default
+        :func:`rbc_ngs.geometry.membrane_surface` of the mesh).
+        """
+        mesh = self.mesh
+        surface = membrane_surface(mesh) if surface is None else surface
+        chosen = self._points(faces)
+        f = self.values[chosen] * self.weights[chosen, None]                 # (points, 3)
+        element, lam = self.element[chosen], self.barycentric[chosen]
+        _, tris, _ = membrane_elements(mesh.ngmesh)
+        row = np.full(mesh.nv, -1)
+        row[surface.vertex_numbers] = np.arange(len(surface.vertex_numbers))
+        loads = np.zeros((len(surface.vertex_numbers), 3))
+        for k in range(3):
+            np.add.at(loads, row[tris[element, k]], lam[:, k:k + 1] * f)
+        return loads
+
+
+def membrane_sample(traction, mesh, order: int = 8, faces=None) -> MembraneSample:
+    """Evaluate the force density `traction` (N/m², 3-vector CF) once at the points of the rule of
+    polynomial `order` on the membrane triangles of the faces `faces` (1-based face descriptor
+    numbers, default all) of the curved, possibly deformed, mesh."""
+    mips, weights, element, lam = _membrane_rule(mesh, order, faces=faces)
+    face = membrane_elements(mesh.ngmesh)[2][element]
+    return MembraneSample(mesh=mesh, values=evaluate(traction, mips), weights=weights,
+                          element=element, barycentric=lam, face=face)
+
+
 def resultant(traction, mesh, faces=None, order: int = 8) -> np.ndarray:
     """Resultant ∫ f dA (N) of the force density `traction` over the membrane faces `faces`
-    (1-based face descriptor numbers, default all) of the curved, possibly deformed, mesh."""
-    mips, weights, _, _ = _membrane_rule(mesh, order, faces=faces)
-    return weights @ evaluate(traction, mips)
+    (1-based face descriptor numbers, default all) of the curved, possibly deformed, mesh
+    (:meth:`MembraneSample.resultant`)."""
+    return membrane_sample(traction, mesh, order, faces).resultant()
 
 
 def half_cell_force(traction, domain: ElectricDomain, order: int = 8) -> np.ndarray:
     """Resultant (N) of `traction` over the half membrane on the positive side of the plane
-    through the centre normal to the field axis, eq. (7)₂ integrated.
+    through the centre normal to the field axis, eq. (7)₂ integrated
+    (:meth:`MembraneSample.half_cell_force`: the faces ``domain.positive_faces``; in the
+    one-eighth model 4 × the octant's field component)."""
+    return membrane_sample(traction, domain.mesh, order,
+                           _positive_faces(domain)).half_cell_force(domain)
 
-    The half is the set of membrane faces ``domain.positive_faces`` fixed when the mesh was built
-    (so it does not depend on where the membrane has moved since). In the one-eighth model the
-    octant's resultant is reflected about the two other symmetry planes: the half-cell force is
-    4 × its field component, the other components cancel.
-    """
+
+def _positive_faces(domain: ElectricDomain) -> tuple:
     if domain.positive_faces is None:
         raise ValueError("half_cell_force: a membrane face straddles the mid-plane normal to the "
                          "field axis; build the domain with split_axis = field_axis")
-    force = resultant(traction, domain.mesh, domain.positive_faces, order)
-    if not domain.symmetric:
-        return force
-    f = domain.field_axis
-    return np.eye(3)[f] * 4.0 * force[f]
+    return domain.positive_faces
 
 
 def nodal_loads(traction, mesh, surface: MembraneSurface | None = None, faces=None,
                 order: int = 8) -> np.ndarray:
-    """Consistent nodal loads of the force density `traction` on the membrane (N), shape (n, 3).
-
-    ``q_i = ∫_Γ f_Γ λ_i dA`` with λ_i the P1 hat function of membrane vertex i, integrated at the
-    quadrature points of the curved (and possibly deformed) electric mesh: the loads
-    work-conjugate, eq. (42), to the vertex displacements of the shell under the surface force
-    f_Γ of eqs. (7)₂ and (10). Since Σ_i λ_i = 1, Σ_i q_i is the resultant ∫ f_Γ dA of the same
-    quadrature. `faces` (1-based face descriptor numbers) restricts the integral to those
-    membrane faces (e.g. ``domain.positive_faces``: the loads applied to one half). Rows follow
-    ``surface.vertices`` (default :func:`rbc_ngs.geometry.membrane_surface` of `mesh`).
-    """
-    surface = membrane_surface(mesh) if surface is None else surface
-    mips, weights, element, lam = _membrane_rule(mesh, order, faces=faces)
-    f = evaluate(traction, mips) * weights[:, None]                       # (points, 3)
-    _, tris, _ = membrane_elements(mesh.ngmesh)
-    row = np.full(mesh.nv, -1)
-    row[surface.vertex_numbers] = np.arange(len(surface.vertex_numbers))
-    loads = np.zeros((len(surface.vertex_numbers), 3))
-    for k in range(3):
-        np.add.at(loads, row[tris[element, k]], lam[:, k:k + 1] * f)
-    return loads
+    """Consistent nodal loads ∫_Γ f_Γ λ_i dA (N), shape (n, 3), of the force density `traction` on
+    the membrane faces `faces` (default all; e.g. ``domain.positive_faces``: the loads applied to
+    one half), integrated at the quadrature points of the curved (and possibly deformed) electric
+    mesh: eq. (42), :meth:`MembraneSample.nodal_loads`. Rows follow ``surface.vertices``."""
+    return membrane_sample(traction, mesh, order, faces).nodal_loads(surface)
 
 
 def element_means(cf, mesh, order: int = 4) -> np.ndarray:

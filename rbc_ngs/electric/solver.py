@@ -20,6 +20,7 @@ have no interior dofs).
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import numbers
@@ -152,25 +153,31 @@ class PotentialSolver:
     model); every solve gives a potential for each of them. Options as in
     :func:`solve_potential`, and for CG:
 
-    - warm start: CG starts from the last solution scaled by the ratio of the potentials (the
-      solution is linear in them). The stopping criterion does not depend on the start: CG stops
+    - `warm_start`: CG starts from the last solution scaled by the ratio of the potentials (the
+      solution is linear in them), otherwise from zero. The stopping criterion does not depend on the start: CG stops
       when the preconditioned residual norm ``|r·Cr|^½`` is below `tol` times that of the zero
       start (today's relative residual of a cold start, which is what the first solve does);
-    - `preconditioner`: ``"two_level"`` (:func:`two_level_preconditioner`) or ``"factorisation"``
-      (a sparse Cholesky factorisation of the whole matrix), built on the matrix of an earlier
-      solve and kept while CG needs at most `refresh_iterations` iterations (0: rebuilt for every
-      solve); it is rebuilt before the next solve once a solve needed more.
+    - `preconditioner`: ``"two_level"`` (:func:`two_level_preconditioner` with Jacobi),
+      ``"two_level_patches"`` (the same with block Jacobi on the vertex patches,
+      :func:`vertex_patches`) or ``"factorisation"`` (a sparse Cholesky factorisation of the
+      whole matrix), built on the matrix of an earlier solve and kept while CG needs at most
+      `refresh_iterations` iterations (0: rebuilt for every solve); it is rebuilt before the next
+      solve once a solve needed more.
+    - `parallel`: assemble and solve in NGSolve's TaskManager (all cores). On a machine whose
+      cores are busy with other work it is several times slower than one thread (its workers
+      wait for each other at every vector operation), see benchmarks/RESULTS_electric_reuse.md.
 
     `stats`: counts (``solves``, ``cg_iterations``, ``preconditioner_builds``) and accumulated wall
     times (s: ``assemble``, ``preconditioner``, ``cg``) for benchmarks.
     """
 
-    PRECONDITIONERS = ("two_level", "factorisation")
+    PRECONDITIONERS = ("two_level", "two_level_patches", "factorisation")
 
     def __init__(self, domain: ElectricDomain, params: ElectricalParameters, *, electrodes=None,
                  admittance=None, boundary_potential=None, solver: str = "auto", tol: float = 1e-10,
-                 maxiter: int = 1000, preconditioner: str = "two_level",
-                 refresh_iterations: int = 0):
+                 maxiter: int = 1000, warm_start: bool = True,
+                 preconditioner: str = "two_level", refresh_iterations: int = 0,
+                 parallel: bool = True):
         from ngsolve import (H1, BilinearForm, Compress, GridFunction, LinearForm, ParameterC,
                              ds, dx, grad)
 
@@ -187,7 +194,8 @@ class PotentialSolver:
             raise ValueError(f"refresh_iterations must be an integer ≥ 0, "
                              f"got {refresh_iterations!r}")
         self.domain, self.params = domain, params
-        self.tol, self.maxiter = tol, maxiter
+        self.tol, self.maxiter, self.warm_start = tol, maxiter, bool(warm_start)
+        self.parallel = bool(parallel)
         self.preconditioner, self.refresh_iterations = preconditioner, refresh_iterations
         self.boundary_potential = boundary_potential
         mesh, unit, p = domain.mesh, domain.unit, domain.order
@@ -232,13 +240,14 @@ class PotentialSolver:
         self._gfu = GridFunction(fes)          # the Dirichlet lift of the current solve
         self._last = None                      # (potentials, correction) of the last solve
         self._pre = None
+        self._patches = None                   # the vertex patches, once needed
         self.stats = {"solves": 0, "cg_iterations": 0, "preconditioner_builds": 0,
                       "assemble": 0.0, "preconditioner": 0.0, "cg": 0.0}
 
     def solve(self, electrode_potentials) -> PotentialSolution:
         """Solve (16) on the current (possibly deformed) mesh for the electrode potentials Ψ_i (V),
         as :func:`solve_potential`."""
-        from ngsolve import CF, GridFunction, TaskManager
+        from ngsolve import CF, GridFunction
 
         potentials = _check_electrodes(self.domain, electrode_potentials)
         if set(potentials) != set(self.electrodes):
@@ -248,7 +257,7 @@ class PotentialSolver:
         t0 = time.perf_counter()
         for name, value in self._potentials.items():
             value.Set(potentials[name])
-        with TaskManager():
+        with self._threads():
             a.Assemble()
             f.Assemble()
             # Dirichlet data (one Set per component: Set overwrites the whole component)
@@ -279,7 +288,7 @@ class PotentialSolver:
     def _start(self, potentials: dict) -> float:
         """Factor c of the warm start c × (last correction): the least-squares ratio of the
         potentials (the correction is linear in them unless a boundary potential is imposed)."""
-        if self._last is None:
+        if self._last is None or not self.warm_start:
             return 0.0
         if self.boundary_potential is not None:
             return 1.0
@@ -290,11 +299,11 @@ class PotentialSolver:
 
     def _correction(self, potentials: dict):
         """The free-dof correction du of the lift: A du = f − A u_D; returns (du, iterations)."""
-        from ngsolve import Projector, TaskManager
+        from ngsolve import Projector
         from ngsolve.krylovspace import CGSolver
 
         a, free = self._a, self._free
-        with TaskManager():
+        with self._threads():
             r = self._f.vec.CreateVector()
             r.data = self._f.vec - a.mat * self._gfu.vec
             if self.condense:
@@ -336,11 +345,18 @@ class PotentialSolver:
                 du.data += a.inner_solve * r
         return du, iterations
 
+    def _threads(self):
+        from ngsolve import TaskManager
+
+        return TaskManager() if self.parallel else contextlib.nullcontext()
+
     def _build_preconditioner(self):
         self.stats["preconditioner_builds"] += 1
         if self.preconditioner == "factorisation":
             return self._a.mat.Inverse(self._free, inverse="sparsecholesky")
-        return two_level_preconditioner(self._a, self.fes, self._free)
+        if self.preconditioner == "two_level_patches" and self._patches is None:
+            self._patches = vertex_patches(self.fes, self._free)  # the dofs do not move
+        return two_level_preconditioner(self._a, self.fes, self._free, self._patches)
 
 
 def vertex_dofs(fes):
@@ -360,13 +376,33 @@ def vertex_dofs(fes):
     return mask
 
 
-def two_level_preconditioner(a, fes, free):
+def vertex_patches(fes, free) -> list:
+    """The free dofs of each vertex patch of an H1 space: the vertex's own dofs and those of the
+    edges at it (every dof of p = 2; for p ≥ 3 the face and cell dofs are left out), one list
+    per vertex that has any."""
+    from ngsolve import VERTEX, NodeId
+
+    mesh = fes.mesh
+    patches = [[d for d in fes.GetDofNrs(NodeId(VERTEX, v)) if d >= 0 and free[d]]
+               for v in range(mesh.nv)]
+    for edge in mesh.edges:
+        dofs = [d for d in fes.GetDofNrs(edge) if d >= 0 and free[d]]
+        for v in edge.vertices:
+            patches[v.nr].extend(dofs)
+    return [sorted(set(patch)) for patch in patches if patch]
+
+
+def two_level_preconditioner(a, fes, free, patches=None):
     """Two-level additive Schwarz preconditioner for the assembled (condensed) form `a`.
 
-    C = R₀ᵀ A₀⁻¹ R₀ + D⁻¹: the coarse space is the P1 space of the vertex dofs (A₀ is the
-    sub-matrix of A on them, factorised once), the smoother is Jacobi on the free dofs. The
-    coarse solve removes the h-dependence of Jacobi; the p-dependence is that of Jacobi on the
-    hierarchical higher-order dofs.
+    C = R₀ᵀ A₀⁻¹ R₀ + Σ_j R_jᵀ A_j⁻¹ R_j: the coarse space is the P1 space of the vertex dofs
+    (A₀ is the sub-matrix of A on them, factorised once); the local spaces are the single free
+    dofs (Jacobi) or, given `patches` (lists of free dofs, e.g. :func:`vertex_patches`), those
+    blocks (block Jacobi, each block inverted once). The coarse solve removes the h-dependence of
+    the local solves; the vertex patches couple the higher-order dofs of an edge with its
+    vertices, which Jacobi leaves to the iteration (on the chamber mesh at p = 2 they cut the CG
+    iterations about three-fold).
     """
     coarse = a.mat.Inverse(free & vertex_dofs(fes), inverse="sparsecholesky")
-    return coarse + a.mat.CreateSmoother(free)
+    local = a.mat.CreateSmoother(free) if patches is None else a.mat.CreateBlockSmoother(patches)
+    return coarse + local

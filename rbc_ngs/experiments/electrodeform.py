@@ -65,6 +65,9 @@ RESOLUTIONS = {
 PREDICTOR_DEGREE = 1
 CHAMBER_MESHES = ("mirrored", "netgen")
 REMESH_QUALITY = 0.3  # remesh after a converged step whose mesh quality fell below this
+# the electric solver of the fixed point (benchmarks/RESULTS_electric_reuse.md measured the choice)
+ELECTRIC_SOLVER = dict(solver="cg", preconditioner="two_level_patches", refresh_iterations=60,
+                       parallel=False)
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
          "average_fixed_point_iterations": 3.4,
          # §5.1: the paper's COMSOL value for the ellipsoid of the 2.5 V diameters (this package's
@@ -198,6 +201,7 @@ class ElectroDeformation:
     """
 
     def __init__(self, settings: Settings):
+        from ..electric import PotentialSolver
         from ..geometry import (chamber_domain, membrane_curvature, membrane_surface,
                                 mirrored_chamber_domain)
         from ..mechanics import ShellModel
@@ -214,6 +218,7 @@ class ElectroDeformation:
             self.domain = chamber_domain(cell=settings.cell, electrode_size=settings.electrode_size,
                                          gap=settings.gap, rotation=settings.rotation,
                                          split_axis=0, **mesh)
+        self.potential = PotentialSolver(self.domain, self.electrical, **ELECTRIC_SOLVER)
         rotation = np.eye(3) if settings.rotation is None else np.asarray(settings.rotation, float)
         self.polar_axis = rotation[:, 2]  # the cell's symmetry axis
         self.surface = membrane_surface(self.domain.mesh)   # the shell's reference
@@ -240,24 +245,25 @@ class ElectroDeformation:
         """Nodal loads (42) ∫ f_Γ λ_i dA of the Maxwell tractions on the curved membrane of the
         electric mesh, geometry Γ(u), at potential Ψ (plus, with ``electrostatic_tension``, those
         of eq. (5) on the shell's triangles)."""
-        from ..electric import MembraneFields, element_means, nodal_loads, solve_potential
+        from ..electric import MembraneFields, element_means, membrane_sample
 
         t0 = time.perf_counter()
         quality = self.motion.apply(u)["quality"]
         t1 = time.perf_counter()
-        solution = solve_potential(self.domain, self.electrical,
-                                   {"electrode_1": -0.5 * voltage, "electrode_2": 0.5 * voltage},
-                                   solver="cg")
+        solution = self.potential.solve({"electrode_1": -0.5 * voltage,
+                                         "electrode_2": 0.5 * voltage})
         t2 = time.perf_counter()
         fields = MembraneFields(solution)
-        traction = fields.traction()
-        load = nodal_loads(traction, self.domain.mesh, self.membrane, order=self.load_order)
+        # the traction evaluated once: these loads and the reported half-cell force
+        traction = membrane_sample(fields.traction(), self.domain.mesh, self.load_order)
+        load = traction.nodal_loads(self.membrane)
         if self.settings.electrostatic_tension:
             tension = element_means(fields.electrostatic_tension(), self.domain.mesh,
                                     self.load_order)
             load = load + coupling.tension_nodal_loads(self.surface.vertices + u,
                                                        self.surface.triangles, tension)
-        self.last = {"fields": fields, "ndof": solution.ndof, "quality": quality}
+        self.last = {"fields": fields, "sample": traction, "ndof": solution.ndof,
+                     "quality": quality}
         t3 = time.perf_counter()
         self.timings["motion"] += t1 - t0
         self.timings["electric"] += t2 - t1
@@ -343,16 +349,14 @@ class ElectroDeformation:
     def _report_fields(self) -> None:
         """Half-cell resultant and transmembrane potential [Ψ] at the vertices of the last electric
         solve, on its geometry: reported per converged step, not needed by the iteration."""
-        from ..electric import half_cell_force, nodal_loads, vertex_values
+        from ..electric import vertex_values
 
         t0 = time.perf_counter()
-        fields, mesh = self.last["fields"], self.domain.mesh
-        traction = fields.traction()
-        self.last["half_force"] = half_cell_force(traction, self.domain, self.load_order)
-        self.last["applied_half_force"] = nodal_loads(
-            traction, mesh, self.membrane, self.domain.positive_faces,
-            self.load_order).sum(axis=0)[self.domain.field_axis]
-        self.last["traction"] = vertex_values(traction, mesh, self.membrane)
+        fields, mesh, sample = self.last["fields"], self.domain.mesh, self.last["sample"]
+        self.last["half_force"] = sample.half_cell_force(self.domain)
+        self.last["applied_half_force"] = sample.nodal_loads(
+            self.membrane, self.domain.positive_faces).sum(axis=0)[self.domain.field_axis]
+        self.last["traction"] = vertex_values(fields.traction(), mesh, self.membrane)
         self.last["jump"] = vertex_values(fields.jump, mesh, self.membrane)
         self.timings["post"] += time.perf_counter() - t0
 
@@ -364,6 +368,7 @@ class ElectroDeformation:
         self.counts["remeshes"] += 1
 
     def _use_mesh(self, domain, u) -> None:
+        from ..electric import PotentialSolver
         from ..geometry import membrane_surface
 
         membrane = membrane_surface(domain.mesh)
@@ -371,6 +376,7 @@ class ElectroDeformation:
                 and np.allclose(membrane.vertices, self.surface.vertices + u, rtol=0, atol=1e-12)):
             raise RuntimeError("remeshing changed the membrane triangulation")
         self.domain, self.membrane = domain, membrane
+        self.potential = PotentialSolver(domain, self.electrical, **ELECTRIC_SOLVER)
         self.motion = coupling.MeshMotion(domain.mesh, membrane.vertex_numbers, displacement=u,
                                           curvature=domain.curvature)
         self.remeshed = {"displacement": np.array(u), "file": None}
