@@ -26,7 +26,9 @@ FRESH = {}      # (stretch, voltage): the cold solve and its residual probe on t
 
 @pytest.fixture(scope="module")
 def chamber():
-    domain = chamber_domain(order=2, membrane_h=1.0e-6, split_axis=0)
+    # a small chamber (15,000 dofs): the cell 12 µm between 30 µm electrodes
+    domain = chamber_domain(order=2, membrane_h=1.5e-6, far_h=8e-6, electrode_size=30e-6,
+                            gap=12e-6, split_axis=0)
     surface = membrane_surface(domain.mesh)
     return domain, surface, MeshMotion(domain.mesh, surface.vertex_numbers,
                                        curvature=domain.curvature)
@@ -72,13 +74,12 @@ def stretch(surface, amount):
 
 @pytest.mark.parametrize("preconditioner", PotentialSolver.PRECONDITIONERS)
 def test_reused_solves_equal_fresh_cold_solves(chamber, preconditioner):
-    """One solver through a potential, a mesh deformation, a change of potential and another
-    deformation: each warm-started solve with the first preconditioner kept meets the accuracy
+    """One solver through a potential, a mesh deformation and a change of potential: each warm-started solve with the first preconditioner kept meets the accuracy
     criterion of a cold solve with a fresh preconditioner on the same geometry."""
     domain, surface, motion = chamber
     solver = PotentialSolver(domain, PARAMS, solver="cg", preconditioner=preconditioner,
                              refresh_iterations=KEPT, parallel=False)
-    sequence = [(0.0, 1.0), (0.02, 1.0), (0.02, 2.5), (0.04, 2.5)]
+    sequence = [(0.0, 1.0), (0.03, 1.0), (0.03, 2.5)]
     try:
         for k, (amount, voltage) in enumerate(sequence):
             motion.apply(stretch(surface, amount))

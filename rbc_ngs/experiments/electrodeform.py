@@ -195,7 +195,8 @@ def minimal_constraints(vertices, field_axis: int = 0):
 class ElectroDeformation:
     """The coupled problem of §5.3 on one chamber mesh (Fig. 4); SI in and out.
 
-    Attributes: `domain` (:class:`rbc_ngs.geometry.ElectricDomain`), `surface` (the shared
+    Attributes: `domain` (:class:`rbc_ngs.geometry.ElectricDomain`), `potential` (its
+    :class:`rbc_ngs.electric.PotentialSolver`), `surface` (the shared
     membrane triangulation), `model` (:class:`rbc_ngs.mechanics.model.ShellModel`), `motion`
     (:class:`rbc_ngs.coupling.MeshMotion`), `timings` (accumulated wall times, s) and `counts`.
     """
