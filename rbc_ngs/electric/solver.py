@@ -244,6 +244,11 @@ class PotentialSolver:
         self.stats = {"solves": 0, "cg_iterations": 0, "preconditioner_builds": 0,
                       "assemble": 0.0, "preconditioner": 0.0, "cg": 0.0}
 
+    def reset(self) -> None:
+        """Forget the last solution and the preconditioner: the next solve is that of a new
+        solver (cold start, fresh preconditioner)."""
+        self._last, self._pre = None, None
+
     def solve(self, electrode_potentials) -> PotentialSolution:
         """Solve (16) on the current (possibly deformed) mesh for the electrode potentials Ψ_i (V),
         as :func:`solve_potential`."""

@@ -66,7 +66,7 @@ PREDICTOR_DEGREE = 1
 CHAMBER_MESHES = ("mirrored", "netgen")
 REMESH_QUALITY = 0.3  # remesh after a converged step whose mesh quality fell below this
 # the electric solver of the fixed point (benchmarks/RESULTS_electric_reuse.md measured the choice)
-ELECTRIC_SOLVER = dict(solver="cg", preconditioner="two_level_patches", refresh_iterations=60,
+ELECTRIC_SOLVER = dict(solver="cg", preconditioner="two_level_patches", refresh_iterations=40,
                        parallel=False)
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
          "average_fixed_point_iterations": 3.4,
@@ -251,8 +251,12 @@ class ElectroDeformation:
         t0 = time.perf_counter()
         quality = self.motion.apply(u)["quality"]
         t1 = time.perf_counter()
-        solution = self.potential.solve({"electrode_1": -0.5 * voltage,
-                                         "electrode_2": 0.5 * voltage})
+        potentials = {"electrode_1": -0.5 * voltage, "electrode_2": 0.5 * voltage}
+        if self.last and potentials != self.last["potentials"]:
+            # a new potential step starts from a fresh solver, as one resumed from a checkpoint
+            # does (so that a resumed run reproduces the uninterrupted one)
+            self.potential.reset()
+        solution = self.potential.solve(potentials)
         t2 = time.perf_counter()
         fields = MembraneFields(solution)
         # the traction evaluated once: these loads and the reported half-cell force
@@ -263,8 +267,8 @@ class ElectroDeformation:
                                     self.load_order)
             load = load + coupling.tension_nodal_loads(self.surface.vertices + u,
                                                        self.surface.triangles, tension)
-        self.last = {"fields": fields, "sample": traction, "ndof": solution.ndof,
-                     "quality": quality}
+        self.last = {"fields": fields, "sample": traction, "potentials": potentials,
+                     "ndof": solution.ndof, "quality": quality}
         t3 = time.perf_counter()
         self.timings["motion"] += t1 - t0
         self.timings["electric"] += t2 - t1
