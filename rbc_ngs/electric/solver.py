@@ -15,8 +15,9 @@ Forms are assembled in mesh units (µm): with x = L x', (16) divided by L reads
 
 Solvers: a sparse direct factorisation for small systems; otherwise conjugate gradients for the
 complex-symmetric matrix (``conjugate=False``) with a two-level additive Schwarz preconditioner,
-:func:`two_level_preconditioner`. Static condensation is used for p ≥ 4 (tetrahedra of order ≤ 3
-have no interior dofs).
+:func:`two_level_preconditioner`. :class:`PotentialSolver` solves repeatedly on a moving mesh
+(warm start, kept preconditioner); :func:`solve_potential` is its one-shot form. Static
+condensation is used for p ≥ 4 (tetrahedra of order ≤ 3 have no interior dofs).
 """
 from __future__ import annotations
 
@@ -154,15 +155,15 @@ class PotentialSolver:
     :func:`solve_potential`, and for CG:
 
     - `warm_start`: CG starts from the last solution scaled by the ratio of the potentials (the
-      solution is linear in them), otherwise from zero. The stopping criterion does not depend on the start: CG stops
-      when the preconditioned residual norm ``|r·Cr|^½`` is below `tol` times that of the zero
-      start (today's relative residual of a cold start, which is what the first solve does);
+      solution is linear in them), otherwise from zero. The stopping criterion does not depend
+      on the start: CG stops when the preconditioned residual norm ``|r·Cr|^½`` is below `tol`
+      times that of the zero start (the relative residual of a cold start);
     - `preconditioner`: ``"two_level"`` (:func:`two_level_preconditioner` with Jacobi),
       ``"two_level_patches"`` (the same with block Jacobi on the vertex patches,
       :func:`vertex_patches`) or ``"factorisation"`` (a sparse Cholesky factorisation of the
       whole matrix), built on the matrix of an earlier solve and kept while CG needs at most
       `refresh_iterations` iterations (0: rebuilt for every solve); it is rebuilt before the next
-      solve once a solve needed more.
+      solve once a solve needed more;
     - `parallel`: assemble and solve in NGSolve's TaskManager (all cores). On a machine whose
       cores are busy with other work it is several times slower than one thread (its workers
       wait for each other at every vector operation), see benchmarks/RESULTS_electric_reuse.md.
