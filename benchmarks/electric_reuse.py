@@ -117,7 +117,8 @@ print(json.dumps({"result": {"steps": [result["steps"][-1]],
                              "wall_times_s": result["wall_times_s"], "counts": result["counts"],
                              "average_fixed_point_iterations":
                                  result["average_fixed_point_iterations"]},
-                  "wall": time.perf_counter() - t0}, default=float))
+                  "wall": time.perf_counter() - t0},
+                 default=lambda value: value.tolist() if hasattr(value, "tolist") else float(value)))
 """
 
 
@@ -126,10 +127,11 @@ def old_coupled(resolution: str, commit: str) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         subprocess.run(f"git -C {ROOT} archive {commit} rbc_ngs | tar -x -C {tmp}", shell=True,
                        check=True)
-        out = subprocess.run([sys.executable, "-c", OLD_RUN, resolution], cwd=tmp, check=True,
-                             env=dict(os.environ, PYTHONPATH=tmp), capture_output=True,
-                             text=True).stdout
-    data = json.loads(out.strip().splitlines()[-1])
+        run = subprocess.run([sys.executable, "-c", OLD_RUN, resolution], cwd=tmp,
+                             env=dict(os.environ, PYTHONPATH=tmp), capture_output=True, text=True)
+    if run.returncode:
+        raise RuntimeError(f"the run of {commit} failed:\n{run.stderr[-3000:]}")
+    data = json.loads(run.stdout.strip().splitlines()[-1])
     return numbers(data["result"], data["wall"])
 
 

@@ -99,7 +99,8 @@ def test_reused_solves_equal_fresh_cold_solves(chamber, preconditioner):
 
 def test_refresh_rebuilds_the_preconditioner_and_the_start_scales(chamber):
     """refresh_iterations = 0 rebuilds for every solve; on an unchanged geometry the warm start of
-    a scaled potential is the solution itself (linearity): no CG iteration beyond the check."""
+    a scaled potential is the solution itself (linearity): no CG iteration beyond the check;
+    after reset the solve is the first one again."""
     domain, _, _ = chamber
     solver = PotentialSolver(domain, PARAMS, solver="cg", refresh_iterations=0, parallel=False)
     first = solver.solve(potentials(1.0))
@@ -109,6 +110,10 @@ def test_refresh_rebuilds_the_preconditioner_and_the_start_scales(chamber):
     # the start's residual is already at the 1e-10 level: CG changes it by less than that
     x, y = scaled.gfu.vec.FV().NumPy(), first.gfu.vec.FV().NumPy()
     assert np.abs(x + 3.0 * y).max() < 1e-9 * np.abs(3.0 * y).max()
+    solver.reset()  # forgets the start: the cold solve again
+    again = solver.solve(potentials(1.0))
+    assert again.iterations == first.iterations
+    assert np.array_equal(again.gfu.vec.FV().NumPy(), y)
     with pytest.raises(ValueError, match="electrode_potentials"):
         solver.solve({"electrode_1": 1.0})
     with pytest.raises(ValueError, match="preconditioner"):
