@@ -113,7 +113,8 @@ def test_refresh_rebuilds_the_preconditioner_and_the_start_scales(chamber):
     solver.reset()  # forgets the start: the cold solve again
     again = solver.solve(potentials(1.0))
     assert again.iterations == first.iterations
-    assert np.array_equal(again.gfu.vec.FV().NumPy(), y)
+    # the same CG path, to round-off (the factorisation's sums are not bitwise reproducible)
+    assert np.abs(again.gfu.vec.FV().NumPy() - y).max() < 1e-12 * np.abs(y).max()
     with pytest.raises(ValueError, match="electrode_potentials"):
         solver.solve({"electrode_1": 1.0})
     with pytest.raises(ValueError, match="preconditioner"):
