@@ -204,7 +204,7 @@ def compare_traction(solution, traction: dict) -> None:
 def tables(resolution: str, totals: dict, traction: dict, runs: dict) -> str:
     base = totals[next(iter(CONFIGURATIONS))]
     per_base = (base["assemble"] + base["preconditioner"] + base["cg"]) / base["solves"]
-    lines = [f"### `{resolution}` ({runs['after']['ndof']:,} electric dofs, p = "
+    lines = [f"## `{resolution}` ({runs['after']['ndof']:,} electric dofs, p = "
              f"{RESOLUTIONS[resolution]['order']}, {base['solves']} electric solves)", "",
              "| electric solver | assembly (s/solve) | preconditioner (s/solve) | CG (s/solve) "
              "| CG iterations/solve | preconditioner builds | total (s/solve) | ratio "
@@ -260,8 +260,8 @@ def write(resolution: str, text: str) -> None:
     """Put `text` in RESULTS as the section of `resolution` (replacing an older one)."""
     sections = {}
     if RESULTS.exists():
-        for part in RESULTS.read_text().split("\n### ")[1:]:
-            sections[re.match(r"`(\w+)`", part).group(1)] = "### " + part.rstrip("\n") + "\n"
+        for part in RESULTS.read_text().split("\n## ")[1:]:
+            sections[re.match(r"`(\w+)`", part).group(1)] = "## " + part.rstrip("\n") + "\n"
     sections[resolution] = text
     body = "\n".join(sections[r] for r in RESOLUTIONS if r in sections)
     RESULTS.write_text(HEADER + "\n" + body)
