@@ -252,7 +252,13 @@ HEADER = """\
 coupled run replayed with each configuration of `PotentialSolver`, taking turns solve by solve
 (2 cores shared with other work: compare the ratios within a table). Every configuration stops
 CG at 1e-10 × the preconditioned residual norm of a zero start (the criterion of the cold
-solves before). Written by `benchmarks/electric_reuse.py --resolution R --write`.
+solves before). The two coupled runs (the code before, this code) follow each other, so their
+wall times include the load of the moment (the coarse `before` run shared the cores with a
+second benchmark); the replay is the comparison. The experiment uses the warm start and the kept
+vertex-patch preconditioner on one thread (`electrodeform.ELECTRIC_SOLVER`), fastest in both
+tables; TaskManager lost 3-6x on the shared cores, the kept full factorisation needs 5 CG
+iterations but each costs the triangular solves of its fill-in. Written by
+`benchmarks/electric_reuse.py --resolution R --write`.
 """
 
 
