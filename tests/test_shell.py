@@ -175,6 +175,28 @@ def test_constrained_solve():
     assert du[3 * 9] == du[3 * 5]
     assert np.linalg.norm(du - ref) <= 1e-8 * np.linalg.norm(ref)
 
+def test_sparse_ldlt_refills_one_pattern_and_refuses_singular_matrices():
+    """SparseLDLT against dense solves: an indefinite symmetric matrix, the same pattern refilled,
+    a new pattern; a singular matrix (a free rigid motion) raises SingularTangent."""
+    from rbc_ngs.mechanics.model import SingularTangent, SparseLDLT
+
+    rng = np.random.default_rng(5)
+    n = 40
+    pattern = sp.random(n, n, density=0.1, random_state=6) + sp.eye(n)
+    factorise = SparseLDLT()
+    for shift in (-2.0, 3.0):     # indefinite, then definite, on the same pattern
+        B = pattern.copy()
+        B.data = rng.standard_normal(B.nnz)
+        A = sp.csr_matrix(B + B.T + shift * np.sqrt(n) * sp.eye(n))
+        b = rng.standard_normal(n)
+        x = factorise(A)(b)
+        assert np.linalg.norm(x - np.linalg.solve(A.toarray(), b)) <= 1e-10 * np.linalg.norm(x)
+    laplacian = sp.diags([-np.ones(n - 1), 2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1]).tolil()
+    laplacian[0, 0] = laplacian[-1, -1] = 1.0   # free ends: the constants are in the kernel
+    with pytest.raises(SingularTangent):
+        factorise(laplacian.tocsr())(rng.standard_normal(n))
+
+
 def test_inadmissible_state_propagates():
     v, f = icosphere(2, 3e-6)
     model = ShellModel(v, f, MembraneParameters())

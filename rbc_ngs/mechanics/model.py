@@ -23,7 +23,6 @@ import math
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..params import MembraneParameters
 from . import shell
@@ -99,6 +98,64 @@ class SingularTangent(ValueError):
     (rigid-body motions left free, or a singular state of the membrane)."""
 
 
+class SparseLDLT:
+    """Factorises symmetric sparse matrices (scipy CSR) of one sparsity pattern, one after another.
+
+    NGSolve's sparse LDL^T (``sparsecholesky``: minimum-degree ordering, both cores): on the
+    membrane tangents it factorises 2-3x faster than SuperLU's LU (paper mesh, 6,096 dofs: 0.25 s
+    against 0.6 s, ``benchmarks/shell_assembly.py``).  The NGSolve matrix is built when the pattern
+    changes and otherwise only refilled.  LDL^T does not pivot, so every solve is checked: one step
+    of iterative refinement, then a relative residual above `tol` (or a non-finite one: a zero
+    pivot, a singular matrix) raises :class:`SingularTangent`.
+    """
+
+    def __init__(self, tol: float = 1e-8):
+        self.tol = float(tol)
+        self._pattern = None    # (indptr, indices) of the matrix held by `_matrix`
+        self._matrix = None
+
+    def __call__(self, A):
+        """solve(b) -> A^-1 b for the symmetric CSR matrix `A` (indices sorted in place)."""
+        from ngsolve import TaskManager
+        from ngsolve.la import SparseMatrixd
+
+        A = sp.csr_matrix(A)
+        A.sort_indices()
+        n = A.shape[0]
+        if self._pattern is None or not (np.array_equal(self._pattern[0], A.indptr)
+                                         and np.array_equal(self._pattern[1], A.indices)):
+            coo = A.tocoo()
+            self._matrix = SparseMatrixd.CreateFromCOO(coo.row, coo.col, coo.data, n, n)
+            self._pattern = (A.indptr.copy(), A.indices.copy())
+        else:
+            self._matrix.AsVector().FV().NumPy()[:] = A.data
+        with TaskManager():
+            inverse = self._matrix.Inverse(inverse="sparsecholesky")
+        rhs, x = self._matrix.CreateColVector(), self._matrix.CreateColVector()
+
+        def apply(b):
+            rhs.FV().NumPy()[:] = b
+            x.data = inverse * rhs
+            return x.FV().NumPy().copy()
+
+        def solve(b):
+            b = np.asarray(b, dtype=float)
+            y = apply(b)
+            scale = np.linalg.norm(b)
+            r = b - A @ y
+            if np.linalg.norm(r) > self.tol * scale:
+                y += apply(r)
+                r = b - A @ y
+            error = np.linalg.norm(r)
+            if not error <= self.tol * scale:
+                raise SingularTangent(f"the constrained tangent is singular or too ill-conditioned "
+                                      f"to factorise (relative residual {error / scale:.1e}); "
+                                      "remove the rigid-body motions")
+            return y
+
+        return solve
+
+
 class ShellTangent:
     """Consistent tangent K = K_sparse + c g g^T (eqs 44, 46), SI units (N/m).
 
@@ -107,11 +164,12 @@ class ShellTangent:
     `volume_gradient` g = grad V (m^2).  ``K @ v`` applies both.
     """
 
-    def __init__(self, sparse, volume_coefficient, volume_gradient):
+    def __init__(self, sparse, volume_coefficient, volume_gradient, factorisation=None):
         self.sparse = sparse
         self.volume_coefficient = float(volume_coefficient)
         self.volume_gradient = volume_gradient
         self.shape = sparse.shape
+        self.factorisation = factorisation
 
     def __matmul__(self, v):
         v = np.asarray(v, dtype=float)
@@ -134,9 +192,8 @@ class ShellTangent:
         sparse `transform` T (3n x k) (e.g. rigid beads sharing one dof); solve(r) returns
         T (T^T K T)^-1 T^T r.  One sparse LU of A = T^T K_sparse T, the rank-one volume term by
         Sherman-Morrison, (A + c h h^T)^-1 b = A^-1 b - A^-1 h c h^T A^-1 b / (1 + c h^T A^-1 h),
-        h = T^T g.  A is symmetric: SuperLU runs in its symmetric mode (minimum-degree ordering of
-        A^T + A, diagonal pivots preferred down to a threshold of 0.1), which on the membrane meshes
-        fills 25 % less and factorises 2-3x faster than the default column ordering.  Raises
+        h = T^T g.  A is factorised by `factorisation` (a :class:`SparseLDLT`; the model passes its
+        own, which reuses the sparsity pattern from one tangent to the next).  Raises
         :class:`SingularTangent` (a ValueError) if A is singular.
         """
         ndof = self.shape[0]
@@ -153,21 +210,17 @@ class ShellTangent:
             T = sp.csr_matrix(transform)
             if T.shape[0] != ndof:
                 raise ValueError(f"transform: must have {ndof} rows, got shape {T.shape}")
-        A = (T.T @ self.sparse @ T).tocsc()
-        try:
-            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1,
-                           options={"SymmetricMode": True})
-        except RuntimeError as err:
-            raise SingularTangent(f"fixed/transform: the constrained tangent is singular ({err}); "
-                                  "remove the rigid-body motions") from None
+        A = (T.T @ self.sparse @ T).tocsr()
+        factorise = self.factorisation if self.factorisation is not None else SparseLDLT()
+        solve_A = factorise(A)
         h = T.T @ self.volume_gradient
         c = self.volume_coefficient
-        z = lu.solve(h)
+        z = solve_A(h)
         denom = 1.0 + c * (h @ z)
 
         def solve(r):
             b = T.T @ np.asarray(r, dtype=float).ravel()
-            y = lu.solve(b)
+            y = solve_A(b)
             return T @ (y - (c * (h @ y) / denom) * z)
 
         return solve
@@ -212,6 +265,7 @@ class ShellModel:
         self._X = X / LENGTH
         self._setup_reference()
         self._setup_pattern()
+        self._factorisation = SparseLDLT()  # the tangents share one sparsity pattern
         self.reference_volume = self.volume(np.zeros_like(X))
         if not self.reference_volume > 0.0:
             raise ValueError("triangles: the enclosed volume is not positive (orientation must be outward)")
@@ -380,7 +434,8 @@ class ShellModel:
         shell.scatter_add(self._csr_map, Ke.ravel(), data)
         ndof = 3 * self.n_vertices
         K = sp.csr_matrix((data * STIFFNESS, self._indices, self._indptr), shape=(ndof, ndof))
-        return ShellTangent(K, self._kvol / self._V0 * ENERGY / LENGTH**6, gV * LENGTH**2)
+        return ShellTangent(K, self._kvol / self._V0 * ENERGY / LENGTH**6, gV * LENGTH**2,
+                            self._factorisation)
 
     def volume(self, u):
         """Enclosed volume (m^3)."""
