@@ -175,22 +175,37 @@ def test_constrained_solve():
     assert du[3 * 9] == du[3 * 5]
     assert np.linalg.norm(du - ref) <= 1e-8 * np.linalg.norm(ref)
 
-def test_sparse_ldlt_refills_one_pattern_and_refuses_singular_matrices():
-    """SparseLDLT against dense solves: an indefinite symmetric matrix, the same pattern refilled,
-    a new pattern; a singular matrix (a free rigid motion) raises SingularTangent."""
+def test_sparse_ldlt_reuses_its_factorisation_and_refuses_singular_matrices():
+    """SparseLDLT meets its residual contract (≤ tol) on an indefinite and on a definite matrix of
+    one pattern; a slightly changed matrix is solved by CG with the earlier factorisation (no new
+    one); a singular matrix raises SingularTangent."""
     from rbc_ngs.mechanics.model import SingularTangent, SparseLDLT
 
     rng = np.random.default_rng(5)
     n = 40
     pattern = sp.random(n, n, density=0.1, random_state=6) + sp.eye(n)
     factorise = SparseLDLT()
-    for shift in (-2.0, 3.0):     # indefinite, then definite, on the same pattern
+
+    def matrix(shift):
         B = pattern.copy()
         B.data = rng.standard_normal(B.nnz)
-        A = sp.csr_matrix(B + B.T + shift * np.sqrt(n) * sp.eye(n))
-        b = rng.standard_normal(n)
-        x = factorise(A)(b)
-        assert np.linalg.norm(x - np.linalg.solve(A.toarray(), b)) <= 1e-10 * np.linalg.norm(x)
+        return sp.csr_matrix(B + B.T + shift * np.sqrt(n) * sp.eye(n))
+
+    def residual(A, x, b):
+        return np.linalg.norm(A @ x - b) / np.linalg.norm(b)
+
+    for shift in (-2.0, 3.0):     # indefinite, then definite, on the same pattern
+        A, b = matrix(shift), rng.standard_normal(n)
+        assert residual(A, factorise(A)(b), b) <= factorise.tol
+    factorise = SparseLDLT()
+    factorise(A)(b)
+    before = dict(factorise.counts)
+    changed = sp.csr_matrix(A * (1.0 + 1e-4 * rng.standard_normal()))
+    changed.data *= 1.0 + 1e-6 * rng.standard_normal(changed.nnz)
+    changed = sp.csr_matrix(0.5 * (changed + changed.T))
+    assert residual(changed, factorise(changed)(b), b) <= factorise.tol
+    assert factorise.counts["factorisations"] == before["factorisations"]
+    assert factorise.counts["krylov_iterations"] > before["krylov_iterations"]
     laplacian = sp.diags([-np.ones(n - 1), 2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1]).tolil()
     laplacian[0, 0] = laplacian[-1, -1] = 1.0   # free ends: the constants are in the kernel
     with pytest.raises(SingularTangent):

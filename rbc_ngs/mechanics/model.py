@@ -99,58 +99,104 @@ class SingularTangent(ValueError):
 
 
 class SparseLDLT:
-    """Factorises symmetric sparse matrices (scipy CSR) of one sparsity pattern, one after another.
+    """Solves with symmetric sparse matrices (scipy CSR), one after another, as Newton needs them.
 
-    NGSolve's sparse LDL^T (``sparsecholesky``: minimum-degree ordering, both cores): on the
-    membrane tangents it factorises 2-3x faster than SuperLU's LU (paper mesh, 6,096 dofs: 0.25 s
-    against 0.6 s, ``benchmarks/shell_assembly.py``).  The NGSolve matrix is built when the pattern
-    changes and otherwise only refilled.  LDL^T does not pivot, so every solve is checked: one step
-    of iterative refinement, then a relative residual above `tol` (or a non-finite one: a zero
-    pivot, a singular matrix) raises :class:`SingularTangent`.
+    Factorisation: NGSolve's sparse LDL^T (``sparsecholesky``: minimum-degree ordering, both
+    cores); on the membrane tangents 2-3x faster than SuperLU's LU (paper mesh, 6,096 dofs: 0.25 s
+    against 0.6 s).  The NGSolve matrix keeps the union of the sparsity patterns seen (entries that
+    cancel to zero drop out of scipy's products) and is refilled, not rebuilt.
+    Reuse: Newton's tangents change little from one iteration (or solve) to the next, so a new
+    matrix is first solved by conjugate gradients preconditioned with the last factorisation (a
+    relative change of 1e-3 of the tangent costs about 8 iterations); if that needs more than
+    `max_krylov` iterations the new matrix is factorised (and then used for later ones), and
+    after a solve that needed more than half of them the next matrix is factorised directly.
+    Every solve is checked: a relative residual above `tol` after CG, or after one step of
+    iterative refinement of a direct solve (LDL^T does not pivot), or a non-finite one (a zero
+    pivot, a singular matrix) raises :class:`SingularTangent`.  `counts`: factorisations and CG
+    iterations so far.
     """
 
-    def __init__(self, tol: float = 1e-8):
+    def __init__(self, tol: float = 1e-8, max_krylov: int = 20):
         self.tol = float(tol)
-        self._pattern = None    # (indptr, indices) of the matrix held by `_matrix`
+        self.max_krylov = int(max_krylov)
+        self._keys = None       # sorted row * n + col of the NGSolve matrix's entries
         self._matrix = None
+        self._inverse = None    # the last factorisation (of an earlier matrix, perhaps)
+        self._stale = False     # the last CG solve was slow: factorise the next matrix
+        self.counts = {"factorisations": 0, "krylov_iterations": 0}
 
-    def __call__(self, A):
-        """solve(b) -> A^-1 b for the symmetric CSR matrix `A` (indices sorted in place)."""
-        from ngsolve import TaskManager
+    def _refill(self, A) -> None:
+        """Put A's entries into the NGSolve matrix, rebuilt on the union pattern if A has new ones."""
         from ngsolve.la import SparseMatrixd
 
-        A = sp.csr_matrix(A)
-        A.sort_indices()
         n = A.shape[0]
-        if self._pattern is None or not (np.array_equal(self._pattern[0], A.indptr)
-                                         and np.array_equal(self._pattern[1], A.indices)):
-            coo = A.tocoo()
-            self._matrix = SparseMatrixd.CreateFromCOO(coo.row, coo.col, coo.data, n, n)
-            self._pattern = (A.indptr.copy(), A.indices.copy())
+        coo = A.tocoo()
+        keys = coo.row.astype(np.int64) * n + coo.col
+        if self._keys is not None:
+            where = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
+            if np.array_equal(self._keys[where], keys):
+                values = np.zeros(self._keys.size)
+                values[where] = coo.data
+                self._matrix.AsVector().FV().NumPy()[:] = values
+                return
+            keys = np.union1d(self._keys, keys)
         else:
-            self._matrix.AsVector().FV().NumPy()[:] = A.data
-        with TaskManager():
-            inverse = self._matrix.Inverse(inverse="sparsecholesky")
-        rhs, x = self._matrix.CreateColVector(), self._matrix.CreateColVector()
+            keys = np.sort(keys)
+        values = np.zeros(keys.size)
+        values[np.searchsorted(keys, coo.row.astype(np.int64) * n + coo.col)] = coo.data
+        rows, cols = np.divmod(keys, n)
+        self._matrix = SparseMatrixd.CreateFromCOO(rows, cols, values, n, n)
+        self._keys = keys
+
+    def __call__(self, A):
+        """solve(b) -> A^-1 b for the symmetric CSR matrix `A`."""
+        import scipy.sparse.linalg as spla
+        from ngsolve import TaskManager
+
+        A = sp.csr_matrix(A)
+        state = {"factorised": False}
+        if self._stale:
+            self._inverse, self._stale = None, False
+        if self._matrix is not None and self._matrix.height != A.shape[0]:  # other constraints
+            self._keys = self._matrix = self._inverse = None
 
         def apply(b):
+            rhs, x = self._matrix.CreateColVector(), self._matrix.CreateColVector()
             rhs.FV().NumPy()[:] = b
-            x.data = inverse * rhs
+            x.data = self._inverse * rhs
             return x.FV().NumPy().copy()
+
+        def converged(b, y):
+            return np.linalg.norm(b - A @ y) <= self.tol * np.linalg.norm(b)
 
         def solve(b):
             b = np.asarray(b, dtype=float)
+            if not state["factorised"] and self._inverse is not None:
+                iterations = [0]
+
+                def count(_):
+                    iterations[0] += 1
+
+                y, info = spla.cg(A, b, rtol=self.tol, atol=0.0, maxiter=self.max_krylov,
+                                  M=spla.LinearOperator(A.shape, matvec=apply), callback=count)
+                self.counts["krylov_iterations"] += iterations[0]
+                if info == 0 and converged(b, y):
+                    self._stale |= 2 * iterations[0] > self.max_krylov
+                    return y
+            if not state["factorised"]:
+                self._refill(A)
+                with TaskManager():
+                    self._inverse = self._matrix.Inverse(inverse="sparsecholesky")
+                self.counts["factorisations"] += 1
+                state["factorised"] = True
             y = apply(b)
-            scale = np.linalg.norm(b)
-            r = b - A @ y
-            if np.linalg.norm(r) > self.tol * scale:
-                y += apply(r)
-                r = b - A @ y
-            error = np.linalg.norm(r)
-            if not error <= self.tol * scale:
+            if not converged(b, y):
+                y += apply(b - A @ y)
+            if not converged(b, y):
+                error = np.linalg.norm(b - A @ y) / np.linalg.norm(b)
                 raise SingularTangent(f"the constrained tangent is singular or too ill-conditioned "
-                                      f"to factorise (relative residual {error / scale:.1e}); "
-                                      "remove the rigid-body motions")
+                                      f"to factorise (relative residual {error:.1e}); remove the "
+                                      "rigid-body motions")
             return y
 
         return solve
