@@ -21,6 +21,10 @@ are printed and written to ``benchmarks/RESULTS_electrodeform.md``.
 
     .venv/bin/python benchmarks/electrodeform.py [--resolutions coarse medium paper]
         [--accelerations none aitken anderson] [--refine] [--end-point] [--from-json]
+        [--compare REVISION [--repeat N]]
+
+``--compare b63133d`` runs that commit's code (``git archive``) and this code side by side and
+writes ``benchmarks/RESULTS_speed.md``.
 """
 from __future__ import annotations
 
@@ -212,6 +216,81 @@ def fidelity_table(resolutions, from_json: bool) -> list[str]:
     return lines
 
 
+def compare(revision: str, resolutions, repeat: int) -> list[str]:
+    """This code against `revision` (extracted with ``git archive``), run one after the other in
+    fresh processes of the same interpreter (``rbc-ngs electrodeform --resolution R
+    --acceleration aitken --json``), plus this code at δ = 1e-5 as the reference answer. The
+    runs are stored in ``electrodeform_runs/compare/``."""
+    import subprocess
+    import sys
+    import tarfile
+    import tempfile
+
+    store = RUNS / "compare"
+    store.mkdir(parents=True, exist_ok=True)
+    root = HERE.parent
+    old = Path(tempfile.mkdtemp(prefix=f"rbc_ngs_{revision}_"))
+    archive = subprocess.run(["git", "-C", str(root), "archive", revision], check=True,
+                             capture_output=True).stdout
+    with tarfile.open(fileobj=__import__("io").BytesIO(archive)) as tar:
+        tar.extractall(old, filter="data")
+
+    warm_up = ("import numpy as np; from rbc_ngs.geometry import cell_surface; "
+               "from rbc_ngs.mechanics import ShellModel; s = cell_surface(maxh=1e-6); "
+               "m = ShellModel(s.vertices, s.triangles); u = np.zeros_like(s.vertices); "
+               "m.energy(u); m.internal_force(u); m.tangent(u)")
+    for code in (old, root):  # compile (or load) the numba kernels before anything is timed
+        subprocess.run([sys.executable, "-c", warm_up], check=True,
+                       env=dict(os.environ, PYTHONPATH=str(code)), cwd=code)
+
+    def launch(code: Path, resolution: str, label: str, *extra) -> dict:
+        path = store / f"{resolution}_{label}.json"
+        print(f"running {label} at {resolution} ...", flush=True)
+        subprocess.run([sys.executable, "-c", "import sys; from rbc_ngs.cli import main; "
+                        "sys.exit(main(sys.argv[1:]))", "electrodeform", "--resolution",
+                        resolution, "--acceleration", "aitken", "--json", str(path), *extra],
+                       check=True, env=dict(os.environ, PYTHONPATH=str(code)), cwd=code)
+        return json.loads(path.read_text())
+
+    def per_call(r: dict) -> dict:
+        t, c = r["wall_times_s"], r["counts"]
+        return {"electric": t["electric"] / c["electric_solves"],
+                "mechanics": t["mechanics"] / c["mechanical_solves"],
+                "motion": t["motion"] / c["mesh_updates"],
+                "newton": sum(s["newton_iterations"] for s in r["steps"])}
+
+    lines = [f"| resolution | code | electric solve (s) × calls | mechanical solve (s) × calls "
+             "(Newton iterations) | mesh update (s) × calls | remeshes | total (s) | F½ (pN) | "
+             "axial / transverse / polar (µm) |", "|---" * 9 + "|"]
+    for res in resolutions:
+        for k in range(repeat):
+            runs = {revision: launch(old, res, f"{revision}_{k}"),
+                    "this": launch(root, res, f"this_{k}")}
+            if k == 0:
+                runs["this, δ = 1e-5"] = launch(root, res, "this_tol1e-5", "--tolerance", "1e-5")
+            for label, r in runs.items():
+                c, p, last = r["counts"], per_call(r), r["steps"][-1]
+                lines.append(
+                    f"| {res} | {label} | {p['electric']:.2f} × {c['electric_solves']} | "
+                    f"{p['mechanics']:.2f} × {c['mechanical_solves']} ({p['newton']}) | "
+                    f"{p['motion']:.2f} × {c['mesh_updates']} | {c['remeshes']} | "
+                    f"{r['wall_times_s']['total']:.1f} | {last['half_force_N'] * 1e12:.2f} | "
+                    f"{last['axial_m'] * 1e6:.3f} / {last['transverse_m'] * 1e6:.3f} / "
+                    f"{last['polar_m'] * 1e6:.3f} |")
+            new, before = runs["this"], runs[revision]
+            lines.append(f"| {res} | ratio {revision} / this | | | | | "
+                         f"**{before['wall_times_s']['total'] / new['wall_times_s']['total']:.2f}** "
+                         "| | |")
+            if k == 0:
+                ref, last = runs["this, δ = 1e-5"]["steps"][-1], new["steps"][-1]
+                change = [abs(last[key] / ref[key] - 1) for key in
+                          ("half_force_N", "axial_m", "transverse_m", "polar_m")]
+                lines.append(f"| {res} | this vs δ = 1e-5 | | | | | | "
+                             f"{100 * change[0]:.3f} % | " + " / ".join(
+                                 f"{100 * c:.3f} %" for c in change[1:]) + " |")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resolutions", nargs="*", default=list(RESOLUTIONS))
@@ -227,8 +306,22 @@ def main() -> None:
                         help="only the 2.5 V end point of the default model against b63133d")
     parser.add_argument("--from-json", action="store_true",
                         help="rebuild the tables from benchmarks/electrodeform_runs/")
+    parser.add_argument("--compare", metavar="REVISION",
+                        help="only this code against REVISION (e.g. b63133d) side by side, and "
+                             "at δ = 1e-5; the table goes to RESULTS_speed.md")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="--compare: run the pair this many times (noisy machines)")
     args = parser.parse_args()
     RUNS.mkdir(exist_ok=True)
+    if args.compare:
+        text = [f"# The coupled experiment against {args.compare}: cost at the same answer", "",
+                " ".join(compare.__doc__.split()), f"Machine: {os.cpu_count()} cores.", "",
+                *compare(args.compare, args.resolutions, args.repeat), "",
+                f"Produced by `benchmarks/electrodeform.py --compare {args.compare} "
+                f"--resolutions {' '.join(args.resolutions)} --repeat {args.repeat}`."]
+        (HERE / "RESULTS_speed.md").write_text("\n".join(text) + "\n")
+        print("\n".join(text))
+        return
     if args.default:
         print("\n".join(["## The 2.5 V end point of the default model against b63133d", "",
                          " ".join(default_table.__doc__.split("\n\n")[1].split()), "",

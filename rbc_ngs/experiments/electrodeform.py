@@ -63,6 +63,11 @@ RESOLUTIONS = {
 # medium path, linear beat quadratic from the fourth step on (prediction errors 2.0-7.0e-2 against
 # 2.6-9.7e-2 of the coordinates: the steps grow faster than the path stays polynomial)
 PREDICTOR_DEGREE = 1
+# Newton inside the fixed point: the equilibrium of an iterate that is not accepted is needed only
+# to well below δ (a correction below this fraction of δ |X| ends it; in the quadratic phase the
+# error left is far smaller than the last correction); the accepted state is then solved to the
+# default tolerance under its own loads
+INNER_ACCURACY = 0.1
 CHAMBER_MESHES = ("mirrored", "netgen")
 REMESH_QUALITY = 0.3  # remesh after a converged step whose mesh quality fell below this
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
@@ -266,16 +271,17 @@ class ElectroDeformation:
         self.counts["electric_solves"] += 1
         return load
 
-    def equilibrium(self, load, u_start, load_start):
-        """Equilibrium (40) under the dead load `load` from the equilibrium (u_start, load_start):
-        Newton along load_start + λ (load − load_start), λ: 0 → 1. Returns (u, Newton iterations)."""
+    def equilibrium(self, load, u_start, load_start, options: dict | None = None):
+        """Equilibrium (40) under the dead load `load` from the state (u_start, load_start):
+        Newton (`options`: :class:`~rbc_ngs.mechanics.newton.NewtonOptions` fields, default its
+        defaults) along load_start + λ (load − load_start), λ: 0 → 1. Returns (u, Newton
+        iterations)."""
         from ..mechanics.newton import NewtonOptions, solve_load_steps
 
-        if np.array_equal(load, load_start):  # unchanged load: the start is the equilibrium
-            return u_start, 0
         t0 = time.perf_counter()
         path = solve_load_steps(self.model, lambda lam: load_start + lam * (load - load_start),
-                                [0.0, 1.0], self.constraints, u0=u_start, options=NewtonOptions())
+                                [0.0, 1.0], self.constraints, u0=u_start,
+                                options=NewtonOptions(**(options or {})))
         self.timings["mechanics"] += time.perf_counter() - t0
         self.counts["mechanical_solves"] += 1
         equilibrium = path.steps[-1]
@@ -293,10 +299,13 @@ class ElectroDeformation:
         follows only if the fresh mesh fails as well). All evaluations of the map count as
         fixed-point iterations."""
         mech = {"u": state.u, "load": state.load, "newton": 0, "iteration": 0}
+        reference = self.surface.vertices - self.surface.vertices.mean(axis=0)
+        inexact = {"correction_tol": INNER_ACCURACY * self.settings.tolerance
+                   * float(np.linalg.norm(reference))}
 
         def G(u):
             load = self.loads(u, voltage)
-            mech["u"], its = self.equilibrium(load, mech["u"], mech["load"])
+            mech["u"], its = self.equilibrium(load, mech["u"], mech["load"], inexact)
             mech["load"] = load
             mech["newton"] += its
             mech["iteration"] += 1
@@ -327,8 +336,10 @@ class ElectroDeformation:
                 raise
             self.remesh(state.u)
             result = solve()
-        new = State(float(voltage), result.solution, mech["load"],
-                    history=tuple(known[-PREDICTOR_DEGREE:]))
+        # the accepted state: the equilibrium under its loads to the full tolerance
+        u, its = self.equilibrium(mech["load"], result.solution, mech["load"])
+        mech["newton"] += its
+        new = State(float(voltage), u, mech["load"], history=tuple(known[-PREDICTOR_DEGREE:]))
         self._report_fields()
         new.record = self.record(new, result.changes, mech["iteration"], mech["newton"])
         t0 = time.perf_counter()
