@@ -8,10 +8,10 @@
 2. Fits of the shipped Mills et al. (2004) data (σ = half the error bar, changes from the zero-force
    row): `shear_modulus` alone (with its misfit profile) and the two network parameters
    `persistence_length` and `contour_length`. JSON to benchmarks/inverse_*.json.
-3. ``--electrodeform``: synthetic diameters-vs-voltage data at two frequencies made by the coupled
-   model at `coarse` with C = 1.2 × Table 1 and µ0 = 0.8 × Table 3, fitted for
-   `membrane_capacitance` and `shear_modulus` from the defaults (Jacobian by forward differences;
-   in parallel on a dask LocalCluster of `--workers` processes when given).
+3. ``--electrodeform``: synthetic diameters-vs-voltage data at two frequencies (500 kHz, 2 MHz)
+   made by the coupled model at `coarse` (Aitken) with C = 1.2 × Table 1 and µ0 = 0.8 × Table 3,
+   fitted for `membrane_capacitance` and `shear_modulus` from the defaults (Jacobian by forward
+   differences; in parallel on a dask LocalCluster of `--workers` processes when given).
 """
 from __future__ import annotations
 
@@ -57,6 +57,12 @@ def cost(resolution: str, repeat: int) -> dict:
     return out
 
 
+# the synthetic spectrum: near the first crossover the force depends strongly on C, at 2 MHz the
+# membrane is nearly short-circuited and the deformation measures mostly µ0 (at 100 kHz the
+# fixed point converged too slowly for a fit: 29 iterations without acceleration at 1.4 V)
+FREQUENCIES = (500e3, 2e6)
+
+
 def electrodeform(workers: int) -> dict:
     import tempfile
 
@@ -68,10 +74,11 @@ def electrodeform(workers: int) -> dict:
     truth = {"membrane_capacitance": 1.2 * E.membrane_capacitance, "shear_modulus": 0.8 * mu0}
     pars = inverse.make_parameters("electrodeform", list(truth), M, E)
     m_true, e_true = inverse.apply_parameters(pars, list(truth.values()), M, E)
-    options = {"resolution": "coarse", "steps": 4, "tolerance": 1e-6, "max_iterations": 40}
+    options = {"resolution": "coarse", "steps": 4, "tolerance": 1e-6, "max_iterations": 40,
+               "acceleration": "aitken"}
     electrical = {k: v for k, v in dataclasses.asdict(e_true).items() if k != "frequency"}
     rows = ["voltage_V,frequency_Hz,axial_um,transverse_um"]
-    for f in (100e3, 1e6):
+    for f in FREQUENCIES:
         r = config.run("electrodeform", dict(options, frequency=f, electrical=electrical,
                                              membrane=dataclasses.asdict(m_true)))
         if not rows[1:]:
