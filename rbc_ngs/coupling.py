@@ -224,11 +224,17 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
 
     Every surface element (membrane, outer faces, interior cuts) is kept, its vertices at their
     current positions (mesh moved by `motion`), and netgen fills the volume anew (`maxh`, m, the
-    far-field size). Surface points keep their relative order, so :func:`membrane_surface` of the
-    new mesh lists the same membrane vertices and triangles: the shell/electric identity holds.
-    The new mesh has no CAD geometry; its membrane is curved instead by the deformation
-    ``curvature`` (:func:`rbc_ngs.geometry.curve_membrane`) carrying the current membrane's
-    high-order part over: the new membrane is the old (moved, order-p) membrane exactly.
+    far-field size): the cell (the domains of material ``cell``) by its advancing front, the
+    medium by its Delaunay mesher. The cell is thin and, once stretched, its membrane triangles
+    are long: the Delaunay fill of the cell from its surface points alone made slivers spanning
+    it from membrane to membrane (coarse chamber at 3.13 V, axial stretch 2: mean ratio 0.001,
+    curved elements inverted), which the next mesh motion inverted by a few nm; the advancing
+    front keeps them ≥ 0.1 there (the medium, far larger, is left to the faster Delaunay).
+    Surface points keep their relative order, so :func:`membrane_surface` of the new mesh lists
+    the same membrane vertices and triangles: the shell/electric identity holds. The new mesh has
+    no CAD geometry; its membrane is curved instead by the deformation ``curvature``
+    (:func:`rbc_ngs.geometry.curve_membrane`) carrying the current membrane's high-order part
+    over: the new membrane is the old (moved, order-p) membrane exactly.
     """
     import netgen.meshing as nm
     from ngsolve import Mesh
@@ -239,19 +245,36 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     curvature = membrane_curvature(domain.mesh, motion.vertex_numbers, domain.order)
     points = np.asarray(old.Coordinates()) + motion._vertex_values(motion.deformation).T
     elements = old.Elements2D().NumPy()
+    index = np.asarray(elements["index"])
     nodes = np.asarray(elements["nodes"])[:, :3] - 1
     used = np.unique(nodes)
+    surface = np.full(len(points), -1)
+    surface[used] = np.arange(len(used))
+    triangles, points = surface[nodes], points[used]
+    faces = {k + 1: (old.FaceDescriptor(k + 1).domin, old.FaceDescriptor(k + 1).domout,
+                     old.FaceDescriptor(k + 1).bcname) for k in range(old.GetNFaceDescriptors())}
+    materials = domain.mesh.GetMaterials()
+    cell = {k + 1 for k, name in enumerate(materials) if name == "cell"}
+    tets, tet_domains = [], []
+    for domains, delaunay in ((cell, False), (set(range(1, len(materials) + 1)) - cell, True)):
+        parameters = nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading,
+                                          delaunay=delaunay)
+        # (the part's interior points are numbered after those of the parts before it)
+        part, part_domains, interior = _fill(points, faces, index, triangles, domains, parameters)
+        tets.append(part)
+        tet_domains.append(part_domains)
+        points = np.concatenate([points, interior])
     new = nm.Mesh(dim=3)
-    ids = {int(i): new.Add(nm.MeshPoint(nm.Pnt(*points[i]))) for i in used}
-    for k in range(old.GetNFaceDescriptors()):
-        fd = old.FaceDescriptor(k + 1)
-        new.Add(nm.FaceDescriptor(surfnr=k + 1, domin=fd.domin, domout=fd.domout, bc=k + 1))
-        new.SetBCName(k, fd.bcname)
-    for k, name in enumerate(domain.mesh.GetMaterials()):
+    ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in points]
+    for k, (domin, domout, name) in faces.items():
+        new.Add(nm.FaceDescriptor(surfnr=k, domin=domin, domout=domout, bc=k))
+        new.SetBCName(k - 1, name)
+    for k, name in enumerate(materials):
         new.SetMaterial(k + 1, name)
-    for index, (a, b, c) in zip(np.asarray(elements["index"]), nodes):
-        new.Add(nm.Element2D(int(index), [ids[int(a)], ids[int(b)], ids[int(c)]]))
-    new.GenerateVolumeMesh(nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading))
+    for k, (a, b, c) in zip(index, triangles):
+        new.Add(nm.Element2D(int(k), [ids[a], ids[b], ids[c]]))
+    for k, tet in zip(np.concatenate(tet_domains), np.concatenate(tets)):
+        new.Add(nm.Element3D(int(k), [ids[i] for i in tet]))
     mesh = Mesh(new)
     vertex_numbers = membrane_surface(mesh).vertex_numbers
     if len(vertex_numbers) != len(motion.vertex_numbers):
@@ -262,6 +285,38 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
                           symmetric=domain.symmetric, half_lengths=domain.half_lengths,
                           unit=domain.unit, curvature=deformation,
                           positive_faces=domain.positive_faces)
+
+
+def _fill(points, faces, index, triangles, domains, parameters):
+    """netgen's volume mesh of the `domains` (netgen domain numbers) alone, bounded by their
+    surface triangles (`triangles`: rows of indices into `points`; `index`: their face
+    descriptors, `faces` maps one to its (domin, domout, bcname)). Returns the tetrahedra (rows of
+    indices: into `points`, then ``len(points) + i`` for the new interior point i), their domain
+    numbers and the new interior points."""
+    import netgen.meshing as nm
+
+    part = nm.Mesh(dim=3)
+    numbers = {}  # face descriptor → the part's (the other side's domain dropped)
+    for k, (domin, domout, name) in faces.items():
+        inside, outside = (d if d in domains else 0 for d in (domin, domout))
+        if inside or outside:
+            numbers[k] = len(numbers) + 1
+            part.Add(nm.FaceDescriptor(surfnr=numbers[k], domin=inside, domout=outside,
+                                       bc=numbers[k]))
+            part.SetBCName(numbers[k] - 1, name)
+    mine = np.isin(index, list(numbers))
+    used = np.unique(triangles[mine])
+    ids = {int(i): part.Add(nm.MeshPoint(nm.Pnt(*points[i]))) for i in used}
+    for k, (a, b, c) in zip(index[mine], triangles[mine]):
+        part.Add(nm.Element2D(numbers[int(k)], [ids[int(a)], ids[int(b)], ids[int(c)]]))
+    part.GenerateVolumeMesh(parameters)
+    coordinates = np.asarray(part.Coordinates())
+    if not np.array_equal(coordinates[:len(used)], points[used]):
+        raise RuntimeError("netgen moved or renumbered the surface points of a remesh")
+    volume = part.Elements3D().NumPy()
+    number = np.concatenate([used, len(points) + np.arange(len(coordinates) - len(used))])
+    return (number[np.asarray(volume["nodes"])[:, :4] - 1], np.asarray(volume["index"]),
+            coordinates[len(used):])
 
 
 # ---------------------------------------------------------------------------------------------
