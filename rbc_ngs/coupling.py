@@ -45,6 +45,31 @@ class MeshQualityError(RuntimeError):
     """The extended displacement degrades an element of the electric mesh beyond the threshold."""
 
 
+def _mean_ratio(F) -> np.ndarray:
+    """Mean ratio ``η = det F / (|F|²_F / 3)^{3/2}`` of maps F (..., 3, 3): 1 for a rotation and
+    scaling, → 0 as the image degenerates (flattening, shear, needle), < 0 where it is inverted."""
+    return np.linalg.det(F) / (np.einsum("...ij,...ij->...", F, F) / 3.0) ** 1.5
+
+
+# the regular tetrahedron of unit edge: its edge vectors from vertex 0 (columns)
+_REGULAR = np.array([[1.0, 0.5, 0.5], [0.0, 0.5 * math.sqrt(3), math.sqrt(3) / 6],
+                     [0.0, 0.0, math.sqrt(2.0 / 3.0)]])
+
+
+def shape_quality(mesh, quadrature_order: int = 2) -> float:
+    """Minimum mean ratio of the (curved, deformed) elements of `mesh` against the regular
+    tetrahedron, over the quadrature points: η of J R⁻¹ (J the Jacobian of the element map from
+    NGSolve's reference tetrahedron, whose edges from its vertex (0,0,0) are the unit vectors, R
+    the edges of the regular one: J R⁻¹ maps the regular tetrahedron onto the element). 1 for a regular
+    tetrahedron, < 0 if an element is inverted somewhere. Unlike :meth:`MeshMotion.quality` (the
+    distortion by the motion) it measures the mesh itself, e.g. a remeshed one."""
+    from ngsolve import TET, VOL, IntegrationRule, specialcf
+
+    points = mesh.MapToAllElements(IntegrationRule(TET, quadrature_order), VOL)
+    J = np.asarray(specialcf.JacobianMatrix(3)(points)).reshape(-1, 3, 3)
+    return float(_mean_ratio(J @ np.linalg.inv(_REGULAR)).min())
+
+
 class MeshMotion:
     """Moves the (curved) electric mesh with the membrane: extension + ``SetDeformation``.
 
@@ -160,9 +185,7 @@ class MeshMotion:
         ratio ``η = det F / (|F|²_F / 3)^{3/2}`` is 1 for a rotation-and-scaling, tends to 0 as the
         element degenerates (flattening, shear, needle) and is negative where it is inverted.
         """
-        F = self._jacobians() @ self._reference_inverse
-        eta = np.linalg.det(F) / (np.einsum("qij,qij->q", F, F) / 3.0) ** 1.5
-        return float(eta.min())
+        return float(_mean_ratio(self._jacobians() @ self._reference_inverse).min())
 
     def apply(self, displacement) -> dict:
         """Deform the mesh so that membrane vertex i moves by ``displacement[i]`` (m).
@@ -229,7 +252,9 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     are long: the Delaunay fill of the cell from its surface points alone made slivers spanning
     it from membrane to membrane (coarse chamber at 3.13 V, axial stretch 2: mean ratio 0.001,
     curved elements inverted), which the next mesh motion inverted by a few nm; the advancing
-    front keeps them ≥ 0.1 there (the medium, far larger, is left to the faster Delaunay).
+    front keeps them ≥ 0.08 there (the medium, far larger, is left to the faster Delaunay). A
+    new mesh with an inverted curved element (:func:`shape_quality` ≤ 0) raises
+    :class:`MeshQualityError`.
     Surface points keep their relative order, so :func:`membrane_surface` of the new mesh lists
     the same membrane vertices and triangles: the shell/electric identity holds. The new mesh has
     no CAD geometry; its membrane is curved instead by the deformation ``curvature``
@@ -281,6 +306,10 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
         raise RuntimeError("remeshing changed the membrane vertices")
     deformation = curve_membrane(mesh, vertex_numbers, curvature)
     mesh.SetDeformation(deformation)
+    quality = shape_quality(mesh)
+    if quality <= 0.0:  # a bump of the curved membrane larger than its tetrahedron's height
+        raise MeshQualityError(f"remeshing made an inverted curved element (mean ratio "
+                               f"{quality:.3g}); take a smaller step from the last remesh")
     return ElectricDomain(mesh=mesh, order=domain.order, field_axis=domain.field_axis,
                           symmetric=domain.symmetric, half_lengths=domain.half_lengths,
                           unit=domain.unit, curvature=deformation,

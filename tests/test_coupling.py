@@ -7,9 +7,11 @@ from ngsolve import BND
 
 from rbc_ngs.coupling import (FixedPointError, MeshMotion, MeshQualityError, area_gradients,
                               consistent_nodal_loads, continuation, extrapolate, fixed_point,
-                              remesh, split_voltage, tension_nodal_loads, voltage_schedule)
+                              remesh, shape_quality, split_voltage, tension_nodal_loads,
+                              voltage_schedule)
 from rbc_ngs.geometry import (CellShape, biconcave_profile, cell_surface, chamber_domain,
-                              diameters, ellipsoid_domain, membrane_surface)
+                              diameters, ellipsoid_domain, membrane_surface,
+                              mirrored_chamber_domain)
 from rbc_ngs.mechanics import ShellModel
 
 
@@ -227,6 +229,58 @@ def test_remesh_keeps_the_curved_membrane(motion):
     assert abs(_membrane_moments(new.mesh)[0] / moved[0] - 1) > 1e-3
     motion.restore({"deformation": np.zeros((3, motion.mesh.nv)),
                     "displacement": np.zeros_like(d)})
+
+
+def _one_tetrahedron(scale_z: float):
+    """A mesh of the regular unit tetrahedron, its z coordinates scaled by `scale_z`."""
+    import netgen.meshing as nm
+    from ngsolve import Mesh
+
+    corners = [(0, 0, 0), (1, 0, 0), (0.5, math.sqrt(3) / 2, 0),
+               (0.5, math.sqrt(3) / 6, math.sqrt(2 / 3))]
+    mesh = nm.Mesh(dim=3)
+    ids = [mesh.Add(nm.MeshPoint(nm.Pnt(x, y, z * scale_z))) for x, y, z in corners]
+    mesh.Add(nm.FaceDescriptor(surfnr=1, domin=1, domout=0, bc=1))
+    mesh.SetMaterial(1, "cell")
+    for face in ((0, 2, 1), (0, 1, 3), (1, 2, 3), (2, 0, 3)):  # outward (netgen's orientation)
+        mesh.Add(nm.Element2D(1, [ids[i] for i in face]))
+    mesh.GenerateVolumeMesh()
+    return Mesh(mesh)
+
+
+def test_shape_quality_of_a_flattened_regular_tetrahedron():
+    # the map from the regular tetrahedron is diag(1, 1, s): η = s / ((2 + s²)/3)^{3/2}
+    for s in (1.0, 0.3, 0.05):
+        mesh = _one_tetrahedron(s)
+        assert mesh.ne == 1
+        assert shape_quality(mesh) == pytest.approx(s / ((2 + s * s) / 3) ** 1.5, rel=1e-12)
+
+
+def test_remeshed_stretched_cell_follows_the_next_increment():
+    # the coarse default chamber at the converged 3.13 V shape (axial stretch 1.97; stored from
+    # `rbc-ngs electrodeform --resolution coarse --voltage-max 4 --acceleration aitken`) and the
+    # first fixed-point iterate of the next split, 3.195 V (≤ 0.06 µm further). Filled by
+    # Delaunay, the remeshed cell had slivers spanning it from membrane to membrane (mean ratio
+    # 0.001, curved elements inverted, −0.07) and that increment took them to −0.75; the
+    # advancing front fill measured 0.09–0.14 (two fills of this surface) and 0.999.
+    from pathlib import Path
+
+    data = np.load(Path(__file__).parent / "data" / "electrodeform_coarse_3.13V.npz")
+    u, following = data["u_m"], data["next_u_m"]
+    domain = mirrored_chamber_domain(membrane_h=1.0e-6, far_h=5e-6, order=2)
+    surface = membrane_surface(domain.mesh)
+    assert surface.vertices.shape == u.shape
+    motion = MeshMotion(domain.mesh, surface.vertex_numbers, curvature=domain.curvature)
+    for k in (1, 2, 3, 4):  # (in one increment the stiffened extension inverts the medium)
+        motion.apply(u * k / 4)
+        motion.rebase()
+    new = remesh(domain, motion, maxh=5e-6)
+    new_surface = membrane_surface(new.mesh)
+    assert np.array_equal(new_surface.triangles, surface.triangles)
+    assert shape_quality(new.mesh) > 0.05  # an order of magnitude above the Delaunay slivers
+    moved = MeshMotion(new.mesh, new_surface.vertex_numbers, displacement=u,
+                       curvature=new.curvature)
+    assert moved.apply(following)["quality"] > 0.9
 
 
 def test_symmetry_planes_let_vertices_slip():
