@@ -251,10 +251,11 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     medium by its Delaunay mesher. The cell is thin and, once stretched, its membrane triangles
     are long: the Delaunay fill of the cell from its surface points alone made slivers spanning
     it from membrane to membrane (coarse chamber at 3.13 V, axial stretch 2: mean ratio 0.001,
-    curved elements inverted), which the next mesh motion inverted by a few nm; the advancing
-    front keeps them ≥ 0.08 there (the medium, far larger, is left to the faster Delaunay). A
-    new mesh with an inverted curved element (:func:`shape_quality` ≤ 0) raises
-    :class:`MeshQualityError`.
+    curved elements inverted), which the next mesh motion inverted by a few nm. The advancing
+    front is better but not safe: on that surface its worst curved element measured 0.0014–0.14
+    (the fill is decided by the round-off of its input). The medium, far larger, is left to the
+    faster Delaunay. A new mesh with an inverted curved element (:func:`shape_quality` ≤ 0)
+    raises :class:`MeshQualityError`.
     Surface points keep their relative order, so :func:`membrane_surface` of the new mesh lists
     the same membrane vertices and triangles: the shell/electric identity holds. The new mesh has
     no CAD geometry; its membrane is curved instead by the deformation ``curvature``
