@@ -247,15 +247,16 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
 
     Every surface element (membrane, outer faces, interior cuts) is kept, its vertices at their
     current positions (mesh moved by `motion`), and netgen fills the volume anew (`maxh`, m, the
-    far-field size): the cell (the domains of material ``cell``) by its advancing front, the
-    medium by its Delaunay mesher. The cell is thin and, once stretched, its membrane triangles
-    are long: the Delaunay fill of the cell from its surface points alone made slivers spanning
-    it from membrane to membrane (coarse chamber at 3.13 V, axial stretch 2: mean ratio 0.001,
-    curved elements inverted), which the next mesh motion inverted by a few nm. The advancing
-    front is better but not safe: on that surface its worst curved element measured 0.0014–0.14
-    (the fill is decided by the round-off of its input). The medium, far larger, is left to the
-    faster Delaunay. A new mesh with an inverted curved element (:func:`shape_quality` ≤ 0)
-    raises :class:`MeshQualityError`.
+    far-field size): the medium by its Delaunay mesher, the cell (the domains of material
+    ``cell``) by both its Delaunay mesher and its advancing front, keeping the fill whose worst
+    curved element (:func:`shape_quality`) is better. The cell is thin and, once stretched, its
+    membrane triangles are long; from its surface points alone either fill can make slivers
+    spanning it from membrane to membrane that the curved membrane or the next mesh motion
+    inverts, and neither fill is always the better one: worst curved element Delaunay / advancing
+    front −0.07 / 0.0014–0.14 (coarse chamber at the 3.13 V shape, axial stretch 2; the fill is
+    decided by the round-off of its input), 0.087 / −0.105 (netgen chamber, stretch 1.3). A new
+    mesh with an inverted curved element (:func:`shape_quality` ≤ 0) raises
+    :class:`MeshQualityError`.
     Surface points keep their relative order, so :func:`membrane_surface` of the new mesh lists
     the same membrane vertices and triangles: the shell/electric identity holds. The new mesh has
     no CAD geometry; its membrane is curved instead by the deformation ``curvature``
@@ -263,9 +264,8 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     over: the new membrane is the old (moved, order-p) membrane exactly.
     """
     import netgen.meshing as nm
-    from ngsolve import Mesh
 
-    from .geometry import ElectricDomain, curve_membrane, membrane_curvature, membrane_surface
+    from .geometry import membrane_curvature
 
     old = domain.mesh.ngmesh
     curvature = membrane_curvature(domain.mesh, motion.vertex_numbers, domain.order)
@@ -281,17 +281,35 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
                      old.FaceDescriptor(k + 1).bcname) for k in range(old.GetNFaceDescriptors())}
     materials = domain.mesh.GetMaterials()
     cell = {k + 1 for k, name in enumerate(materials) if name == "cell"}
-    tets, tet_domains = [], []
-    for domains, delaunay in ((cell, False), (set(range(1, len(materials) + 1)) - cell, True)):
-        parameters = nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading,
-                                          delaunay=delaunay)
-        # (the part's interior points are numbered after those of the parts before it)
-        part, part_domains, interior = _fill(points, faces, index, triangles, domains, parameters)
-        tets.append(part)
-        tet_domains.append(part_domains)
-        points = np.concatenate([points, interior])
+
+    def fill(domains, delaunay, points):
+        return _fill(points, faces, index, triangles, domains, nm.MeshingParameters(
+            maxh=maxh / domain.unit, grading=grading, delaunay=delaunay))
+
+    # the parts' interior points are numbered after the surface's and the medium's
+    medium = fill(set(range(1, len(materials) + 1)) - cell, True, points)
+    points = np.concatenate([points, medium[2]])
+    candidates = [_assemble(domain, motion, curvature, faces, index, triangles, materials,
+                            points, [medium, fill(cell, delaunay, points)])
+                  for delaunay in (True, False)]
+    quality, new = max(((shape_quality(c.mesh), c) for c in candidates), key=lambda c: c[0])
+    if quality <= 0.0:  # a bump of the curved membrane larger than its tetrahedron's height
+        raise MeshQualityError(f"remeshing made an inverted curved element (mean ratio "
+                               f"{quality:.3g}); take a smaller step from the last remesh")
+    return new
+
+
+def _assemble(domain, motion, curvature, faces, index, triangles, materials, points, parts):
+    """The ElectricDomain of the surface elements and the volume `parts` ((tetrahedra, domains,
+    interior points) of :func:`_fill`), its membrane curved by `curvature`."""
+    import netgen.meshing as nm
+    from ngsolve import Mesh
+
+    from .geometry import ElectricDomain, curve_membrane, membrane_surface
+
+    interior = np.concatenate([points, parts[-1][2]])
     new = nm.Mesh(dim=3)
-    ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in points]
+    ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in interior]
     for k, (domin, domout, name) in faces.items():
         new.Add(nm.FaceDescriptor(surfnr=k, domin=domin, domout=domout, bc=k))
         new.SetBCName(k - 1, name)
@@ -299,18 +317,15 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
         new.SetMaterial(k + 1, name)
     for k, (a, b, c) in zip(index, triangles):
         new.Add(nm.Element2D(int(k), [ids[a], ids[b], ids[c]]))
-    for k, tet in zip(np.concatenate(tet_domains), np.concatenate(tets)):
-        new.Add(nm.Element3D(int(k), [ids[i] for i in tet]))
+    for tets, domains, _ in parts:
+        for k, tet in zip(domains, tets):
+            new.Add(nm.Element3D(int(k), [ids[i] for i in tet]))
     mesh = Mesh(new)
     vertex_numbers = membrane_surface(mesh).vertex_numbers
     if len(vertex_numbers) != len(motion.vertex_numbers):
         raise RuntimeError("remeshing changed the membrane vertices")
     deformation = curve_membrane(mesh, vertex_numbers, curvature)
     mesh.SetDeformation(deformation)
-    quality = shape_quality(mesh)
-    if quality <= 0.0:  # a bump of the curved membrane larger than its tetrahedron's height
-        raise MeshQualityError(f"remeshing made an inverted curved element (mean ratio "
-                               f"{quality:.3g}); take a smaller step from the last remesh")
     return ElectricDomain(mesh=mesh, order=domain.order, field_axis=domain.field_axis,
                           symmetric=domain.symmetric, half_lengths=domain.half_lengths,
                           unit=domain.unit, curvature=deformation,
