@@ -184,6 +184,23 @@ def test_degraded_mesh_inside_a_step_is_remeshed_not_split():
     assert problem.counts["remeshes"] == 2
 
 
+def test_a_failed_remesh_after_a_converged_step_keeps_the_step(monkeypatch):
+    # remesh after every step (threshold 1), but no valid new mesh can be made: the converged
+    # step stands and the moved mesh goes on (rebased), as the next step shows
+    def no_mesh(*args, **kwargs):
+        raise coupling.MeshQualityError("remeshing made an inverted curved element")
+
+    monkeypatch.setattr(electrodeform, "REMESH_QUALITY", 1.0)
+    monkeypatch.setattr(coupling, "remesh", no_mesh)
+    problem = electrodeform.ElectroDeformation(Settings(**TINY))
+    zero = np.zeros_like(problem.surface.vertices)
+    first = problem.step(electrodeform.State(0.0, zero, zero), 0.5)
+    assert problem.counts["remeshes"] == 0
+    assert np.array_equal(problem.motion.state()["displacement"], first.u)  # rebased there
+    second = problem.step(first, 1.0)
+    assert second.voltage == 1.0 and second.record["relative_changes"][-1] < 1e-3
+
+
 def _mirror_partners(points, signs):
     key = {tuple(k): i for i, k in enumerate(np.round(points / 1e-15).astype(np.int64))}
     return np.array([key[tuple(k)] for k in np.round(points * signs / 1e-15).astype(np.int64)])

@@ -332,9 +332,13 @@ class ElectroDeformation:
         self._report_fields()
         new.record = self.record(new, result.changes, mech["iteration"], mech["newton"])
         t0 = time.perf_counter()
-        # the next step's extensions start from this configuration, remeshed if degraded
+        # the next step's extensions start from this configuration, remeshed if degraded (if
+        # no valid new mesh can be made, the moved one, valid, goes on: the step has converged)
         if self.motion.apply(new.u)["quality"] < REMESH_QUALITY:
-            self.remesh(new.u)
+            try:
+                self.remesh(new.u)
+            except coupling.MeshQualityError:
+                self.motion.rebase()
         else:
             self.motion.rebase()
         self.timings["motion"] += time.perf_counter() - t0
