@@ -59,10 +59,11 @@ _REGULAR = np.array([[1.0, 0.5, 0.5], [0.0, 0.5 * math.sqrt(3), math.sqrt(3) / 6
 def shape_quality(mesh, quadrature_order: int = 2) -> float:
     """Minimum mean ratio of the (curved, deformed) elements of `mesh` against the regular
     tetrahedron, over the quadrature points: η of J R⁻¹ (J the Jacobian of the element map from
-    NGSolve's reference tetrahedron, whose edges from its vertex (0,0,0) are the unit vectors, R
-    the edges of the regular one: J R⁻¹ maps the regular tetrahedron onto the element). 1 for a regular
-    tetrahedron, < 0 if an element is inverted somewhere. Unlike :meth:`MeshMotion.quality` (the
-    distortion by the motion) it measures the mesh itself, e.g. a remeshed one."""
+    NGSolve's reference tetrahedron, whose edges from its vertex (0,0,0) are the unit vectors;
+    R the edges of the regular one, so J R⁻¹ maps the regular tetrahedron onto the element).
+    1 for a regular tetrahedron, < 0 if an element is inverted somewhere. Unlike
+    :meth:`MeshMotion.quality` (the distortion by the motion) it measures the mesh itself, e.g. a
+    remeshed one."""
     from ngsolve import TET, VOL, IntegrationRule, specialcf
 
     points = mesh.MapToAllElements(IntegrationRule(TET, quadrature_order), VOL)
@@ -307,9 +308,8 @@ def _assemble(domain, motion, curvature, faces, index, triangles, materials, poi
 
     from .geometry import ElectricDomain, curve_membrane, membrane_surface
 
-    interior = np.concatenate([points, parts[-1][2]])
     new = nm.Mesh(dim=3)
-    ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in interior]
+    ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in np.concatenate([points, parts[-1][2]])]
     for k, (domin, domout, name) in faces.items():
         new.Add(nm.FaceDescriptor(surfnr=k, domin=domin, domout=domout, bc=k))
         new.SetBCName(k - 1, name)
