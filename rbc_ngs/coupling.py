@@ -277,7 +277,9 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     used = np.unique(nodes)
     surface = np.full(len(points), -1)
     surface[used] = np.arange(len(used))
-    triangles, points = surface[nodes], points[used]
+    # netgen's fill is decided by the round-off of its input: on a grid of 1e-12 mesh units the
+    # same geometry (a run and its resume) gets the same mesh
+    triangles, points = surface[nodes], np.round(points[used], 12)
     faces = {k + 1: (old.FaceDescriptor(k + 1).domin, old.FaceDescriptor(k + 1).domout,
                      old.FaceDescriptor(k + 1).bcname) for k in range(old.GetNFaceDescriptors())}
     materials = domain.mesh.GetMaterials()
