@@ -277,19 +277,21 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     used = np.unique(nodes)
     surface = np.full(len(points), -1)
     surface[used] = np.arange(len(used))
-    # netgen's fill is decided by the round-off of its input: on a grid of 1e-12 mesh units the
-    # same geometry (a run and its resume) gets the same mesh
-    triangles, points = surface[nodes], np.round(points[used], 12)
+    triangles, points = surface[nodes], points[used]
     faces = {k + 1: (old.FaceDescriptor(k + 1).domin, old.FaceDescriptor(k + 1).domout,
                      old.FaceDescriptor(k + 1).bcname) for k in range(old.GetNFaceDescriptors())}
     materials = domain.mesh.GetMaterials()
     cell = {k + 1 for k, name in enumerate(materials) if name == "cell"}
 
     def fill(domains, delaunay, points):
-        return _fill(points, faces, index, triangles, domains, nm.MeshingParameters(
-            maxh=maxh / domain.unit, grading=grading, delaunay=delaunay))
+        # netgen's fill is decided by the round-off of its input: given the surface on a grid of
+        # 1e-12 mesh units, the same geometry (a run and its resume) is filled alike
+        return _fill(np.round(points, 12), faces, index, triangles, domains,
+                     nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading,
+                                          delaunay=delaunay))
 
-    # the parts' interior points are numbered after the surface's and the medium's
+    # the parts' interior points are numbered after the surface's and the medium's; the surface
+    # points are kept exact
     medium = fill(set(range(1, len(materials) + 1)) - cell, True, points)
     points = np.concatenate([points, medium[2]])
     candidates = [_assemble(domain, motion, curvature, faces, index, triangles, materials,
