@@ -63,8 +63,16 @@ RESOLUTIONS = {
 # medium path, linear beat quadratic from the fourth step on (prediction errors 2.0-7.0e-2 against
 # 2.6-9.7e-2 of the coordinates: the steps grow faster than the path stays polynomial)
 PREDICTOR_DEGREE = 1
+# Newton inside the fixed point: the equilibrium of an iterate that is not accepted is needed only
+# to well below δ (a correction below this fraction of δ |X| ends it; in the quadratic phase the
+# error left is far smaller than the last correction); the accepted state is then solved to the
+# default tolerance under its own loads
+INNER_ACCURACY = 0.1
 CHAMBER_MESHES = ("mirrored", "netgen")
 REMESH_QUALITY = 0.3  # remesh after a converged step whose mesh quality fell below this
+# the electric solver of the fixed point (benchmarks/RESULTS_electric_reuse.md measured the choice)
+ELECTRIC_SOLVER = dict(solver="cg", preconditioner="two_level_patches", refresh_iterations=40,
+                       parallel=False)
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
          "average_fixed_point_iterations": 3.4,
          # §5.1: the paper's COMSOL value for the ellipsoid of the 2.5 V diameters (this package's
@@ -192,12 +200,14 @@ def minimal_constraints(vertices, field_axis: int = 0):
 class ElectroDeformation:
     """The coupled problem of §5.3 on one chamber mesh (Fig. 4); SI in and out.
 
-    Attributes: `domain` (:class:`rbc_ngs.geometry.ElectricDomain`), `surface` (the shared
+    Attributes: `domain` (:class:`rbc_ngs.geometry.ElectricDomain`), `potential` (its
+    :class:`rbc_ngs.electric.PotentialSolver`), `surface` (the shared
     membrane triangulation), `model` (:class:`rbc_ngs.mechanics.model.ShellModel`), `motion`
     (:class:`rbc_ngs.coupling.MeshMotion`), `timings` (accumulated wall times, s) and `counts`.
     """
 
     def __init__(self, settings: Settings):
+        from ..electric import PotentialSolver
         from ..geometry import (chamber_domain, membrane_curvature, membrane_surface,
                                 mirrored_chamber_domain)
         from ..mechanics import ShellModel
@@ -214,6 +224,7 @@ class ElectroDeformation:
             self.domain = chamber_domain(cell=settings.cell, electrode_size=settings.electrode_size,
                                          gap=settings.gap, rotation=settings.rotation,
                                          split_axis=0, **mesh)
+        self.potential = PotentialSolver(self.domain, self.electrical, **ELECTRIC_SOLVER)
         rotation = np.eye(3) if settings.rotation is None else np.asarray(settings.rotation, float)
         self.polar_axis = rotation[:, 2]  # the cell's symmetry axis
         self.surface = membrane_surface(self.domain.mesh)   # the shell's reference
@@ -240,24 +251,29 @@ class ElectroDeformation:
         """Nodal loads (42) ∫ f_Γ λ_i dA of the Maxwell tractions on the curved membrane of the
         electric mesh, geometry Γ(u), at potential Ψ (plus, with ``electrostatic_tension``, those
         of eq. (5) on the shell's triangles)."""
-        from ..electric import MembraneFields, element_means, nodal_loads, solve_potential
+        from ..electric import MembraneFields, element_means, membrane_sample
 
         t0 = time.perf_counter()
         quality = self.motion.apply(u)["quality"]
         t1 = time.perf_counter()
-        solution = solve_potential(self.domain, self.electrical,
-                                   {"electrode_1": -0.5 * voltage, "electrode_2": 0.5 * voltage},
-                                   solver="cg")
+        potentials = {"electrode_1": -0.5 * voltage, "electrode_2": 0.5 * voltage}
+        if self.last and potentials != self.last["potentials"]:
+            # a new potential step starts from a fresh solver, as one resumed from a checkpoint
+            # does (so that a resumed run reproduces the uninterrupted one)
+            self.potential.reset()
+        solution = self.potential.solve(potentials)
         t2 = time.perf_counter()
         fields = MembraneFields(solution)
-        traction = fields.traction()
-        load = nodal_loads(traction, self.domain.mesh, self.membrane, order=self.load_order)
+        # the traction evaluated once: these loads and the reported half-cell force
+        traction = membrane_sample(fields.traction(), self.domain.mesh, self.load_order)
+        load = traction.nodal_loads(self.membrane)
         if self.settings.electrostatic_tension:
             tension = element_means(fields.electrostatic_tension(), self.domain.mesh,
                                     self.load_order)
             load = load + coupling.tension_nodal_loads(self.surface.vertices + u,
                                                        self.surface.triangles, tension)
-        self.last = {"fields": fields, "ndof": solution.ndof, "quality": quality}
+        self.last = {"fields": fields, "sample": traction, "potentials": potentials,
+                     "ndof": solution.ndof, "quality": quality}
         t3 = time.perf_counter()
         self.timings["motion"] += t1 - t0
         self.timings["electric"] += t2 - t1
@@ -266,16 +282,17 @@ class ElectroDeformation:
         self.counts["electric_solves"] += 1
         return load
 
-    def equilibrium(self, load, u_start, load_start):
-        """Equilibrium (40) under the dead load `load` from the equilibrium (u_start, load_start):
-        Newton along load_start + λ (load − load_start), λ: 0 → 1. Returns (u, Newton iterations)."""
+    def equilibrium(self, load, u_start, load_start, options: dict | None = None):
+        """Equilibrium (40) under the dead load `load` from the state (u_start, load_start):
+        Newton (`options`: :class:`~rbc_ngs.mechanics.newton.NewtonOptions` fields, default its
+        defaults) along load_start + λ (load − load_start), λ: 0 → 1. Returns (u, Newton
+        iterations)."""
         from ..mechanics.newton import NewtonOptions, solve_load_steps
 
-        if np.array_equal(load, load_start):  # unchanged load: the start is the equilibrium
-            return u_start, 0
         t0 = time.perf_counter()
         path = solve_load_steps(self.model, lambda lam: load_start + lam * (load - load_start),
-                                [0.0, 1.0], self.constraints, u0=u_start, options=NewtonOptions())
+                                [0.0, 1.0], self.constraints, u0=u_start,
+                                options=NewtonOptions(**(options or {})))
         self.timings["mechanics"] += time.perf_counter() - t0
         self.counts["mechanical_solves"] += 1
         equilibrium = path.steps[-1]
@@ -293,10 +310,13 @@ class ElectroDeformation:
         follows only if the fresh mesh fails as well). All evaluations of the map count as
         fixed-point iterations."""
         mech = {"u": state.u, "load": state.load, "newton": 0, "iteration": 0}
+        reference = self.surface.vertices - self.surface.vertices.mean(axis=0)
+        inexact = {"correction_tol": INNER_ACCURACY * self.settings.tolerance
+                   * float(np.linalg.norm(reference))}
 
         def G(u):
             load = self.loads(u, voltage)
-            mech["u"], its = self.equilibrium(load, mech["u"], mech["load"])
+            mech["u"], its = self.equilibrium(load, mech["u"], mech["load"], inexact)
             mech["load"] = load
             mech["newton"] += its
             mech["iteration"] += 1
@@ -327,8 +347,10 @@ class ElectroDeformation:
                 raise
             self.remesh(state.u)
             result = solve()
-        new = State(float(voltage), result.solution, mech["load"],
-                    history=tuple(known[-PREDICTOR_DEGREE:]))
+        # the accepted state: the equilibrium under its loads to the full tolerance
+        u, its = self.equilibrium(mech["load"], result.solution, mech["load"])
+        mech["newton"] += its
+        new = State(float(voltage), u, mech["load"], history=tuple(known[-PREDICTOR_DEGREE:]))
         self._report_fields()
         new.record = self.record(new, result.changes, mech["iteration"], mech["newton"])
         t0 = time.perf_counter()
@@ -347,16 +369,14 @@ class ElectroDeformation:
     def _report_fields(self) -> None:
         """Half-cell resultant and transmembrane potential [Ψ] at the vertices of the last electric
         solve, on its geometry: reported per converged step, not needed by the iteration."""
-        from ..electric import half_cell_force, nodal_loads, vertex_values
+        from ..electric import vertex_values
 
         t0 = time.perf_counter()
-        fields, mesh = self.last["fields"], self.domain.mesh
-        traction = fields.traction()
-        self.last["half_force"] = half_cell_force(traction, self.domain, self.load_order)
-        self.last["applied_half_force"] = nodal_loads(
-            traction, mesh, self.membrane, self.domain.positive_faces,
-            self.load_order).sum(axis=0)[self.domain.field_axis]
-        self.last["traction"] = vertex_values(traction, mesh, self.membrane)
+        fields, mesh, sample = self.last["fields"], self.domain.mesh, self.last["sample"]
+        self.last["half_force"] = sample.half_cell_force(self.domain)
+        self.last["applied_half_force"] = sample.nodal_loads(
+            self.membrane, self.domain.positive_faces).sum(axis=0)[self.domain.field_axis]
+        self.last["traction"] = vertex_values(fields.traction(), mesh, self.membrane)
         self.last["jump"] = vertex_values(fields.jump, mesh, self.membrane)
         self.timings["post"] += time.perf_counter() - t0
 
@@ -368,6 +388,7 @@ class ElectroDeformation:
         self.counts["remeshes"] += 1
 
     def _use_mesh(self, domain, u) -> None:
+        from ..electric import PotentialSolver
         from ..geometry import membrane_surface
 
         membrane = membrane_surface(domain.mesh)
@@ -375,6 +396,7 @@ class ElectroDeformation:
                 and np.allclose(membrane.vertices, self.surface.vertices + u, rtol=0, atol=1e-12)):
             raise RuntimeError("remeshing changed the membrane triangulation")
         self.domain, self.membrane = domain, membrane
+        self.potential = PotentialSolver(domain, self.electrical, **ELECTRIC_SOLVER)
         self.motion = coupling.MeshMotion(domain.mesh, membrane.vertex_numbers, displacement=u,
                                           curvature=domain.curvature)
         self.remeshed = {"displacement": np.array(u), "file": None}

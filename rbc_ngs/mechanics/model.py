@@ -23,7 +23,6 @@ import math
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..params import MembraneParameters
 from . import shell
@@ -99,6 +98,110 @@ class SingularTangent(ValueError):
     (rigid-body motions left free, or a singular state of the membrane)."""
 
 
+class SparseLDLT:
+    """Solves with symmetric sparse matrices (scipy CSR), one after another, as Newton needs them.
+
+    Factorisation: NGSolve's sparse LDL^T (``sparsecholesky``: minimum-degree ordering, both
+    cores); on the membrane tangents 2-3x faster than SuperLU's LU (paper mesh, 6,096 dofs: 0.25 s
+    against 0.6 s).  The NGSolve matrix keeps the union of the sparsity patterns seen (entries that
+    cancel to zero drop out of scipy's products) and is refilled, not rebuilt.
+    Reuse: Newton's tangents change little from one iteration (or solve) to the next, so a new
+    matrix is first solved by conjugate gradients preconditioned with the last factorisation (a
+    relative change of 1e-3 of the tangent costs about 8 iterations); if that needs more than
+    `max_krylov` iterations the new matrix is factorised (and then used for later ones), and
+    after a solve that needed more than half of them the next matrix is factorised directly.
+    Every solve is checked: a relative residual above `tol` after CG, or after one step of
+    iterative refinement of a direct solve (LDL^T does not pivot), or a non-finite one (a zero
+    pivot, a singular matrix) raises :class:`SingularTangent`.  `counts`: factorisations and CG
+    iterations so far.
+    """
+
+    def __init__(self, tol: float = 1e-8, max_krylov: int = 20):
+        self.tol = float(tol)
+        self.max_krylov = int(max_krylov)
+        self._keys = None       # sorted row * n + col of the NGSolve matrix's entries
+        self._matrix = None
+        self._inverse = None    # the last factorisation (of an earlier matrix, perhaps)
+        self._stale = False     # the last CG solve was slow: factorise the next matrix
+        self.counts = {"factorisations": 0, "krylov_iterations": 0}
+
+    def _refill(self, A) -> None:
+        """Put A's entries into the NGSolve matrix, rebuilt on the union pattern if A has new ones."""
+        from ngsolve.la import SparseMatrixd
+
+        n = A.shape[0]
+        coo = A.tocoo()
+        keys = coo.row.astype(np.int64) * n + coo.col
+        if self._keys is not None:
+            where = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
+            if np.array_equal(self._keys[where], keys):
+                values = np.zeros(self._keys.size)
+                values[where] = coo.data
+                self._matrix.AsVector().FV().NumPy()[:] = values
+                return
+            keys = np.union1d(self._keys, keys)
+        else:
+            keys = np.sort(keys)
+        values = np.zeros(keys.size)
+        values[np.searchsorted(keys, coo.row.astype(np.int64) * n + coo.col)] = coo.data
+        rows, cols = np.divmod(keys, n)
+        self._matrix = SparseMatrixd.CreateFromCOO(rows, cols, values, n, n)
+        self._keys = keys
+
+    def __call__(self, A):
+        """solve(b) -> A^-1 b for the symmetric CSR matrix `A`."""
+        import scipy.sparse.linalg as spla
+        from ngsolve import TaskManager
+
+        A = sp.csr_matrix(A)
+        state = {"factorised": False}
+        if self._stale:
+            self._inverse, self._stale = None, False
+        if self._matrix is not None and self._matrix.height != A.shape[0]:  # other constraints
+            self._keys = self._matrix = self._inverse = None
+
+        def apply(b):
+            rhs, x = self._matrix.CreateColVector(), self._matrix.CreateColVector()
+            rhs.FV().NumPy()[:] = b
+            x.data = self._inverse * rhs
+            return x.FV().NumPy().copy()
+
+        def converged(b, y):
+            return np.linalg.norm(b - A @ y) <= self.tol * np.linalg.norm(b)
+
+        def solve(b):
+            b = np.asarray(b, dtype=float)
+            if not state["factorised"] and self._inverse is not None:
+                iterations = [0]
+
+                def count(_):
+                    iterations[0] += 1
+
+                y, info = spla.cg(A, b, rtol=self.tol, atol=0.0, maxiter=self.max_krylov,
+                                  M=spla.LinearOperator(A.shape, matvec=apply), callback=count)
+                self.counts["krylov_iterations"] += iterations[0]
+                if info == 0 and converged(b, y):
+                    self._stale |= 2 * iterations[0] > self.max_krylov
+                    return y
+            if not state["factorised"]:
+                self._refill(A)
+                with TaskManager():
+                    self._inverse = self._matrix.Inverse(inverse="sparsecholesky")
+                self.counts["factorisations"] += 1
+                state["factorised"] = True
+            y = apply(b)
+            if not converged(b, y):
+                y += apply(b - A @ y)
+            if not converged(b, y):
+                error = np.linalg.norm(b - A @ y) / np.linalg.norm(b)
+                raise SingularTangent(f"the constrained tangent is singular or too ill-conditioned "
+                                      f"to factorise (relative residual {error:.1e}); remove the "
+                                      "rigid-body motions")
+            return y
+
+        return solve
+
+
 class ShellTangent:
     """Consistent tangent K = K_sparse + c g g^T (eqs 44, 46), SI units (N/m).
 
@@ -107,11 +210,12 @@ class ShellTangent:
     `volume_gradient` g = grad V (m^2).  ``K @ v`` applies both.
     """
 
-    def __init__(self, sparse, volume_coefficient, volume_gradient):
+    def __init__(self, sparse, volume_coefficient, volume_gradient, factorisation=None):
         self.sparse = sparse
         self.volume_coefficient = float(volume_coefficient)
         self.volume_gradient = volume_gradient
         self.shape = sparse.shape
+        self.factorisation = factorisation
 
     def __matmul__(self, v):
         v = np.asarray(v, dtype=float)
@@ -134,9 +238,8 @@ class ShellTangent:
         sparse `transform` T (3n x k) (e.g. rigid beads sharing one dof); solve(r) returns
         T (T^T K T)^-1 T^T r.  One sparse LU of A = T^T K_sparse T, the rank-one volume term by
         Sherman-Morrison, (A + c h h^T)^-1 b = A^-1 b - A^-1 h c h^T A^-1 b / (1 + c h^T A^-1 h),
-        h = T^T g.  A is symmetric: SuperLU runs in its symmetric mode (minimum-degree ordering of
-        A^T + A, diagonal pivots preferred down to a threshold of 0.1), which on the membrane meshes
-        fills 25 % less and factorises 2-3x faster than the default column ordering.  Raises
+        h = T^T g.  A is factorised by `factorisation` (a :class:`SparseLDLT`; the model passes its
+        own, which reuses the sparsity pattern from one tangent to the next).  Raises
         :class:`SingularTangent` (a ValueError) if A is singular.
         """
         ndof = self.shape[0]
@@ -153,21 +256,17 @@ class ShellTangent:
             T = sp.csr_matrix(transform)
             if T.shape[0] != ndof:
                 raise ValueError(f"transform: must have {ndof} rows, got shape {T.shape}")
-        A = (T.T @ self.sparse @ T).tocsc()
-        try:
-            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1,
-                           options={"SymmetricMode": True})
-        except RuntimeError as err:
-            raise SingularTangent(f"fixed/transform: the constrained tangent is singular ({err}); "
-                                  "remove the rigid-body motions") from None
+        A = (T.T @ self.sparse @ T).tocsr()
+        factorise = self.factorisation if self.factorisation is not None else SparseLDLT()
+        solve_A = factorise(A)
         h = T.T @ self.volume_gradient
         c = self.volume_coefficient
-        z = lu.solve(h)
+        z = solve_A(h)
         denom = 1.0 + c * (h @ z)
 
         def solve(r):
             b = T.T @ np.asarray(r, dtype=float).ravel()
-            y = lu.solve(b)
+            y = solve_A(b)
             return T @ (y - (c * (h @ y) / denom) * z)
 
         return solve
@@ -212,6 +311,7 @@ class ShellModel:
         self._X = X / LENGTH
         self._setup_reference()
         self._setup_pattern()
+        self._factorisation = SparseLDLT()  # the tangents share one sparsity pattern
         self.reference_volume = self.volume(np.zeros_like(X))
         if not self.reference_volume > 0.0:
             raise ValueError("triangles: the enclosed volume is not positive (orientation must be outward)")
@@ -380,7 +480,8 @@ class ShellModel:
         shell.scatter_add(self._csr_map, Ke.ravel(), data)
         ndof = 3 * self.n_vertices
         K = sp.csr_matrix((data * STIFFNESS, self._indices, self._indptr), shape=(ndof, ndof))
-        return ShellTangent(K, self._kvol / self._V0 * ENERGY / LENGTH**6, gV * LENGTH**2)
+        return ShellTangent(K, self._kvol / self._V0 * ENERGY / LENGTH**6, gV * LENGTH**2,
+                            self._factorisation)
 
     def volume(self, u):
         """Enclosed volume (m^3)."""
