@@ -45,6 +45,32 @@ class MeshQualityError(RuntimeError):
     """The extended displacement degrades an element of the electric mesh beyond the threshold."""
 
 
+def _mean_ratio(F) -> np.ndarray:
+    """Mean ratio ``η = det F / (|F|²_F / 3)^{3/2}`` of maps F (..., 3, 3): 1 for a rotation and
+    scaling, → 0 as the image degenerates (flattening, shear, needle), < 0 where it is inverted."""
+    return np.linalg.det(F) / (np.einsum("...ij,...ij->...", F, F) / 3.0) ** 1.5
+
+
+# the regular tetrahedron of unit edge: its edge vectors from vertex 0 (columns)
+_REGULAR = np.array([[1.0, 0.5, 0.5], [0.0, 0.5 * math.sqrt(3), math.sqrt(3) / 6],
+                     [0.0, 0.0, math.sqrt(2.0 / 3.0)]])
+
+
+def shape_quality(mesh, quadrature_order: int = 2) -> float:
+    """Minimum mean ratio of the (curved, deformed) elements of `mesh` against the regular
+    tetrahedron, over the quadrature points: η of J R⁻¹ (J the Jacobian of the element map from
+    NGSolve's reference tetrahedron, whose edges from its vertex (0,0,0) are the unit vectors;
+    R the edges of the regular one, so J R⁻¹ maps the regular tetrahedron onto the element).
+    1 for a regular tetrahedron, < 0 if an element is inverted somewhere. Unlike
+    :meth:`MeshMotion.quality` (the distortion by the motion) it measures the mesh itself, e.g. a
+    remeshed one."""
+    from ngsolve import TET, VOL, IntegrationRule, specialcf
+
+    points = mesh.MapToAllElements(IntegrationRule(TET, quadrature_order), VOL)
+    J = np.asarray(specialcf.JacobianMatrix(3)(points)).reshape(-1, 3, 3)
+    return float(_mean_ratio(J @ np.linalg.inv(_REGULAR)).min())
+
+
 class MeshMotion:
     """Moves the (curved) electric mesh with the membrane: extension + ``SetDeformation``.
 
@@ -160,9 +186,7 @@ class MeshMotion:
         ratio ``η = det F / (|F|²_F / 3)^{3/2}`` is 1 for a rotation-and-scaling, tends to 0 as the
         element degenerates (flattening, shear, needle) and is negative where it is inverted.
         """
-        F = self._jacobians() @ self._reference_inverse
-        eta = np.linalg.det(F) / (np.einsum("qij,qij->q", F, F) / 3.0) ** 1.5
-        return float(eta.min())
+        return float(_mean_ratio(self._jacobians() @ self._reference_inverse).min())
 
     def apply(self, displacement) -> dict:
         """Deform the mesh so that membrane vertex i moves by ``displacement[i]`` (m).
@@ -224,34 +248,82 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
 
     Every surface element (membrane, outer faces, interior cuts) is kept, its vertices at their
     current positions (mesh moved by `motion`), and netgen fills the volume anew (`maxh`, m, the
-    far-field size). Surface points keep their relative order, so :func:`membrane_surface` of the
-    new mesh lists the same membrane vertices and triangles: the shell/electric identity holds.
-    The new mesh has no CAD geometry; its membrane is curved instead by the deformation
-    ``curvature`` (:func:`rbc_ngs.geometry.curve_membrane`) carrying the current membrane's
-    high-order part over: the new membrane is the old (moved, order-p) membrane exactly.
+    far-field size): the medium by its Delaunay mesher, the cell (the domains of material
+    ``cell``) by both its Delaunay mesher and its advancing front, keeping the fill whose worst
+    curved element (:func:`shape_quality`) is better. The cell is thin and, once stretched, its
+    membrane triangles are long; from its surface points alone either fill can make slivers
+    spanning it from membrane to membrane that the curved membrane or the next mesh motion
+    inverts, and neither fill is always the better one: worst curved element Delaunay / advancing
+    front −0.07 / 0.0014–0.14 (coarse chamber at the 3.13 V shape, axial stretch 2; the fill is
+    decided by the round-off of its input), 0.087 / −0.105 (netgen chamber, stretch 1.3). A new
+    mesh with an inverted curved element (:func:`shape_quality` ≤ 0) raises
+    :class:`MeshQualityError`.
+    Surface points keep their relative order, so :func:`membrane_surface` of the new mesh lists
+    the same membrane vertices and triangles: the shell/electric identity holds. The new mesh has
+    no CAD geometry; its membrane is curved instead by the deformation ``curvature``
+    (:func:`rbc_ngs.geometry.curve_membrane`) carrying the current membrane's high-order part
+    over: the new membrane is the old (moved, order-p) membrane exactly.
     """
     import netgen.meshing as nm
-    from ngsolve import Mesh
 
-    from .geometry import ElectricDomain, curve_membrane, membrane_curvature, membrane_surface
+    from .geometry import membrane_curvature
 
     old = domain.mesh.ngmesh
     curvature = membrane_curvature(domain.mesh, motion.vertex_numbers, domain.order)
     points = np.asarray(old.Coordinates()) + motion._vertex_values(motion.deformation).T
     elements = old.Elements2D().NumPy()
+    index = np.asarray(elements["index"])
     nodes = np.asarray(elements["nodes"])[:, :3] - 1
     used = np.unique(nodes)
+    surface = np.full(len(points), -1)
+    surface[used] = np.arange(len(used))
+    triangles, points = surface[nodes], points[used]
+    faces = {k + 1: (old.FaceDescriptor(k + 1).domin, old.FaceDescriptor(k + 1).domout,
+                     old.FaceDescriptor(k + 1).bcname) for k in range(old.GetNFaceDescriptors())}
+    materials = domain.mesh.GetMaterials()
+    cell = {k + 1 for k, name in enumerate(materials) if name == "cell"}
+
+    def fill(domains, delaunay, points):
+        # netgen's fill is decided by the round-off of its input: given the surface on a grid of
+        # 1e-12 mesh units, the same geometry (a run and its resume) is filled alike
+        return _fill(np.round(points, 12), faces, index, triangles, domains,
+                     nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading,
+                                          delaunay=delaunay))
+
+    # the parts' interior points are numbered after the surface's and the medium's; the surface
+    # points are kept exact
+    medium = fill(set(range(1, len(materials) + 1)) - cell, True, points)
+    points = np.concatenate([points, medium[2]])
+    candidates = [_assemble(domain, motion, curvature, faces, index, triangles, materials,
+                            points, [medium, fill(cell, delaunay, points)])
+                  for delaunay in (True, False)]
+    quality, new = max(((shape_quality(c.mesh), c) for c in candidates), key=lambda c: c[0])
+    if quality <= 0.0:  # a bump of the curved membrane larger than its tetrahedron's height
+        raise MeshQualityError(f"remeshing made an inverted curved element (mean ratio "
+                               f"{quality:.3g}); take a smaller step from the last remesh")
+    return new
+
+
+def _assemble(domain, motion, curvature, faces, index, triangles, materials, points, parts):
+    """The ElectricDomain of the surface elements and the volume `parts` ((tetrahedra, domains,
+    interior points) of :func:`_fill`), its membrane curved by `curvature`."""
+    import netgen.meshing as nm
+    from ngsolve import Mesh
+
+    from .geometry import ElectricDomain, curve_membrane, membrane_surface
+
     new = nm.Mesh(dim=3)
-    ids = {int(i): new.Add(nm.MeshPoint(nm.Pnt(*points[i]))) for i in used}
-    for k in range(old.GetNFaceDescriptors()):
-        fd = old.FaceDescriptor(k + 1)
-        new.Add(nm.FaceDescriptor(surfnr=k + 1, domin=fd.domin, domout=fd.domout, bc=k + 1))
-        new.SetBCName(k, fd.bcname)
-    for k, name in enumerate(domain.mesh.GetMaterials()):
+    ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in np.concatenate([points, parts[-1][2]])]
+    for k, (domin, domout, name) in faces.items():
+        new.Add(nm.FaceDescriptor(surfnr=k, domin=domin, domout=domout, bc=k))
+        new.SetBCName(k - 1, name)
+    for k, name in enumerate(materials):
         new.SetMaterial(k + 1, name)
-    for index, (a, b, c) in zip(np.asarray(elements["index"]), nodes):
-        new.Add(nm.Element2D(int(index), [ids[int(a)], ids[int(b)], ids[int(c)]]))
-    new.GenerateVolumeMesh(nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading))
+    for k, (a, b, c) in zip(index, triangles):
+        new.Add(nm.Element2D(int(k), [ids[a], ids[b], ids[c]]))
+    for tets, domains, _ in parts:
+        for k, tet in zip(domains, tets):
+            new.Add(nm.Element3D(int(k), [ids[i] for i in tet]))
     mesh = Mesh(new)
     vertex_numbers = membrane_surface(mesh).vertex_numbers
     if len(vertex_numbers) != len(motion.vertex_numbers):
@@ -262,6 +334,38 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
                           symmetric=domain.symmetric, half_lengths=domain.half_lengths,
                           unit=domain.unit, curvature=deformation,
                           positive_faces=domain.positive_faces)
+
+
+def _fill(points, faces, index, triangles, domains, parameters):
+    """netgen's volume mesh of the `domains` (netgen domain numbers) alone, bounded by their
+    surface triangles (`triangles`: rows of indices into `points`; `index`: their face
+    descriptors, `faces` maps one to its (domin, domout, bcname)). Returns the tetrahedra (rows of
+    indices: into `points`, then ``len(points) + i`` for the new interior point i), their domain
+    numbers and the new interior points."""
+    import netgen.meshing as nm
+
+    part = nm.Mesh(dim=3)
+    numbers = {}  # face descriptor → the part's (the other side's domain dropped)
+    for k, (domin, domout, name) in faces.items():
+        inside, outside = (d if d in domains else 0 for d in (domin, domout))
+        if inside or outside:
+            numbers[k] = len(numbers) + 1
+            part.Add(nm.FaceDescriptor(surfnr=numbers[k], domin=inside, domout=outside,
+                                       bc=numbers[k]))
+            part.SetBCName(numbers[k] - 1, name)
+    mine = np.isin(index, list(numbers))
+    used = np.unique(triangles[mine])
+    ids = {int(i): part.Add(nm.MeshPoint(nm.Pnt(*points[i]))) for i in used}
+    for k, (a, b, c) in zip(index[mine], triangles[mine]):
+        part.Add(nm.Element2D(numbers[int(k)], [ids[int(a)], ids[int(b)], ids[int(c)]]))
+    part.GenerateVolumeMesh(parameters)
+    coordinates = np.asarray(part.Coordinates())
+    if not np.array_equal(coordinates[:len(used)], points[used]):
+        raise RuntimeError("netgen moved or renumbered the surface points of a remesh")
+    volume = part.Elements3D().NumPy()
+    number = np.concatenate([used, len(points) + np.arange(len(coordinates) - len(used))])
+    return (number[np.asarray(volume["nodes"])[:, :4] - 1], np.asarray(volume["index"]),
+            coordinates[len(used):])
 
 
 # ---------------------------------------------------------------------------------------------
