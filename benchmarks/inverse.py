@@ -64,8 +64,6 @@ FREQUENCIES = (500e3, 2e6)
 
 
 def electrodeform(workers: int) -> dict:
-    import tempfile
-
     from rbc_ngs import config
     from rbc_ngs.mechanics.constitutive import small_strain_moduli
 
@@ -77,23 +75,25 @@ def electrodeform(workers: int) -> dict:
     options = {"resolution": "coarse", "steps": 4, "tolerance": 1e-6, "max_iterations": 40,
                "acceleration": "aitken"}
     electrical = {k: v for k, v in dataclasses.asdict(e_true).items() if k != "frequency"}
-    rows = ["voltage_V,frequency_Hz,axial_um,transverse_um"]
-    for f in FREQUENCIES:
-        r = config.run("electrodeform", dict(options, frequency=f, electrical=electrical,
-                                             membrane=dataclasses.asdict(m_true)))
-        if not rows[1:]:
-            ref = r["reference_diameters_m"]
-            rows.append(f"0,{f:g},{ref[0] * 1e6:.9f},{ref[1] * 1e6:.9f}")
-        rows += [f"{s['voltage_V']:.9g},{f:g},{s['axial_m'] * 1e6:.9f},{s['transverse_m'] * 1e6:.9f}"
-                 for s in r["steps"] if s.get("scheduled", True)]
+    data = HERE / "inverse_electrodeform_synthetic.csv"  # made once, kept (the costly part)
+    if not data.exists():
+        rows = ["voltage_V,frequency_Hz,axial_um,transverse_um"]
+        for f in FREQUENCIES:
+            r = config.run("electrodeform", dict(options, frequency=f, electrical=electrical,
+                                                 membrane=dataclasses.asdict(m_true)))
+            if not rows[1:]:
+                ref = r["reference_diameters_m"]
+                rows.append(f"0,{f:g},{ref[0] * 1e6:.9f},{ref[1] * 1e6:.9f}")
+            rows += [f"{s['voltage_V']:.9g},{f:g},{s['axial_m'] * 1e6:.9f},"
+                     f"{s['transverse_m'] * 1e6:.9f}" for s in r["steps"] if s.get("scheduled", True)]
+        data.write_text(f"# synthetic: C = {truth['membrane_capacitance']:g} F/m², µ0 = "
+                        f"{truth['shear_modulus']:g} N/m, {options}\n" + "\n".join(rows) + "\n")
     client = None
     if workers:
         from dask.distributed import Client, LocalCluster
 
         client = Client(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True))
-    with tempfile.NamedTemporaryFile("w", suffix=".csv", delete=False) as f:
-        f.write("\n".join(rows) + "\n")
-    result = inverse.run_fit("electrodeform", f.name, list(truth), config=options, client=client)
+    result = inverse.run_fit("electrodeform", data, list(truth), config=options, client=client)
     result["truth"] = truth
     result["relative_errors"] = {k: result["estimates"][k] / v - 1 for k, v in truth.items()}
     print(inverse.summary(result), "\nrelative errors:", result["relative_errors"], flush=True)

@@ -124,8 +124,11 @@ def read_data(path, experiment: str) -> Measurement:
         if required not in col:
             raise ValueError(f"data: {path} has no column {required!r} (columns: {', '.join(header)})")
     load = col[load_name] * load_scale
-    if np.any(load < 0) or np.unique(load).size != load.size:
-        raise ValueError(f"data: {load_name} must be distinct values ≥ 0")
+    frequency = col["frequency_Hz"] if experiment == "electrodeform" and "frequency_Hz" in col else None
+    points = load[:, None] if frequency is None else np.column_stack([frequency, load])
+    if np.any(load < 0) or np.unique(points, axis=0).shape[0] != load.size:
+        raise ValueError(f"data: {load_name} must be distinct values ≥ 0"
+                         + ("" if frequency is None else " at each frequency_Hz"))
     names = [n for n in DIAMETERS if f"{n}_um" in col]
     diam, sigma = {}, {}
     for n in names:
@@ -138,7 +141,6 @@ def read_data(path, experiment: str) -> Measurement:
         raise ValueError(f"data: give errors for all of {', '.join(names)} or for none")
     if sigma and not all(np.all(s > 0) for s in sigma.values()):
         raise ValueError("data: every error (σ, or hi − lo) must be > 0")
-    frequency = col["frequency_Hz"] if experiment == "electrodeform" and "frequency_Hz" in col else None
     zero = load == 0.0
     reference = {n: float(diam[n][zero][0]) for n in names} if zero.any() else None
     keep = ~zero

@@ -104,6 +104,13 @@ def test_read_data_mills_and_errors(tmp_path):
     assert np.all(d.weights == 1.0)
     with pytest.raises(ValueError, match="force_pN"):
         inverse.read_data(f, "tweezers")
+    # a spectrum: the same voltages at two frequencies, one reference row
+    f.write_text("voltage_V,frequency_Hz,axial_um\n0,5e5,7.8\n1,5e5,9.0\n1,2e6,9.5\n")
+    d = inverse.read_data(f, "electrodeform")
+    assert list(d.load) == [1.0, 1.0] and list(d.frequency) == [5e5, 2e6]
+    f.write_text("voltage_V,frequency_Hz,axial_um\n1,5e5,9.0\n1,5e5,9.5\n")
+    with pytest.raises(ValueError, match="distinct values ≥ 0 at each frequency_Hz"):
+        inverse.read_data(f, "electrodeform")
     f.write_text("force_pN,axial_um,axial_err_um\n10,8.0,0\n")
     with pytest.raises(ValueError, match="error"):
         inverse.read_data(f, "tweezers")
