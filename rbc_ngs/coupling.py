@@ -325,6 +325,98 @@ def tension_nodal_loads(vertices, triangles, tension) -> np.ndarray:
     return loads
 
 
+def _cross_matrices(a) -> np.ndarray:
+    """S(a) with S(a) b = a × b, for a of shape (..., 3): shape (..., 3, 3)."""
+    z = np.zeros(a.shape[:-1])
+    return np.stack([np.stack([z, -a[..., 2], a[..., 1]], axis=-1),
+                     np.stack([a[..., 2], z, -a[..., 0]], axis=-1),
+                     np.stack([-a[..., 1], a[..., 0], z], axis=-1)], axis=-2)
+
+
+# c[k, j] = ∂e_k/∂x_j for the edge e_k = x_{k+2} − x_{k+1} opposite vertex k
+_EDGE_SIGNS = np.array([[0.0, -1.0, 1.0], [1.0, 0.0, -1.0], [-1.0, 1.0, 0.0]])
+
+
+def area_hessians(vertices, triangles) -> np.ndarray:
+    """∂²A_e/∂x_k∂x_j (dimensionless) of the flat triangles' areas, shape (m, 9, 9), rows and
+    columns (vertex k, component a) as 3 k + a.
+
+    With n = (x1 − x0) × (x2 − x0) = 2A n̂, ∂n/∂x_j = S(e_j) (S(a) b = a × b, e_j the edge
+    x_{j+2} − x_{j+1} opposite vertex j) and ∂A/∂x_k = −½ S(e_k) n̂ (:func:`area_gradients`):
+    ∂²A/∂x_k∂x_j = −S(e_k) (I − n̂ n̂ᵀ) S(e_j) / (4A) + ½ c_kj S(n̂), c_kj = ∂e_k/∂x_j = ±1, 0.
+    """
+    x = np.asarray(vertices, dtype=float)[np.asarray(triangles, dtype=np.int64)]
+    normal = np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0])
+    twice_area = np.linalg.norm(normal, axis=1)
+    unit = normal / twice_area[:, None]
+    edges = _cross_matrices(np.roll(x, -2, axis=1) - np.roll(x, -1, axis=1))   # S(e_k)
+    projector = np.eye(3) - unit[:, :, None] * unit[:, None, :]
+    hessian = -np.einsum("ekab,ebc,ejcd->ekajd", edges, projector, edges) \
+        / (2.0 * twice_area)[:, None, None, None, None]
+    hessian += 0.5 * _EDGE_SIGNS[None, :, None, :, None] \
+        * _cross_matrices(unit)[:, None, :, None, :]
+    return hessian.reshape(len(x), 9, 9)
+
+
+class MembraneTension:
+    """`model` plus the work of a frozen isotropic membrane stress t_e (N/m, one value per
+    triangle) on the area change, E_t(u) = Σ_e t_e (A_e(x) − A_e(X)), x = X + u: the energy of the
+    stress of eq. (5), δE_t = ∫_Γ t_Γ div_τ δs dA (eq. (3)), whose force −∂E_t/∂x is
+    :func:`tension_nodal_loads`.
+
+    As a dead load those forces miss their stiffness ∂²E_t/∂x² = Σ_e t_e ∂²A_e/∂x²
+    (:func:`area_hessians`), which for t < 0 is negative (the stress grows the area; with it
+    frozen, an in-plane compression); here it is part of the tangent, so Newton and its line
+    search see the total potential energy. The fixed point re-evaluates t_e on each new geometry,
+    as it does the tractions. Provides the interface of
+    :func:`rbc_ngs.mechanics.newton.solve_load_steps`: ``vertices``, ``energy(u)`` (the model's
+    terms, ``'tension'`` and ``'total'``), ``internal_force(u)``, ``tangent(u)`` (the model's
+    tangent with the tension's Hessian added to its sparse part); ``loads(u)`` are the tension's
+    nodal loads q_t (N), so that internal_force = model.internal_force − q_t.
+    """
+
+    def __init__(self, model, triangles, tension):
+        self.model = model
+        self.vertices = model.vertices
+        self.triangles = np.asarray(triangles, dtype=np.int64)
+        self.tension = np.asarray(tension, dtype=float)
+        if self.tension.shape != (len(self.triangles),) or not np.all(np.isfinite(self.tension)):
+            raise ValueError(f"tension must be a finite array of one value per triangle "
+                             f"({len(self.triangles)},) in N/m, got shape {self.tension.shape}")
+        self._reference_areas = self._areas(np.zeros_like(self.vertices))
+        dofs = (3 * self.triangles[:, :, None] + np.arange(3)).reshape(-1, 9)
+        self._rows = np.repeat(dofs, 9, axis=1).ravel()
+        self._cols = np.tile(dofs, (1, 9)).ravel()
+
+    def _areas(self, u):
+        x = (self.vertices + u)[self.triangles]
+        return 0.5 * np.linalg.norm(np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), axis=1)
+
+    def loads(self, u) -> np.ndarray:
+        """The tension's nodal loads q_t = −∂E_t/∂x (N, (n, 3)) at u."""
+        return tension_nodal_loads(self.vertices + u, self.triangles, self.tension)
+
+    def energy(self, u) -> dict:
+        energies = dict(self.model.energy(u))
+        energies["tension"] = float(self.tension @ (self._areas(u) - self._reference_areas))
+        energies["total"] += energies["tension"]
+        return energies
+
+    def internal_force(self, u) -> np.ndarray:
+        return self.model.internal_force(u) - self.loads(u)
+
+    def tangent(self, u):
+        import scipy.sparse as sp
+
+        from .mechanics.model import ShellTangent
+
+        K = self.model.tangent(u)
+        values = self.tension[:, None, None] * area_hessians(self.vertices + u, self.triangles)
+        n = K.sparse.shape[0]
+        stiffness = sp.csr_matrix((values.ravel(), (self._rows, self._cols)), shape=(n, n))
+        return ShellTangent(K.sparse + stiffness, K.volume_coefficient, K.volume_gradient)
+
+
 # ---------------------------------------------------------------------------------------------
 # fixed point
 # ---------------------------------------------------------------------------------------------

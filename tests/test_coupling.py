@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 from ngsolve import BND
 
-from rbc_ngs.coupling import (FixedPointError, MeshMotion, MeshQualityError, area_gradients,
-                              consistent_nodal_loads, continuation, extrapolate, fixed_point,
-                              remesh, split_voltage, tension_nodal_loads, voltage_schedule)
+from rbc_ngs.coupling import (FixedPointError, MembraneTension, MeshMotion, MeshQualityError,
+                              area_gradients, area_hessians, consistent_nodal_loads, continuation,
+                              extrapolate, fixed_point, remesh, split_voltage, tension_nodal_loads,
+                              voltage_schedule)
 from rbc_ngs.geometry import (CellShape, biconcave_profile, cell_surface, chamber_domain,
                               diameters, ellipsoid_domain, membrane_surface)
 from rbc_ngs.mechanics import ShellModel
@@ -109,6 +110,92 @@ def test_tension_loads_are_invariant_under_rigid_motions(cell):
     assert np.allclose(q_moved, q @ R.T, rtol=0, atol=1e-12 * scale)
     with pytest.raises(ValueError, match="tension"):
         tension_nodal_loads(x, t, tension[:-1])
+
+
+def test_area_hessians_match_finite_differences_of_the_gradients(cell):
+    x, t = cell.vertices, cell.triangles
+    H = area_hessians(x, t)
+    assert np.allclose(H, H.transpose(0, 2, 1), rtol=0, atol=1e-15)
+    rng = np.random.default_rng(7)
+    h = 1e-6 * 1e-6                                   # 1e-6 of the 1 µm elements
+    for _ in range(3):
+        dx = rng.normal(size=x.shape)
+        exact = np.einsum("eij,ej->ei", H, dx[t].reshape(-1, 9))
+        central = ((area_gradients(x + h * dx, t) - area_gradients(x - h * dx, t))
+                   / (2 * h)).reshape(-1, 9)
+        # central differences: truncation O(h²) ~ 1e-12, round-off ~1e-10 (measured 1.1e-10)
+        assert np.allclose(central, exact, rtol=0, atol=1e-8 * np.abs(exact).max())
+
+
+def test_area_hessians_respect_rigid_motions(cell):
+    """A(x) is invariant under rigid motions: its Hessian annihilates translations, maps the
+    infinitesimal rotation ω × x to ω × ∂A/∂x (the gradient rotates along), and follows a finite
+    rotation R as R H Rᵀ block by block."""
+    x, t = cell.vertices, cell.triangles
+    H, g = area_hessians(x, t), area_gradients(x, t)
+    scale = np.abs(H).max()
+    shift = np.tile([0.3, -1.0, 2.0], 3)
+    assert np.allclose(H @ shift, 0.0, rtol=0, atol=1e-12 * scale)
+    omega = np.array([0.2, 0.5, -1.0])
+    spin = np.cross(omega, x[t]).reshape(-1, 9)
+    assert np.allclose(np.einsum("eij,ej->ei", H, spin), np.cross(omega, g).reshape(-1, 9),
+                       rtol=0, atol=1e-12 * scale * 1e-5)
+    R = _rotation(8)
+    blocks = np.kron(np.eye(3), R)
+    assert np.allclose(area_hessians(x @ R.T + 2e-6, t), blocks @ H @ blocks.T, rtol=0,
+                       atol=1e-12 * scale)
+
+
+@pytest.fixture(scope="module")
+def tense(cell):
+    """The shell of the reference cell with a frozen tension of the size of eq. (5) at 2.5 V,
+    negative and varying from element to element, at a displaced state."""
+    model = ShellModel(cell.vertices, cell.triangles)
+    rng = np.random.default_rng(9)
+    tension = rng.uniform(-2e-4, -1e-5, len(cell.triangles))
+    u = 2e-8 * rng.normal(size=cell.vertices.shape)
+    return MembraneTension(model, cell.triangles, tension), u
+
+
+def test_membrane_tension_energy_force_and_tangent_are_consistent(tense):
+    """internal_force is the gradient of energy['total'] and the tangent (with its volume term)
+    the derivative of internal_force: central differences along random directions."""
+    wrapped, u = tense
+    model = wrapped.model
+    rng = np.random.default_rng(10)
+    h = 1e-11  # m, 1e-5 of the elements: measured errors 1.5e-8 (energy), 4e-9 (force)
+    f, K = wrapped.internal_force(u), wrapped.tangent(u)
+    for _ in range(3):
+        du = rng.normal(size=u.shape)
+        de = (wrapped.energy(u + h * du)["total"] - wrapped.energy(u - h * du)["total"]) / (2 * h)
+        assert de == pytest.approx(np.sum(f * du), rel=1e-7)
+        df = (wrapped.internal_force(u + h * du) - wrapped.internal_force(u - h * du)) / (2 * h)
+        Kdu = (K @ du.ravel()).reshape(-1, 3)
+        assert np.allclose(df, Kdu, rtol=0, atol=1e-7 * np.abs(Kdu).max())
+    # the tension's parts: energy Σ t (A − A0), force −q_t, stiffness Σ t ∂²A/∂x²
+    assert wrapped.energy(np.zeros_like(u))["tension"] == 0.0
+    e = wrapped.energy(u)
+    assert e["total"] == pytest.approx(model.energy(u)["total"] + e["tension"], rel=1e-14)
+    assert np.allclose(f, model.internal_force(u) - wrapped.loads(u), rtol=0, atol=0)
+    x = wrapped.vertices + u
+    assert np.allclose(wrapped.loads(u), tension_nodal_loads(x, wrapped.triangles,
+                                                             wrapped.tension), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="tension"):
+        MembraneTension(model, wrapped.triangles, wrapped.tension[:-1])
+
+
+def test_membrane_tension_is_invariant_under_rigid_motions(tense):
+    """E_t depends on the areas only: a rigid motion of the displaced state changes no energy, and
+    its stiffness annihilates the translations (the shell's own tangent does as well)."""
+    wrapped, u = tense
+    x = wrapped.vertices + u
+    R = _rotation(11)
+    moved = (x - x.mean(axis=0)) @ R.T + x.mean(axis=0) + 1e-6 - wrapped.vertices
+    assert wrapped.energy(moved)["tension"] == pytest.approx(wrapped.energy(u)["tension"],
+                                                             rel=1e-12)
+    stiffness = wrapped.tangent(u).sparse - wrapped.model.tangent(u).sparse
+    shift = np.tile([1.0, -0.5, 0.25], len(x))
+    assert np.abs(stiffness @ shift).max() <= 1e-12 * abs(stiffness).max()
 
 
 def test_volume_area_diameters_of_reference_cell(cell):

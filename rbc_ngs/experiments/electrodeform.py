@@ -236,10 +236,10 @@ class ElectroDeformation:
         # the nodal loads of a half sum to the reported force to round-off): 2p + 2 as in §5.1
         self.load_order = 2 * self.domain.order + 2
 
-    def loads(self, u, voltage: float) -> np.ndarray:
-        """Nodal loads (42) ∫ f_Γ λ_i dA of the Maxwell tractions on the curved membrane of the
-        electric mesh, geometry Γ(u), at potential Ψ (plus, with ``electrostatic_tension``, those
-        of eq. (5) on the shell's triangles)."""
+    def loads(self, u, voltage: float):
+        """Nodal loads (42) ∫ f_Γ λ_i dA (N, (n, 3)) of the Maxwell tractions on the curved
+        membrane of the electric mesh, geometry Γ(u), at potential Ψ, and the membrane stress
+        ⟨t_Γ⟩ of eq. (5) per shell triangle (N/m; None without ``electrostatic_tension``)."""
         from ..electric import MembraneFields, element_means, nodal_loads, solve_potential
 
         t0 = time.perf_counter()
@@ -252,11 +252,10 @@ class ElectroDeformation:
         fields = MembraneFields(solution)
         traction = fields.traction()
         load = nodal_loads(traction, self.domain.mesh, self.membrane, order=self.load_order)
+        tension = None
         if self.settings.electrostatic_tension:
             tension = element_means(fields.electrostatic_tension(), self.domain.mesh,
                                     self.load_order)
-            load = load + coupling.tension_nodal_loads(self.surface.vertices + u,
-                                                       self.surface.triangles, tension)
         self.last = {"fields": fields, "ndof": solution.ndof, "quality": quality}
         t3 = time.perf_counter()
         self.timings["motion"] += t1 - t0
@@ -264,22 +263,31 @@ class ElectroDeformation:
         self.timings["transfer"] += t3 - t2
         self.counts["mesh_updates"] += 1
         self.counts["electric_solves"] += 1
-        return load
+        return load, tension
 
-    def equilibrium(self, load, u_start, load_start):
-        """Equilibrium (40) under the dead load `load` from the equilibrium (u_start, load_start):
-        Newton along load_start + λ (load − load_start), λ: 0 → 1. Returns (u, Newton iterations)."""
+    def equilibrium(self, load, u_start, load_start, tension=None):
+        """Equilibrium (40) under the dead load `load` (+ the membrane stress `tension` frozen,
+        :class:`~rbc_ngs.coupling.MembraneTension`: its work on the area change is part of the
+        potential energy, so Newton sees its stiffness) from the equilibrium (u_start,
+        load_start), load_start the total electric load there (Maxwell + tension). Newton along
+        D + λ (load − D), λ: 0 → 1, where D balances u_start in this model (D = load_start − q_t,
+        q_t the tension's loads at u_start). Returns (u, Newton iterations, the total electric
+        load at u)."""
         from ..mechanics.newton import NewtonOptions, solve_load_steps
 
-        if np.array_equal(load, load_start):  # unchanged load: the start is the equilibrium
-            return u_start, 0
+        model = self.model if tension is None else \
+            coupling.MembraneTension(self.model, self.surface.triangles, tension)
+        start = load_start if tension is None else load_start - model.loads(u_start)
+        if np.array_equal(load, start):  # unchanged load: the start is the equilibrium
+            return u_start, 0, load_start
         t0 = time.perf_counter()
-        path = solve_load_steps(self.model, lambda lam: load_start + lam * (load - load_start),
+        path = solve_load_steps(model, lambda lam: start + lam * (load - start),
                                 [0.0, 1.0], self.constraints, u0=u_start, options=NewtonOptions())
         self.timings["mechanics"] += time.perf_counter() - t0
         self.counts["mechanical_solves"] += 1
-        equilibrium = path.steps[-1]
-        return equilibrium.u, equilibrium.newton_iterations
+        u = path.steps[-1].u
+        total = load if tension is None else load + model.loads(u)
+        return u, path.steps[-1].newton_iterations, total
 
     def step(self, state: State, voltage: float, bar=None) -> State:
         """One potential step by the fixed point of Fig. 4, from the converged `state`.
@@ -295,9 +303,8 @@ class ElectroDeformation:
         mech = {"u": state.u, "load": state.load, "newton": 0, "iteration": 0}
 
         def G(u):
-            load = self.loads(u, voltage)
-            mech["u"], its = self.equilibrium(load, mech["u"], mech["load"])
-            mech["load"] = load
+            load, tension = self.loads(u, voltage)
+            mech["u"], its, mech["load"] = self.equilibrium(load, mech["u"], mech["load"], tension)
             mech["newton"] += its
             mech["iteration"] += 1
             if bar is not None:
