@@ -219,23 +219,26 @@ def test_bad_inputs_name_the_field(changes, field):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(raises=coupling.FixedPointError, strict=True,
-                   reason="with the tension of eq. (5) the fixed point diverges (relative changes "
-                          "grow ×2–3 per iteration, measured 2e-3 → 0.44 in 10 iterations at 1 V "
-                          "on this mesh): a negative isotropic tension that the bending stiffness "
-                          "of the mesh-scale modes cannot resist; a load stiffness (45) or the "
-                          "paper's area conservation would be needed")
-def test_electrostatic_tension_grows_the_area(tiny):
+def test_electrostatic_tension_grows_the_area_and_the_fixed_point_converges(tiny):
     """⟨t_Γ⟩ = −¼ C |[Ψ]|² < 0 (eq. (5)) pushes the membrane towards larger area: at the same
-    voltage the cell's area grows more than under the Maxwell tractions alone, while the loads it
-    adds are self-equilibrated (the cell stays centred; the half-cell force is the Maxwell one).
-    The expected behaviour, which the coupled iteration does not reach today (xfail)."""
-    result = run(Settings(**dict(TINY, electrostatic_tension=True)))
-    plain, tense = tiny[0]["steps"][-1], result["steps"][-1]
-    assert tense["area_change"] > plain["area_change"] > 0
-    assert tense["applied_half_force_N"] == pytest.approx(tense["half_force_vector_N"][0],
-                                                          rel=1e-9)
-    assert result["inputs"]["electrostatic_tension"] is True
+    voltage the cell's area grows more than under the Maxwell tractions alone (measured 3.6e-2
+    against 1.8e-3 at 1 V), while the loads it adds are self-equilibrated (the half-cell force is
+    the Maxwell one: the applied load is the reported one). With the tension's stiffness in the
+    Newton solve the fixed point converges to a fixed point: the end point at δ = 1e-3 lies
+    within δ of the one at δ = 1e-6 (a contraction: its last change is below δ, the error of the
+    accepted state below the next change)."""
+    tense = run(Settings(**dict(TINY, electrostatic_tension=True)))
+    tight = run(Settings(**dict(TINY, electrostatic_tension=True, tolerance=1e-6)))
+    plain, last, exact = tiny[0]["steps"][-1], tense["steps"][-1], tight["steps"][-1]
+    assert last["area_change"] > 10 * plain["area_change"] > 0
+    assert last["applied_half_force_N"] == pytest.approx(last["half_force_vector_N"][0],
+                                                         rel=1e-9)
+    for key in ("axial_m", "transverse_m", "polar_m", "half_force_N"):
+        assert last[key] == pytest.approx(exact[key], rel=1e-3)
+    # a relative change δ of the coordinates changes the area by at most ~2δ
+    assert last["area_change"] == pytest.approx(exact["area_change"], abs=2e-3)
+    assert exact["relative_changes"][-1] < 1e-6
+    assert tense["inputs"]["electrostatic_tension"] is True
 
 
 def test_cli_bad_input_is_one_line_and_exit_2(capsys, tmp_path):

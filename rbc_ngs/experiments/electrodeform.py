@@ -10,10 +10,12 @@ Fig. 4 (:mod:`rbc_ngs.coupling`): electric problem (16) on the current geometry 
 (7)₂, (10) on the curved membrane → consistent nodal loads (42) ∫ f_Γ λ_i dA
 (:func:`rbc_ngs.electric.nodal_loads`) → Newton equilibrium (40) from the previous equilibrium →
 new geometry, until the relative change of the nodal coordinates is < δ. With
-``electrostatic_tension`` the loads of the membrane stress ⟨t_Γ⟩ = −¼ C ``|[Ψ]|²`` of eq. (5)
-(:func:`rbc_ngs.coupling.tension_nodal_loads`) are added; the paper drops it (§2.1). With it the
-fixed point diverged on the meshes tried (1 V, tiny chamber mesh: relative changes growing ×2–3
-per iteration), see benchmarks/RESULTS_electrodeform.md.
+``electrostatic_tension`` the membrane stress ⟨t_Γ⟩ = −¼ C ``|[Ψ]|²`` of eq. (5) is added (the
+paper drops it, §2.1): per fixed-point iteration t_e is evaluated on the current geometry, as the
+tractions are, and its work on the area change Σ_e t_e (A_e − A0_e) is part of the potential
+energy of the Newton solve (:class:`rbc_ngs.coupling.MembraneTension`), so that its negative
+stiffness is in the tangent; as a dead load (its nodal loads alone) the fixed point diverged. With
+Table 3's area modulus it grows the area by 16 % at 2.5 V, see benchmarks/RESULTS_electrodeform.md.
 
 The shell elements are the membrane triangles of the electric mesh. The full cell is modelled (the
 shell model needs a closed surface); the mesh is split by the plane x = 0 so that the half-cell
@@ -158,7 +160,8 @@ class Settings:
 
 @dataclasses.dataclass
 class State:
-    """A converged equilibrium: potential (V), displacement and nodal load (n, 3) (m, N), the
+    """A converged equilibrium: potential (V), displacement and nodal load (n, 3) (m, N; the
+    electric load under which it balances the shell: Maxwell, plus the tension's at u), the
     step's reported numbers (:meth:`ElectroDeformation.record`) and the (potential, displacement)
     of the converged states before it (the last PREDICTOR_DEGREE, oldest first), from which the next
     step is predicted."""
