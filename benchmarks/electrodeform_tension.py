@@ -38,35 +38,33 @@ SUMMARY = HERE / "electrodeform_runs" / "tension_end_point.json"
 
 
 def run_folder(work: Path, resolution: str, tension: bool) -> Path:
-    """The run's folder, computed unless it holds a finished or failed run (its state.json)."""
+    """The run's folder, computed unless it holds a finished (to Ψ_max) or failed run."""
     from rbc_ngs import coupling
     from rbc_ngs.experiments.electrodeform import Settings, simulate
     from rbc_ngs.mechanics.newton import ConvergenceError
 
+    settings = Settings(resolution=resolution, acceleration="aitken",
+                        electrostatic_tension=tension)
     folder = work / f"{resolution}_{'tension' if tension else 'off'}"
-    if not (folder / "state.json").is_file():
+    state = folder / "state.json"
+    done = (folder / "failed.txt").is_file() or (state.is_file() and json.loads(
+        state.read_text())["steps"][-1]["voltage_V"] == settings.voltage_max)
+    if not done:
         print(f"running {folder.name} ...", flush=True)
         try:
-            simulate(Settings(resolution=resolution, acceleration="aitken",
-                              electrostatic_tension=tension), out=folder, overwrite=True)
+            simulate(settings, out=folder, overwrite=True)
         except (coupling.FixedPointError, coupling.MeshQualityError, ConvergenceError) as error:
             (folder / "failed.txt").write_text(f"{type(error).__name__}: {error}\n")
     return folder
 
 
 def smallest_eigenvalues(tangent, constraints, count: int = 3) -> np.ndarray:
-    """The `count` smallest eigenvalues (N/m) of Tᵀ K T, K = sparse part + rank-one volume term."""
-    import scipy.sparse.linalg as spla
-
+    """The `count` smallest eigenvalues (N/m) of Tᵀ K T, K = sparse part + rank-one volume term
+    (dense: ≤ 6,100 dofs here, where Lanczos for the lowest end of this spectrum is slower)."""
     T = constraints.T
-    A = (T.T @ tangent.sparse @ T).tocsc()
     h = T.T @ tangent.volume_gradient
-    c = tangent.volume_coefficient
-    if A.shape[0] <= 2500:
-        return np.linalg.eigvalsh(A.toarray() + c * np.outer(h, h))[:count]
-    op = spla.LinearOperator(A.shape, matvec=lambda v: A @ v + c * h * (h @ v), dtype=float)
-    return np.sort(spla.eigsh(op, k=count, which="SA", tol=1e-8, maxiter=20000,
-                              return_eigenvectors=False))
+    A = (T.T @ tangent.sparse @ T).toarray() + tangent.volume_coefficient * np.outer(h, h)
+    return np.linalg.eigvalsh(A)[:count]
 
 
 def analyse(folder: Path) -> dict:
