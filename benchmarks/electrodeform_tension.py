@@ -9,7 +9,7 @@ folder is read, not re-run). From the last converged step of each run:
   axial / transverse / polar diameters, the total area change;
 - the largest local area change A_e/A0_e − 1 over the shell's triangles and the centroid of that
   triangle in the reference configuration (µm; x the field axis, z the cell's axis);
-- max |t|/K: the membrane stress ⟨t_Γ⟩ = −¼ C ``|[Ψ]|²`` of eq. (5) at the vertices against the
+- max −t/K: the membrane stress ⟨t_Γ⟩ = −¼ C ``|[Ψ]|²`` of eq. (5) at the vertices against the
   small-strain area modulus K of Table 3 (448 µN/m), whose ratio is the local area growth
   dA/A ≈ |t|/K that a uniform t of that size would cause;
 - the smallest eigenvalues of the constrained tangent Tᵀ K T (the six minimal constraints of the
@@ -122,7 +122,7 @@ def analyse(folder: Path) -> dict:
 def table(rows: dict) -> list[str]:
     lines = ["| resolution | tension (5) | Ψ (V) | F½ (pN) | applied F½ (pN) | axial / transverse "
              "/ polar (µm) | area change | largest local area change (at x, y, z µm) | max "
-             "``|t|``/K | λ_min shell / + tension (N/m) | fixed-point its (per step) | Newton its "
+             "−t/K | λ_min shell / + tension (N/m) | fixed-point its (per step) | Newton its "
              "| steps |", "|---" * 13 + "|"]
     for (resolution, on), r in rows.items():
         where = ", ".join(f"{c * 1e6:+.2f}" for c in r["max_local_area_change_at_m"])
