@@ -414,7 +414,10 @@ class MembraneTension:
         values = self.tension[:, None, None] * area_hessians(self.vertices + u, self.triangles)
         n = K.sparse.shape[0]
         stiffness = sp.csr_matrix((values.ravel(), (self._rows, self._cols)), shape=(n, n))
-        return ShellTangent(K.sparse + stiffness, K.volume_coefficient, K.volume_gradient)
+        # the stiffness's pattern lies in the shell's (a triangle's vertices are in its patch):
+        # the model's factorisation, which reuses that pattern, serves the sum as well
+        return ShellTangent(K.sparse + stiffness, K.volume_coefficient, K.volume_gradient,
+                            K.factorisation)
 
 
 # ---------------------------------------------------------------------------------------------
