@@ -10,10 +10,12 @@ Fig. 4 (:mod:`rbc_ngs.coupling`): electric problem (16) on the current geometry 
 (7)₂, (10) on the curved membrane → consistent nodal loads (42) ∫ f_Γ λ_i dA
 (:func:`rbc_ngs.electric.nodal_loads`) → Newton equilibrium (40) from the previous equilibrium →
 new geometry, until the relative change of the nodal coordinates is < δ. With
-``electrostatic_tension`` the loads of the membrane stress ⟨t_Γ⟩ = −¼ C ``|[Ψ]|²`` of eq. (5)
-(:func:`rbc_ngs.coupling.tension_nodal_loads`) are added; the paper drops it (§2.1). With it the
-fixed point diverged on the meshes tried (1 V, tiny chamber mesh: relative changes growing ×2–3
-per iteration), see benchmarks/RESULTS_electrodeform.md.
+``electrostatic_tension`` the membrane stress ⟨t_Γ⟩ = −¼ C ``|[Ψ]|²`` of eq. (5) is added (the
+paper drops it, §2.1): per fixed-point iteration t_e is evaluated on the current geometry, as the
+tractions are, and its work on the area change Σ_e t_e (A_e − A0_e) is part of the potential
+energy of the Newton solve (:class:`rbc_ngs.coupling.MembraneTension`), so that its negative
+stiffness is in the tangent; as a dead load (its nodal loads alone) the fixed point diverged. With
+Table 3's area modulus it grows the area by 16 % at 2.5 V, see benchmarks/RESULTS_electrodeform.md.
 
 The shell elements are the membrane triangles of the electric mesh. The full cell is modelled (the
 shell model needs a closed surface); the mesh is split by the plane x = 0 so that the half-cell
@@ -166,7 +168,8 @@ class Settings:
 
 @dataclasses.dataclass
 class State:
-    """A converged equilibrium: potential (V), displacement and nodal load (n, 3) (m, N), the
+    """A converged equilibrium: potential (V), displacement and nodal load (n, 3) (m, N; the
+    electric load under which it balances the shell: Maxwell, plus the tension's at u), the
     step's reported numbers (:meth:`ElectroDeformation.record`) and the (potential, displacement)
     of the converged states before it (the last PREDICTOR_DEGREE, oldest first), from which the next
     step is predicted."""
@@ -247,10 +250,10 @@ class ElectroDeformation:
         # the nodal loads of a half sum to the reported force to round-off): 2p + 2 as in §5.1
         self.load_order = 2 * self.domain.order + 2
 
-    def loads(self, u, voltage: float) -> np.ndarray:
-        """Nodal loads (42) ∫ f_Γ λ_i dA of the Maxwell tractions on the curved membrane of the
-        electric mesh, geometry Γ(u), at potential Ψ (plus, with ``electrostatic_tension``, those
-        of eq. (5) on the shell's triangles)."""
+    def loads(self, u, voltage: float):
+        """Nodal loads (42) ∫ f_Γ λ_i dA (N, (n, 3)) of the Maxwell tractions on the curved
+        membrane of the electric mesh, geometry Γ(u), at potential Ψ, and the membrane stress
+        ⟨t_Γ⟩ of eq. (5) per shell triangle (N/m; None without ``electrostatic_tension``)."""
         from ..electric import MembraneFields, element_means, membrane_sample
 
         t0 = time.perf_counter()
@@ -267,11 +270,10 @@ class ElectroDeformation:
         # the traction evaluated once: these loads and the reported half-cell force
         traction = membrane_sample(fields.traction(), self.domain.mesh, self.load_order)
         load = traction.nodal_loads(self.membrane)
+        tension = None
         if self.settings.electrostatic_tension:
             tension = element_means(fields.electrostatic_tension(), self.domain.mesh,
                                     self.load_order)
-            load = load + coupling.tension_nodal_loads(self.surface.vertices + u,
-                                                       self.surface.triangles, tension)
         self.last = {"fields": fields, "sample": traction, "potentials": potentials,
                      "ndof": solution.ndof, "quality": quality}
         t3 = time.perf_counter()
@@ -280,23 +282,31 @@ class ElectroDeformation:
         self.timings["transfer"] += t3 - t2
         self.counts["mesh_updates"] += 1
         self.counts["electric_solves"] += 1
-        return load
+        return load, tension
 
-    def equilibrium(self, load, u_start, load_start, options: dict | None = None):
-        """Equilibrium (40) under the dead load `load` from the state (u_start, load_start):
-        Newton (`options`: :class:`~rbc_ngs.mechanics.newton.NewtonOptions` fields, default its
-        defaults) along load_start + λ (load − load_start), λ: 0 → 1. Returns (u, Newton
-        iterations)."""
+    def equilibrium(self, load, u_start, load_start, tension=None, options: dict | None = None):
+        """Equilibrium (40) under the dead load `load` (+ the membrane stress `tension` frozen,
+        :class:`~rbc_ngs.coupling.MembraneTension`: its work on the area change is part of the
+        potential energy, so Newton sees its stiffness) from the state (u_start, load_start),
+        load_start the total electric load there (Maxwell + tension). Newton (`options`:
+        :class:`~rbc_ngs.mechanics.newton.NewtonOptions` fields, default its defaults) along
+        D + λ (load − D), λ: 0 → 1, where D is load_start in this model (D = load_start − q_t,
+        q_t the tension's loads at u_start). Returns (u, Newton iterations, the total electric
+        load at u)."""
         from ..mechanics.newton import NewtonOptions, solve_load_steps
 
+        model = self.model if tension is None else \
+            coupling.MembraneTension(self.model, self.surface.triangles, tension)
+        start = load_start if tension is None else load_start - model.loads(u_start)
         t0 = time.perf_counter()
-        path = solve_load_steps(self.model, lambda lam: load_start + lam * (load - load_start),
+        path = solve_load_steps(model, lambda lam: start + lam * (load - start),
                                 [0.0, 1.0], self.constraints, u0=u_start,
                                 options=NewtonOptions(**(options or {})))
         self.timings["mechanics"] += time.perf_counter() - t0
         self.counts["mechanical_solves"] += 1
-        equilibrium = path.steps[-1]
-        return equilibrium.u, equilibrium.newton_iterations
+        u = path.steps[-1].u
+        total = load if tension is None else load + model.loads(u)
+        return u, path.steps[-1].newton_iterations, total
 
     def step(self, state: State, voltage: float, bar=None) -> State:
         """One potential step by the fixed point of Fig. 4, from the converged `state`.
@@ -315,9 +325,10 @@ class ElectroDeformation:
                    * float(np.linalg.norm(reference))}
 
         def G(u):
-            load = self.loads(u, voltage)
-            mech["u"], its = self.equilibrium(load, mech["u"], mech["load"], inexact)
-            mech["load"] = load
+            load, mech["tension"] = self.loads(u, voltage)
+            mech["maxwell"] = load
+            mech["u"], its, mech["load"] = self.equilibrium(load, mech["u"], mech["load"],
+                                                            mech["tension"], inexact)
             mech["newton"] += its
             mech["iteration"] += 1
             if bar is not None:
@@ -348,7 +359,8 @@ class ElectroDeformation:
             self.remesh(state.u)
             result = solve()
         # the accepted state: the equilibrium under its loads to the full tolerance
-        u, its = self.equilibrium(mech["load"], result.solution, mech["load"])
+        u, its, mech["load"] = self.equilibrium(mech["maxwell"], result.solution, mech["load"],
+                                                mech["tension"])
         mech["newton"] += its
         new = State(float(voltage), u, mech["load"], history=tuple(known[-PREDICTOR_DEGREE:]))
         self._report_fields()
