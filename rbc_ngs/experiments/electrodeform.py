@@ -320,6 +320,8 @@ class ElectroDeformation:
         follows only if the fresh mesh fails as well). All evaluations of the map count as
         fixed-point iterations."""
         mech = {"u": state.u, "load": state.load, "newton": 0, "iteration": 0}
+        # a step starts with the solver state a resumed run starts with (nothing kept)
+        self.model.forget_factorisation()
         reference = self.surface.vertices - self.surface.vertices.mean(axis=0)
         inexact = {"correction_tol": INNER_ACCURACY * self.settings.tolerance
                    * float(np.linalg.norm(reference))}

@@ -470,6 +470,12 @@ class ShellModel:
             df += (force(z + t * nonlinear) - force(z - t * nonlinear)) / (2.0 * t)
         return df.reshape(-1, 3) * FORCE
 
+    def forget_factorisation(self) -> None:
+        """Start the next tangent solves afresh: no factorisation of an earlier tangent is kept to
+        precondition them (:class:`SparseLDLT`), e.g. so that a run resumed from a checkpoint
+        repeats the uninterrupted one."""
+        self._factorisation = SparseLDLT()
+
     def tangent(self, u):
         """Consistent tangent (eqs 44-46, A.15-A.16) as a :class:`ShellTangent` (SI)."""
         x = self._positions(u)
