@@ -65,11 +65,6 @@ RESOLUTIONS = {
 # medium path, linear beat quadratic from the fourth step on (prediction errors 2.0-7.0e-2 against
 # 2.6-9.7e-2 of the coordinates: the steps grow faster than the path stays polynomial)
 PREDICTOR_DEGREE = 1
-# Newton inside the fixed point: the equilibrium of an iterate that is not accepted is needed only
-# to well below δ (a correction below this fraction of δ |X| ends it; in the quadratic phase the
-# error left is far smaller than the last correction); the accepted state is then solved to the
-# default tolerance under its own loads
-INNER_ACCURACY = 0.1
 CHAMBER_MESHES = ("mirrored", "netgen")
 REMESH_QUALITY = 0.3  # remesh after a converged step whose mesh quality fell below this
 # the electric solver of the fixed point (benchmarks/RESULTS_electric_reuse.md measured the choice)
@@ -284,12 +279,11 @@ class ElectroDeformation:
         self.counts["electric_solves"] += 1
         return load, tension
 
-    def equilibrium(self, load, u_start, load_start, tension=None, options: dict | None = None):
+    def equilibrium(self, load, u_start, load_start, tension=None):
         """Equilibrium (40) under the dead load `load` (+ the membrane stress `tension` frozen,
         :class:`~rbc_ngs.coupling.MembraneTension`: its work on the area change is part of the
         potential energy, so Newton sees its stiffness) from the state (u_start, load_start),
-        load_start the total electric load there (Maxwell + tension). Newton (`options`:
-        :class:`~rbc_ngs.mechanics.newton.NewtonOptions` fields, default its defaults) along
+        load_start the total electric load there (Maxwell + tension). Newton along
         D + λ (load − D), λ: 0 → 1, where D is load_start in this model (D = load_start − q_t,
         q_t the tension's loads at u_start). Returns (u, Newton iterations, the total electric
         load at u)."""
@@ -301,7 +295,7 @@ class ElectroDeformation:
         t0 = time.perf_counter()
         path = solve_load_steps(model, lambda lam: start + lam * (load - start),
                                 [0.0, 1.0], self.constraints, u0=u_start,
-                                options=NewtonOptions(**(options or {})))
+                                options=NewtonOptions())
         self.timings["mechanics"] += time.perf_counter() - t0
         self.counts["mechanical_solves"] += 1
         u = path.steps[-1].u
@@ -322,15 +316,12 @@ class ElectroDeformation:
         mech = {"u": state.u, "load": state.load, "newton": 0, "iteration": 0}
         # a step starts with the solver state a resumed run starts with (nothing kept)
         self.model.forget_factorisation()
-        reference = self.surface.vertices - self.surface.vertices.mean(axis=0)
-        inexact = {"correction_tol": INNER_ACCURACY * self.settings.tolerance
-                   * float(np.linalg.norm(reference))}
 
         def G(u):
             load, mech["tension"] = self.loads(u, voltage)
             mech["maxwell"] = load
             mech["u"], its, mech["load"] = self.equilibrium(load, mech["u"], mech["load"],
-                                                            mech["tension"], inexact)
+                                                            mech["tension"])
             mech["newton"] += its
             mech["iteration"] += 1
             if bar is not None:
@@ -360,11 +351,8 @@ class ElectroDeformation:
                 raise
             self.remesh(state.u)
             result = solve()
-        # the accepted state: the equilibrium under its loads to the full tolerance
-        u, its, mech["load"] = self.equilibrium(mech["maxwell"], result.solution, mech["load"],
-                                                mech["tension"])
-        mech["newton"] += its
-        new = State(float(voltage), u, mech["load"], history=tuple(known[-PREDICTOR_DEGREE:]))
+        new = State(float(voltage), result.solution, mech["load"],
+                    history=tuple(known[-PREDICTOR_DEGREE:]))
         self._report_fields()
         new.record = self.record(new, result.changes, mech["iteration"], mech["newton"])
         t0 = time.perf_counter()

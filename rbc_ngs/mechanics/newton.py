@@ -22,8 +22,7 @@ damped by a backtracking (Armijo) line search on the total potential energy
 
 (``+inf`` for an inadmissible state, which is then rejected). The iterations of a sub-step start
 from the secant predictor (the last accepted sub-step extrapolated) when that state is admissible.
-A sub-step has converged when both the reduced residual and the last correction are small (or, for
-an inexact solve, when a correction is below the absolute ``correction_tol``); it has
+A sub-step has converged when both the reduced residual and the last correction are small; it has
 failed on too many iterations, a failed line search, a growing residual or a singular tangent.
 
 The residual test is ``|Tᵀ r| ≤ max(residual_tol · max(|Tᵀ q_ext|, |Tᵀ r₀|), residual_tol ·
@@ -140,9 +139,6 @@ class NewtonOptions:
     armijo: float = 1e-4            # sufficient-decrease constant of the line search
     max_backtracks: int = 10        # step-length halvings of the line search
     divergence: float = 1e4         # a residual this many times the sub-step's first one fails
-    # inexact solves (e.g. inside a fixed point): a sub-step has also converged once a correction
-    # is smaller than this (m, Euclidean norm over all dofs); None: the residual test only
-    correction_tol: float | None = None
 
     def __post_init__(self):
         for name in ("residual_tol", "displacement_tol", "armijo", "reference_strain"):
@@ -157,9 +153,6 @@ class NewtonOptions:
             raise ValueError(f"growth must be >= 1, got {self.growth!r}")
         if not self.divergence > 1.0:
             raise ValueError(f"divergence must be > 1, got {self.divergence!r}")
-        if self.correction_tol is not None and not self.correction_tol > 0.0:
-            raise ValueError(f"correction_tol must be None or > 0 (m), got "
-                             f"{self.correction_tol!r}")
 
 
 @dataclasses.dataclass
@@ -323,9 +316,6 @@ class _Solver:
                     raise _SubstepFailed(f"residual diverged ({history[-1]:.3e})")
                 if history[-1] <= tol and np.abs(step).max() <= \
                         self.opt.displacement_tol * np.abs(u - u_start).max():
-                    return u, iteration, history
-                if self.opt.correction_tol is not None and \
-                        np.linalg.norm(step) <= self.opt.correction_tol:
                     return u, iteration, history
             raise _SubstepFailed(f"no convergence in {self.opt.max_iterations} iterations "
                                  f"(residual {history[-1]:.3e}, tolerance {tol:.3e})")
