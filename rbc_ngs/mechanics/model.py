@@ -102,12 +102,11 @@ class SparseLDLT:
     """Solves with symmetric sparse matrices (scipy CSR), one after another, as Newton needs them.
 
     Factorisation: NGSolve's sparse LDL^T (``sparsecholesky``: minimum-degree ordering, both
-    cores); on the membrane tangents 2-3x faster than SuperLU's LU (paper mesh, 6,096 dofs: 0.25 s
-    against 0.6 s).  The NGSolve matrix keeps the union of the sparsity patterns seen (entries that
+    cores), in place of SuperLU's LU (benchmarks/electrodeform.py --compare prints the cost per
+    mechanical solve).  The NGSolve matrix keeps the union of the sparsity patterns seen (entries that
     cancel to zero drop out of scipy's products) and is refilled, not rebuilt.
     Reuse: Newton's tangents change little from one iteration (or solve) to the next, so a new
-    matrix is first solved by conjugate gradients preconditioned with the last factorisation (a
-    relative change of 1e-3 of the tangent costs about 8 iterations); if that needs more than
+    matrix is first solved by conjugate gradients preconditioned with the last factorisation; if that needs more than
     `max_krylov` iterations the new matrix is factorised (and then used for later ones), and
     after a solve that needed more than half of them the next matrix is factorised directly.
     Every solve is checked: a relative residual above `tol` after CG, or after one step of
@@ -131,22 +130,14 @@ class SparseLDLT:
 
         n = A.shape[0]
         coo = A.tocoo()
-        keys = coo.row.astype(np.int64) * n + coo.col
-        if self._keys is not None:
-            where = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
-            if np.array_equal(self._keys[where], keys):
-                values = np.zeros(self._keys.size)
-                values[where] = coo.data
-                self._matrix.AsVector().FV().NumPy()[:] = values
-                return
-            keys = np.union1d(self._keys, keys)
-        else:
-            keys = np.sort(keys)
-        values = np.zeros(keys.size)
-        values[np.searchsorted(keys, coo.row.astype(np.int64) * n + coo.col)] = coo.data
-        rows, cols = np.divmod(keys, n)
-        self._matrix = SparseMatrixd.CreateFromCOO(rows, cols, values, n, n)
-        self._keys = keys
+        entries = coo.row.astype(np.int64) * n + coo.col
+        if self._keys is None or not np.all(np.isin(entries, self._keys)):  # a new pattern
+            self._keys = np.union1d(entries, entries if self._keys is None else self._keys)
+            rows, cols = np.divmod(self._keys, n)
+            self._matrix = SparseMatrixd.CreateFromCOO(rows, cols, np.zeros(self._keys.size), n, n)
+        values = np.zeros(self._keys.size)
+        values[np.searchsorted(self._keys, entries)] = coo.data
+        self._matrix.AsVector().FV().NumPy()[:] = values
 
     def __call__(self, A):
         """solve(b) -> A^-1 b for the symmetric CSR matrix `A`."""
