@@ -20,7 +20,8 @@ membrane is the reference (curved) surface plus the piecewise linear interpolant
 displacements, before and after a :func:`remesh`. Its vertices are exactly the shell's vertices; between
 them the reference curvature (a bump of size O(h²κ) over each flat shell triangle) is carried along
 unrotated — an O(h²) geometric inconsistency, the same order as the flat shell facets themselves.
-The extension operator is updated after every converged potential step (:meth:`MeshMotion.rebase`).
+The extension operator is updated to the converged configuration when a potential step starts
+(:meth:`MeshMotion.rebase`).
 """
 from __future__ import annotations
 
@@ -35,6 +36,8 @@ from .geometry import LENGTH_UNIT
 
 ACCELERATIONS = ("none", "aitken", "anderson")
 EXTENSIONS = ("harmonic", "stiffened")
+# a remeshed cell whose worst curved element has a smaller mean ratio is filled again (remesh)
+SLIVER_QUALITY = 0.1
 
 
 # ---------------------------------------------------------------------------------------------
@@ -93,7 +96,7 @@ class MeshMotion:
     the mesh's deformation is then that curvature plus the extension.
 
     Updated reference: the extension operator is assembled on a *base* configuration, initially
-    the reference mesh; :meth:`rebase` (called after each converged potential step) re-assembles
+    the reference mesh; :meth:`rebase` (called when a potential step starts) re-assembles
     it on the current configuration, and later displacements are extended as increments from
     the base. Large deformations are thus reached in small, nearly linear increments, while within
     one potential step the operator is fixed and the fixed-point map stays continuous (for the
@@ -155,7 +158,8 @@ class MeshMotion:
 
     def _assemble(self):
         """Assemble and factorise the extension operator on the base configuration."""
-        from ngsolve import BilinearForm, GridFunction, InnerProduct, L2, Grad, Sym, div, dx
+        from ngsolve import (BilinearForm, GridFunction, InnerProduct, L2, Grad, Sym, TaskManager,
+                             div, dx)
 
         u, v = self.space.TnT()
         if self.extension == "harmonic":
@@ -170,14 +174,18 @@ class MeshMotion:
         self.mesh.SetDeformation(self._base)
         a = BilinearForm(self.space, symmetric=True)
         a += form * dx
-        a.Assemble()
+        with TaskManager():
+            a.Assemble()
+            self._inverse = a.mat.Inverse(self.space.FreeDofs(), inverse="sparsecholesky")
         self.mesh.SetDeformation(self.deformation)
         self._matrix = a.mat
-        self._inverse = a.mat.Inverse(self.space.FreeDofs(), inverse="sparsecholesky")
 
     def _jacobians(self) -> np.ndarray:
         """Jacobian matrices of the (possibly deformed) element maps at all quadrature points."""
-        return np.asarray(self._jacobian(self._points)).reshape(-1, 3, 3)
+        from ngsolve import TaskManager
+
+        with TaskManager():
+            return np.asarray(self._jacobian(self._points)).reshape(-1, 3, 3)
 
     def quality(self) -> float:
         """Minimum relative element quality of the currently deformed mesh (against the reference).
@@ -195,6 +203,8 @@ class MeshMotion:
         its base configuration) if the quality falls below `min_quality`; the remedies are smaller
         increments and :func:`remesh` (between potential steps, from a valid configuration).
         """
+        from ngsolve import TaskManager
+
         start = time.perf_counter()
         d = np.asarray(displacement, dtype=float)
         if d.shape != (len(self.vertex_numbers), 3) or not np.all(np.isfinite(d)):
@@ -204,8 +214,9 @@ class MeshMotion:
         increment = self._increment
         increment.vec.FV().NumPy()[:] = values.ravel()
         residual = increment.vec.CreateVector()
-        residual.data = -(self._matrix * increment.vec)
-        increment.vec.data += self._inverse * residual
+        with TaskManager():
+            residual.data = -(self._matrix * increment.vec)
+            increment.vec.data += self._inverse * residual
         gf = self.deformation
         gf.vec.data = self._base.vec
         self._vertex_values(gf)[:] += increment.vec.FV().NumPy().reshape(3, -1)
@@ -228,6 +239,11 @@ class MeshMotion:
         self._base_displacement = self._displacement
         self._assemble()
 
+    @property
+    def base_displacement(self) -> np.ndarray:
+        """The membrane displacement (n, 3), m, of the base configuration."""
+        return self._base_displacement
+
     def state(self) -> dict:
         """The base configuration: ``{"deformation": (3, ndof) mesh units, "displacement": (n, 3) m}``
         (ndof: the dofs per component of the deformation's space, nv at order 1)."""
@@ -249,8 +265,9 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     Every surface element (membrane, outer faces, interior cuts) is kept, its vertices at their
     current positions (mesh moved by `motion`), and netgen fills the volume anew (`maxh`, m, the
     far-field size): the medium by its Delaunay mesher, the cell (the domains of material
-    ``cell``) by both its Delaunay mesher and its advancing front, keeping the fill whose worst
-    curved element (:func:`shape_quality`) is better. The cell is thin and, once stretched, its
+    ``cell``) by its Delaunay mesher and, if that fill's worst curved element
+    (:func:`shape_quality`) is a sliver (below SLIVER_QUALITY), also by its advancing front
+    (several times slower), keeping the better fill. The cell is thin and, once stretched, its
     membrane triangles are long; from its surface points alone either fill can make slivers
     spanning it from membrane to membrane that the curved membrane or the next mesh motion
     inverts, and neither fill is always the better one: worst curved element Delaunay / advancing
@@ -294,10 +311,14 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     # points are kept exact
     medium = fill(set(range(1, len(materials) + 1)) - cell, True, points)
     points = np.concatenate([points, medium[2]])
-    candidates = [_assemble(domain, motion, curvature, faces, index, triangles, materials,
-                            points, [medium, fill(cell, delaunay, points)])
-                  for delaunay in (True, False)]
-    quality, new = max(((shape_quality(c.mesh), c) for c in candidates), key=lambda c: c[0])
+    candidates = []
+    for delaunay in (True, False):
+        new = _assemble(domain, motion, curvature, faces, index, triangles, materials, points,
+                        [medium, fill(cell, delaunay, points)])
+        candidates.append((shape_quality(new.mesh), new))
+        if candidates[0][0] >= SLIVER_QUALITY:
+            break
+    quality, new = max(candidates, key=lambda c: c[0])
     if quality <= 0.0:  # a bump of the curved membrane larger than its tetrahedron's height
         raise MeshQualityError(f"remeshing made an inverted curved element (mean ratio "
                                f"{quality:.3g}); take a smaller step from the last remesh")

@@ -138,28 +138,32 @@ def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, monkeypatch):
 
 
 def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
-    # remesh after every converged step (threshold 1: the quality of a moved mesh is < 1).
-    # On the netgen chamber mesh: netgen's volume mesh of a mirror-symmetric surface is decided
-    # by round-off ties, so a crashed run's remesh and the uninterrupted one's differ (the steps
-    # then agree to the discretisation, 5e-5 relative, not to round-off)
+    # remesh before every step after the first (threshold 1: the quality of a moved mesh is < 1;
+    # the last step's mesh is not remeshed: no step follows). On the netgen chamber mesh:
+    # netgen's volume mesh of a mirror-symmetric surface is decided by round-off ties, so a
+    # crashed run's remesh and the uninterrupted one's differ (the steps then agree to the
+    # discretisation, 5e-5 relative, not to round-off)
     monkeypatch.setattr(electrodeform, "REMESH_QUALITY", 1.0)
-    netgen = dict(TINY, chamber_mesh="netgen")
+    netgen = dict(TINY, chamber_mesh="netgen", steps=3)
     uninterrupted = run(Settings(**netgen))
     assert uninterrupted["counts"]["remeshes"] == 2
     # the same mechanics on another electric mesh: same physics up to the electric discretisation
-    for a, b in zip(uninterrupted["steps"], tiny[0]["steps"]):
-        assert a["axial_m"] == pytest.approx(b["axial_m"], rel=1e-2)
+    assert uninterrupted["steps"][-1]["axial_m"] == pytest.approx(tiny[0]["steps"][-1]["axial_m"],
+                                                                  rel=1e-2)
     original = electrodeform._checkpoint
+    checkpoints = []
 
-    def crash_after_first(*args):
-        original(*args)
-        raise KeyboardInterrupt
+    def crash_after_second(*args):
+        checkpoints.append(original(*args))
+        if len(checkpoints) == 2:  # the second step started on a remeshed mesh
+            raise KeyboardInterrupt
+        return checkpoints[-1]
 
-    monkeypatch.setattr(electrodeform, "_checkpoint", crash_after_first)
+    monkeypatch.setattr(electrodeform, "_checkpoint", crash_after_second)
     with pytest.raises(KeyboardInterrupt):
         run(Settings(**netgen), out=tmp_path)
     monkeypatch.setattr(electrodeform, "_checkpoint", original)
-    assert (tmp_path / "electric_mesh_000.vol").exists()
+    assert (tmp_path / "electric_mesh_001.vol").exists()
     resumed = run(Settings(**netgen), out=tmp_path, resume=True)
     assert _same(_table(resumed["steps"]), _table(uninterrupted["steps"]))
 
@@ -171,12 +175,15 @@ def test_degraded_mesh_inside_a_step_is_remeshed_not_split():
     zero = np.zeros_like(problem.surface.vertices)
     first = problem.step(electrodeform.State(0.0, zero, zero), 0.5)
     assert problem.counts["remeshes"] == 0
+    problem._prepare_mesh(first.u)  # as the next step starts: the motion's base is first.u
     problem.motion.min_quality = 1.0 - 1e-13
     second = problem.step(first, 1.0)
     assert second.voltage == 1.0 and problem.counts["remeshes"] == 1
     assert second.record["relative_changes"][-1] < 1e-3
     # a fresh mesh (quality 1 at its base) is not remeshed again: the step fails (and
     # continuation splits it)
+    problem.motion.min_quality = 0.1
+    problem.motion.apply(second.u)
     problem.remesh(second.u)
     problem.motion.min_quality = 1.0 - 1e-13
     with pytest.raises(coupling.MeshQualityError):
@@ -185,8 +192,8 @@ def test_degraded_mesh_inside_a_step_is_remeshed_not_split():
 
 
 def test_a_failed_remesh_after_a_converged_step_keeps_the_step(monkeypatch):
-    # remesh after every step (threshold 1), but no valid new mesh can be made: the converged
-    # step stands and the moved mesh goes on (rebased), as the next step shows
+    # remesh before every step after the first (threshold 1), but no valid new mesh can be made:
+    # the converged step stands and the moved mesh goes on (rebased), as the next step shows
     def no_mesh(*args, **kwargs):
         raise coupling.MeshQualityError("remeshing made an inverted curved element")
 
@@ -195,9 +202,9 @@ def test_a_failed_remesh_after_a_converged_step_keeps_the_step(monkeypatch):
     problem = electrodeform.ElectroDeformation(Settings(**TINY))
     zero = np.zeros_like(problem.surface.vertices)
     first = problem.step(electrodeform.State(0.0, zero, zero), 0.5)
+    second = problem.step(first, 1.0)
     assert problem.counts["remeshes"] == 0
     assert np.array_equal(problem.motion.state()["displacement"], first.u)  # rebased there
-    second = problem.step(first, 1.0)
     assert second.voltage == 1.0 and second.record["relative_changes"][-1] < 1e-3
 
 

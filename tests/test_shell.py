@@ -212,6 +212,42 @@ def test_sparse_ldlt_reuses_its_factorisation_and_refuses_singular_matrices():
         factorise(laplacian.tocsr())(rng.standard_normal(n))
 
 
+def test_sparse_ldlt_reduces_on_a_fixed_pattern_and_solves_the_rank_one_term():
+    """reduce(K, T) equals the product T^T K T and keeps the entries that cancel to zero (a tied
+    pair with coefficients ±1 under a K whose four entries cancel); the solves of A + c h h^T by
+    factorisation and by CG with it meet the residual contract against the dense matrix."""
+    from rbc_ngs.experiments.electrodeform import minimal_constraints
+    from rbc_ngs.mechanics.model import SparseLDLT
+
+    X, f = icosphere_cell(2)
+    model = ShellModel(X, f, MembraneParameters())
+    T = minimal_constraints(X).T
+    K = model.tangent(0.01 * X)
+    factorise = SparseLDLT()
+    A = factorise.reduce(K.sparse, T)
+    assert abs(A - T.T @ K.sparse @ T).max() <= 1e-12 * abs(K.sparse).max()
+    # values (on K's pattern) whose product cancels on the tied pair: the pattern must stay
+    tied = np.flatnonzero(np.abs(T).sum(axis=0).A1 == 2)
+    assert tied.size == 1
+    zero = K.sparse.copy()
+    first, second = np.flatnonzero(T[:, tied[0]].toarray().ravel())
+    zero[first, first], zero[second, second] = 1.0, -1.0   # (±1)² K_ff + (±1)² K_ss = 0
+    assert np.array_equal(zero.indices, K.sparse.indices)
+    cancelled = factorise.reduce(zero, T)
+    assert cancelled[tied[0], tied[0]] == 0.0
+    assert (T.T @ zero @ T).nnz < cancelled.nnz   # scipy's product drops that entry
+    assert np.array_equal(cancelled.indices, A.indices) and np.array_equal(cancelled.indptr,
+                                                                           A.indptr)
+    rng = np.random.default_rng(3)
+    h, c = T.T @ K.volume_gradient, K.volume_coefficient
+    dense = A.toarray() + c * np.outer(h, h)
+    for scale in (1.0, 1.0 + 1e-6):      # factorised, then CG with that factorisation
+        b = rng.standard_normal(A.shape[0])
+        y = factorise(A * scale, h, c * scale)(b)
+        assert np.linalg.norm(dense * scale @ y - b) <= factorise.tol * np.linalg.norm(b)
+    assert factorise.counts["factorisations"] == 1 and factorise.counts["krylov_iterations"] > 0
+
+
 def test_inadmissible_state_propagates():
     v, f = icosphere(2, 3e-6)
     model = ShellModel(v, f, MembraneParameters())

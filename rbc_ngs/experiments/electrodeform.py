@@ -66,10 +66,12 @@ RESOLUTIONS = {
 # 2.6-9.7e-2 of the coordinates: the steps grow faster than the path stays polynomial)
 PREDICTOR_DEGREE = 1
 CHAMBER_MESHES = ("mirrored", "netgen")
-REMESH_QUALITY = 0.3  # remesh after a converged step whose mesh quality fell below this
-# the electric solver of the fixed point (benchmarks/RESULTS_electric_reuse.md measured the choice)
+REMESH_QUALITY = 0.3  # remesh before a step whose start's mesh quality fell below this
+# the electric solver of the fixed point (benchmarks/RESULTS_electric_reuse.md measured the
+# choice); in NGSolve's TaskManager on all the threads ngsolve.SetNumThreads allows (a study's
+# worker: its share of the cores), which on the idle 2 cores halves each solve
 ELECTRIC_SOLVER = dict(solver="cg", preconditioner="two_level_patches", refresh_iterations=40,
-                       parallel=False)
+                       parallel=True)
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
          "average_fixed_point_iterations": 3.4,
          # §5.1: the paper's COMSOL value for the ellipsoid of the 2.5 V diameters (this package's
@@ -249,6 +251,8 @@ class ElectroDeformation:
         """Nodal loads (42) ∫ f_Γ λ_i dA (N, (n, 3)) of the Maxwell tractions on the curved
         membrane of the electric mesh, geometry Γ(u), at potential Ψ, and the membrane stress
         ⟨t_Γ⟩ of eq. (5) per shell triangle (N/m; None without ``electrostatic_tension``)."""
+        from ngsolve import TaskManager
+
         from ..electric import MembraneFields, element_means, membrane_sample
 
         t0 = time.perf_counter()
@@ -263,7 +267,8 @@ class ElectroDeformation:
         t2 = time.perf_counter()
         fields = MembraneFields(solution)
         # the traction evaluated once: these loads and the reported half-cell force
-        traction = membrane_sample(fields.traction(), self.domain.mesh, self.load_order)
+        with TaskManager():
+            traction = membrane_sample(fields.traction(), self.domain.mesh, self.load_order)
         load = traction.nodal_loads(self.membrane)
         tension = None
         if self.settings.electrostatic_tension:
@@ -313,6 +318,7 @@ class ElectroDeformation:
         too, the electric volume is remeshed at the converged state and the step retried (a split
         follows only if the fresh mesh fails as well). All evaluations of the map count as
         fixed-point iterations."""
+        self._prepare_mesh(state.u)
         mech = {"u": state.u, "load": state.load, "newton": 0, "iteration": 0}
         # a step starts with the solver state a resumed run starts with (nothing kept)
         self.model.forget_factorisation()
@@ -355,32 +361,51 @@ class ElectroDeformation:
                     history=tuple(known[-PREDICTOR_DEGREE:]))
         self._report_fields()
         new.record = self.record(new, result.changes, mech["iteration"], mech["newton"])
+        return new
+
+    def _prepare_mesh(self, u) -> None:
+        """Make the converged configuration `u` the base of the mesh motion of the step that starts
+        from it, remeshed if the moved mesh is degraded (quality below REMESH_QUALITY; if no valid
+        new mesh can be made, the moved one, valid, goes on). Done when a step starts, not when
+        the one before it ends, so that the last step of a run prepares nothing; a resumed run
+        (whose checkpoint holds the base before `u`) does the same here as the uninterrupted one."""
+        if np.array_equal(self.motion.base_displacement, u):  # first step, split, fresh mesh
+            return
         t0 = time.perf_counter()
-        # the next step's extensions start from this configuration, remeshed if degraded (if
-        # no valid new mesh can be made, the moved one, valid, goes on: the step has converged)
-        if self.motion.apply(new.u)["quality"] < REMESH_QUALITY:
+        if self.motion.apply(u)["quality"] < REMESH_QUALITY:
             try:
-                self.remesh(new.u)
+                self.remesh(u)
             except coupling.MeshQualityError:
                 self.motion.rebase()
         else:
             self.motion.rebase()
         self.timings["motion"] += time.perf_counter() - t0
-        return new
 
     def _report_fields(self) -> None:
-        """Half-cell resultant and transmembrane potential [Ψ] at the vertices of the last electric
-        solve, on its geometry: reported per converged step, not needed by the iteration."""
-        from ..electric import vertex_values
-
+        """Half-cell resultant of the last electric solve: reported per converged step, not
+        needed by the iteration."""
         t0 = time.perf_counter()
-        fields, mesh, sample = self.last["fields"], self.domain.mesh, self.last["sample"]
+        sample = self.last["sample"]
         self.last["half_force"] = sample.half_cell_force(self.domain)
         self.last["applied_half_force"] = sample.nodal_loads(
             self.membrane, self.domain.positive_faces).sum(axis=0)[self.domain.field_axis]
-        self.last["traction"] = vertex_values(fields.traction(), mesh, self.membrane)
-        self.last["jump"] = vertex_values(fields.jump, mesh, self.membrane)
         self.timings["post"] += time.perf_counter() - t0
+
+    def vertex_fields(self) -> tuple[np.ndarray, np.ndarray]:
+        """Traction f_Γ (N/m², (n, 3)) and transmembrane potential [Ψ] (V, complex (n,)) at the
+        membrane vertices, of the last electric solve on its geometry (until the next step
+        starts and moves the mesh): for the outputs of a converged step."""
+        from ngsolve import TaskManager
+
+        from ..electric import vertex_values
+
+        t0 = time.perf_counter()
+        fields, mesh = self.last["fields"], self.domain.mesh
+        with TaskManager():
+            values = (vertex_values(fields.traction(), mesh, self.membrane),
+                      vertex_values(fields.jump, mesh, self.membrane))
+        self.timings["post"] += time.perf_counter() - t0
+        return values
 
     def remesh(self, u) -> None:
         """Re-mesh the electric volume from the current deformed surfaces (:func:`coupling.remesh`);
@@ -611,10 +636,10 @@ def _write_vtk(out: Path, problem: ElectroDeformation, state: State, index: int)
                       write_surface_vtk)
 
     name = f"membrane_{index:03d}.vtp"
+    traction, jump = problem.vertex_fields()
     write_surface_vtk(out / name, problem.surface.vertices + state.u, problem.surface.triangles,
-                      point_data={DISPLACEMENT: state.u, TRACTION: problem.last["traction"],
-                                  TRANSMEMBRANE_POTENTIAL: problem.last["jump"],
-                                  NODAL_LOAD: state.load})
+                      point_data={DISPLACEMENT: state.u, TRACTION: traction,
+                                  TRANSMEMBRANE_POTENTIAL: jump, NODAL_LOAD: state.load})
     return name
 
 

@@ -99,16 +99,20 @@ class SingularTangent(ValueError):
 
 
 class SparseLDLT:
-    """Solves with symmetric sparse matrices (scipy CSR), one after another, as Newton needs them.
+    """Solves with symmetric sparse matrices plus a rank-one term, A + c h h^T (A scipy CSR), one
+    after another, as Newton needs them (the rank-one term: the volume penalty, eq. 46).
 
     Factorisation: NGSolve's sparse LDL^T (``sparsecholesky``: minimum-degree ordering, both
-    cores), in place of SuperLU's LU (benchmarks/electrodeform.py --compare prints the cost per
-    mechanical solve).  The NGSolve matrix keeps the union of the sparsity patterns seen (entries that
-    cancel to zero drop out of scipy's products) and is refilled, not rebuilt.
+    cores) of A, in place of SuperLU's LU (benchmarks/electrodeform.py --compare prints the cost per
+    mechanical solve); the rank-one term by Sherman-Morrison,
+    (A + c h h^T)^-1 b = A^-1 b - A^-1 h c h^T A^-1 b / (1 + c h^T A^-1 h).  The NGSolve matrix
+    keeps the union of the sparsity patterns seen and is refilled, not rebuilt; :meth:`reduce`
+    gives the constrained matrices T^T K T on one fixed pattern, so that it is built once.
     Reuse: Newton's tangents change little from one iteration (or solve) to the next, so a new
-    matrix is first solved by conjugate gradients preconditioned with the last factorisation; if that needs more than
-    `max_krylov` iterations the new matrix is factorised (and then used for later ones), and
-    after a solve that needed more than half of them the next matrix is factorised directly.
+    matrix is first solved by conjugate gradients (on A + c h h^T) preconditioned with the last
+    factorisation (and its rank-one term); if that needs more than `max_krylov` iterations the new
+    A is factorised (and then used for later ones), and after a solve that needed more than half
+    of them the next A is factorised directly.
     Every solve is checked: a relative residual above `tol` after CG, or after one step of
     iterative refinement of a direct solve (LDL^T does not pivot), or a non-finite one (a zero
     pivot, a singular matrix) raises :class:`SingularTangent`.  `counts`: factorisations and CG
@@ -120,45 +124,107 @@ class SparseLDLT:
         self.max_krylov = int(max_krylov)
         self._keys = None       # sorted row * n + col of the NGSolve matrix's entries
         self._matrix = None
-        self._inverse = None    # the last factorisation (of an earlier matrix, perhaps)
-        self._stale = False     # the last CG solve was slow: factorise the next matrix
+        self._filled = None     # (indptr, indices, positions in _keys) of the last matrix refilled
+        self._reduction = None  # (K.indptr, K.indices, T, A's indptr, indices, map): see reduce
         self.counts = {"factorisations": 0, "krylov_iterations": 0}
+        self.forget()
+
+    def forget(self) -> None:
+        """Solve the next matrix afresh: no earlier factorisation preconditions it (the patterns
+        and :meth:`reduce`'s map, which do not depend on the matrices' values, are kept)."""
+        self._inverse = None    # the last factorisation (of an earlier matrix, perhaps) ...
+        self._rank_one = None   # ... and its rank-one term (h, c, A^-1 h)
+        self._stale = False     # the last CG solve was slow: factorise the next matrix
+
+    def reduce(self, K, T) -> sp.csr_matrix:
+        """T^T K T (CSR) for a sparse K and a constraint transform T (3n x k), on the pattern of
+        T^T S T, S the pattern of K: an entry that cancels to zero stays (scipy's product would
+        drop it and change the pattern). The map from K's values is built once per pattern of K
+        and T."""
+        K, T = sp.csr_matrix(K), sp.csr_matrix(T)
+        cached = self._reduction
+        if cached is None or not (np.array_equal(cached[0], K.indptr)
+                                  and np.array_equal(cached[1], K.indices)
+                                  and cached[2].shape == T.shape and (cached[2] != T).nnz == 0):
+            rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
+            entry = np.arange(K.nnz)
+            # every K entry (i, j) contributes T[i, a] T[j, b] to (a, b)
+            first = np.diff(T.indptr)[rows]
+            i_entry = np.repeat(entry, first)
+            offset = np.arange(i_entry.size) - np.repeat(np.cumsum(first) - first, first)
+            a = T.indptr[rows[i_entry]] + offset                      # position in T of (i, a)
+            cols = K.indices[i_entry]
+            second = np.diff(T.indptr)[cols]
+            pair = np.repeat(np.arange(i_entry.size), second)
+            offset = np.arange(pair.size) - np.repeat(np.cumsum(second) - second, second)
+            b = T.indptr[cols[pair]] + offset                         # position in T of (j, b)
+            k = T.shape[1]
+            keys, slot = np.unique(T.indices[a[pair]].astype(np.int64) * k + T.indices[b],
+                                   return_inverse=True)
+            weights = T.data[a[pair]] * T.data[b]
+            values = sp.csr_matrix((weights, (slot, i_entry[pair])), shape=(keys.size, K.nnz))
+            r, c = np.divmod(keys, k)
+            indptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=k))])
+            cached = self._reduction = (K.indptr.copy(), K.indices.copy(), T.copy(), indptr,
+                                        c.astype(np.int32), values)
+        return sp.csr_matrix((cached[5] @ K.data, cached[4], cached[3]), shape=(T.shape[1],) * 2)
 
     def _refill(self, A) -> None:
         """Put A's entries into the NGSolve matrix, rebuilt on the union pattern if A has new ones."""
         from ngsolve.la import SparseMatrixd
 
         n = A.shape[0]
-        coo = A.tocoo()
-        entries = coo.row.astype(np.int64) * n + coo.col
-        if self._keys is None or not np.all(np.isin(entries, self._keys)):  # a new pattern
-            self._keys = np.union1d(entries, entries if self._keys is None else self._keys)
-            rows, cols = np.divmod(self._keys, n)
-            self._matrix = SparseMatrixd.CreateFromCOO(rows, cols, np.zeros(self._keys.size), n, n)
+        filled = self._filled
+        if filled is None or not (np.array_equal(filled[0], A.indptr)
+                                  and np.array_equal(filled[1], A.indices)):  # another pattern
+            rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.indptr))
+            entries = rows * n + A.indices
+            if self._keys is not None:
+                # a binary search, not a set operation (the union is needed only on new entries)
+                position = np.minimum(np.searchsorted(self._keys, entries), self._keys.size - 1)
+            if self._keys is None or np.any(self._keys[position] != entries):  # new entries
+                self._keys = np.union1d(entries, entries if self._keys is None else self._keys)
+                rows, cols = np.divmod(self._keys, n)
+                self._matrix = SparseMatrixd.CreateFromCOO(rows, cols, np.zeros(self._keys.size),
+                                                           n, n)
+                position = np.searchsorted(self._keys, entries)
+            filled = self._filled = (A.indptr.copy(), A.indices.copy(), position)
         values = np.zeros(self._keys.size)
-        values[np.searchsorted(self._keys, entries)] = coo.data
+        values[filled[2]] = A.data
         self._matrix.AsVector().FV().NumPy()[:] = values
 
-    def __call__(self, A):
-        """solve(b) -> A^-1 b for the symmetric CSR matrix `A`."""
+    def __call__(self, A, h=None, c: float = 0.0):
+        """solve(b) -> (A + c h h^T)^-1 b for the symmetric CSR matrix `A` (h None: A^-1 b)."""
         import scipy.sparse.linalg as spla
         from ngsolve import TaskManager
 
         A = sp.csr_matrix(A)
+        A.sum_duplicates()
+        h = np.zeros(A.shape[0]) if h is None else np.asarray(h, dtype=float)
+        c = float(c)
         state = {"factorised": False}
         if self._stale:
-            self._inverse, self._stale = None, False
+            self.forget()
         if self._matrix is not None and self._matrix.height != A.shape[0]:  # other constraints
-            self._keys = self._matrix = self._inverse = None
+            self._keys = self._matrix = self._filled = None
+            self.forget()
 
-        def apply(b):
+        def matvec(y):
+            return A @ y + c * h * (h @ y)
+
+        def inverse(b):  # A^-1 b by the factorisation
             rhs, x = self._matrix.CreateColVector(), self._matrix.CreateColVector()
             rhs.FV().NumPy()[:] = b
             x.data = self._inverse * rhs
             return x.FV().NumPy().copy()
 
+        def apply(b):  # the factorised matrix's inverse, its rank-one term by Sherman-Morrison
+            y = inverse(b)
+            h0, c0, z0 = self._rank_one
+            return y - (c0 * (h0 @ y) / (1.0 + c0 * (h0 @ z0))) * z0
+
         def converged(b, y):
-            return np.linalg.norm(b - A @ y) <= self.tol * np.linalg.norm(b)
+            return np.linalg.norm(b - matvec(y)) <= self.tol * np.linalg.norm(b)
 
         def solve(b):
             b = np.asarray(b, dtype=float)
@@ -168,7 +234,8 @@ class SparseLDLT:
                 def count(_):
                     iterations[0] += 1
 
-                y, info = spla.cg(A, b, rtol=self.tol, atol=0.0, maxiter=self.max_krylov,
+                y, info = spla.cg(spla.LinearOperator(A.shape, matvec=matvec), b, rtol=self.tol,
+                                  atol=0.0, maxiter=self.max_krylov,
                                   M=spla.LinearOperator(A.shape, matvec=apply), callback=count)
                 self.counts["krylov_iterations"] += iterations[0]
                 if info == 0 and converged(b, y):
@@ -178,13 +245,14 @@ class SparseLDLT:
                 self._refill(A)
                 with TaskManager():
                     self._inverse = self._matrix.Inverse(inverse="sparsecholesky")
+                self._rank_one = (h, c, inverse(h))
                 self.counts["factorisations"] += 1
                 state["factorised"] = True
             y = apply(b)
             if not converged(b, y):
-                y += apply(b - A @ y)
+                y += apply(b - matvec(y))
             if not converged(b, y):
-                error = np.linalg.norm(b - A @ y) / np.linalg.norm(b)
+                error = np.linalg.norm(b - matvec(y)) / np.linalg.norm(b)
                 raise SingularTangent(f"the constrained tangent is singular or too ill-conditioned "
                                       f"to factorise (relative residual {error:.1e}); remove the "
                                       "rigid-body motions")
@@ -227,10 +295,9 @@ class ShellTangent:
 
         Constraints: `fixed` (int array of dofs with du = 0) or, more generally, du = T u~ with a
         sparse `transform` T (3n x k) (e.g. rigid beads sharing one dof); solve(r) returns
-        T (T^T K T)^-1 T^T r.  One sparse LU of A = T^T K_sparse T, the rank-one volume term by
-        Sherman-Morrison, (A + c h h^T)^-1 b = A^-1 b - A^-1 h c h^T A^-1 b / (1 + c h^T A^-1 h),
-        h = T^T g.  A is factorised by `factorisation` (a :class:`SparseLDLT`; the model passes its
-        own, which reuses the sparsity pattern from one tangent to the next).  Raises
+        T (T^T K T)^-1 T^T r, with T^T K T = A + c h h^T, A = T^T K_sparse T and h = T^T g, solved
+        by `factorisation` (a :class:`SparseLDLT`; the model passes its own, which reuses the
+        sparsity pattern and the last factorisation from one tangent to the next).  Raises
         :class:`SingularTangent` (a ValueError) if A is singular.
         """
         ndof = self.shape[0]
@@ -247,18 +314,12 @@ class ShellTangent:
             T = sp.csr_matrix(transform)
             if T.shape[0] != ndof:
                 raise ValueError(f"transform: must have {ndof} rows, got shape {T.shape}")
-        A = (T.T @ self.sparse @ T).tocsr()
         factorise = self.factorisation if self.factorisation is not None else SparseLDLT()
-        solve_A = factorise(A)
-        h = T.T @ self.volume_gradient
-        c = self.volume_coefficient
-        z = solve_A(h)
-        denom = 1.0 + c * (h @ z)
+        solve_reduced = factorise(factorise.reduce(self.sparse, T), T.T @ self.volume_gradient,
+                                  self.volume_coefficient)
 
         def solve(r):
-            b = T.T @ np.asarray(r, dtype=float).ravel()
-            y = solve_A(b)
-            return T @ (y - (c * (h @ y) / denom) * z)
+            return T @ solve_reduced(T.T @ np.asarray(r, dtype=float).ravel())
 
         return solve
 
@@ -465,7 +526,7 @@ class ShellModel:
         """Start the next tangent solves afresh: no factorisation of an earlier tangent is kept to
         precondition them (:class:`SparseLDLT`), e.g. so that a run resumed from a checkpoint
         repeats the uninterrupted one."""
-        self._factorisation = SparseLDLT()
+        self._factorisation.forget()
 
     def tangent(self, u):
         """Consistent tangent (eqs 44-46, A.15-A.16) as a :class:`ShellTangent` (SI)."""
