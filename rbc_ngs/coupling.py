@@ -51,7 +51,11 @@ class MeshQualityError(RuntimeError):
 def _mean_ratio(F) -> np.ndarray:
     """Mean ratio ``η = det F / (|F|²_F / 3)^{3/2}`` of maps F (..., 3, 3): 1 for a rotation and
     scaling, → 0 as the image degenerates (flattening, shear, needle), < 0 where it is inverted."""
-    return np.linalg.det(F) / (np.einsum("...ij,...ij->...", F, F) / 3.0) ** 1.5
+    # the determinant written out: np.linalg.det's LU per 3 × 3 matrix is several times slower
+    det = (F[..., 0, 0] * (F[..., 1, 1] * F[..., 2, 2] - F[..., 1, 2] * F[..., 2, 1])
+           - F[..., 0, 1] * (F[..., 1, 0] * F[..., 2, 2] - F[..., 1, 2] * F[..., 2, 0])
+           + F[..., 0, 2] * (F[..., 1, 0] * F[..., 2, 1] - F[..., 1, 1] * F[..., 2, 0]))
+    return det / (np.einsum("...ij,...ij->...", F, F) / 3.0) ** 1.5
 
 
 # the regular tetrahedron of unit edge: its edge vectors from vertex 0 (columns)
@@ -146,9 +150,18 @@ class MeshMotion:
         self._displacement = self._base_displacement
         self._tets = np.asarray(ngmesh.Elements3D().NumPy()["nodes"])[:, :4].astype(np.int64) - 1
         self._vertices = np.asarray(ngmesh.Coordinates())
-        self._points = mesh.MapToAllElements(IntegrationRule(TET, quadrature_order), VOL)
+        rule = IntegrationRule(TET, quadrature_order)
+        points = mesh.MapToAllElements(rule, VOL).reshape(len(self._tets), len(rule))
         self._jacobian = specialcf.JacobianMatrix(3)
-        self._reference_inverse = np.linalg.inv(self._jacobians())
+        J = self._jacobians(points.ravel()).reshape(len(self._tets), len(rule), 3, 3)
+        # an element whose Jacobian is the same at all its points is affine, and stays so (the
+        # motion is P1): its F is that of its vertices; only the curved ones need their points
+        size = np.abs(J).max(axis=(1, 2, 3))[:, None, None, None]
+        curved = np.any(np.abs(J - J[:, :1]) > 1e-12 * size, axis=(1, 2, 3))
+        self._curved, self._straight = np.flatnonzero(curved), np.flatnonzero(~curved)
+        self._points = points[self._curved].ravel()
+        self._reference_inverse = np.linalg.inv(J[self._curved].reshape(-1, 3, 3))
+        self._reference_edges_inverse = np.linalg.inv(self._edges()[self._straight])
         self._assemble()
         self.last = None
 
@@ -180,21 +193,30 @@ class MeshMotion:
         self.mesh.SetDeformation(self.deformation)
         self._matrix = a.mat
 
-    def _jacobians(self) -> np.ndarray:
-        """Jacobian matrices of the (possibly deformed) element maps at all quadrature points."""
+    def _jacobians(self, points) -> np.ndarray:
+        """Jacobian matrices of the (possibly deformed) element maps at mapped `points`."""
         from ngsolve import TaskManager
 
         with TaskManager():
-            return np.asarray(self._jacobian(self._points)).reshape(-1, 3, 3)
+            return np.asarray(self._jacobian(points)).reshape(-1, 3, 3)
+
+    def _edges(self) -> np.ndarray:
+        """Edge matrices (columns x_k − x_0, k = 1, 2, 3) of the straight tetrahedra through the
+        currently deformed vertices, (elements, 3, 3)."""
+        x = self._vertices + self._vertex_values(self.deformation).T
+        return (x[self._tets[:, 1:]] - x[self._tets[:, :1]]).transpose(0, 2, 1)
 
     def quality(self) -> float:
         """Minimum relative element quality of the currently deformed mesh (against the reference).
 
         At every quadrature point F = J_def J_ref⁻¹ is the gradient of the mesh motion; its mean
         ratio ``η = det F / (|F|²_F / 3)^{3/2}`` is 1 for a rotation-and-scaling, tends to 0 as the
-        element degenerates (flattening, shear, needle) and is negative where it is inverted.
+        element degenerates (flattening, shear, needle) and is negative where it is inverted. On
+        an affine element F is constant: that of its vertex edges, D_def D_ref⁻¹.
         """
-        return float(_mean_ratio(self._jacobians() @ self._reference_inverse).min())
+        F = np.concatenate([self._jacobians(self._points) @ self._reference_inverse,
+                            self._edges()[self._straight] @ self._reference_edges_inverse])
+        return float(_mean_ratio(F).min())
 
     def apply(self, displacement) -> dict:
         """Deform the mesh so that membrane vertex i moves by ``displacement[i]`` (m).

@@ -102,6 +102,21 @@ def test_nodal_loads_are_ngsolve_s_p1_load_vector(coarse):
         assert np.allclose(q[:, k], reference, rtol=0, atol=1e-10 * np.abs(q).max())
 
 
+def test_traction_values_are_the_traction_cf_at_the_points(coarse):
+    """MembraneFields.traction_values (the fields evaluated once, eq. (10) on their values) is
+    the CoefficientFunction of traction() at the same points, to round-off, and membrane_sample
+    takes either."""
+    from rbc_ngs.electric.fields import _membrane_rule, membrane_sample
+
+    mesh, fields = coarse.domain.mesh, coarse.fields
+    mips = _membrane_rule(mesh, 6)[0]
+    reference = evaluate(fields.traction(), mips)
+    assert np.abs(fields.traction_values(mips) - reference).max() <= 1e-13 * np.abs(reference).max()
+    from_cf, from_values = (membrane_sample(t, mesh, 6)
+                            for t in (fields.traction(), fields.traction_values))
+    assert np.allclose(from_cf.resultant(), from_values.resultant(), rtol=1e-13, atol=0)
+
+
 def test_half_cell_force_follows_the_faces_not_the_coordinates(full):
     """A rigid shift of the mesh across x = 0 (0.3 µm, more than the elements next to the plane)
     leaves the half — a set of faces — unchanged: the resultant of a uniform density f = e_x

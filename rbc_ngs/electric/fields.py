@@ -65,19 +65,20 @@ def outward_normal(mesh, bcname: str = "membrane"):
 
 
 def _dot(u, v):
-    """Bilinear (non-conjugating) dot product of two 3-vector CoefficientFunctions."""
+    """Bilinear (non-conjugating) dot product of two 3-vector CoefficientFunctions (or arrays
+    whose first axis holds the components)."""
     return sum(u[i] * v[i] for i in range(3))
 
 
 def maxwell_traction(field, permittivity: float, normal):
-    """⟨T⟩ n for the time-averaged Maxwell stress of eq. (10) (N/m², real CoefficientFunction).
+    """⟨T⟩ n for the time-averaged Maxwell stress of eq. (10) (N/m², real).
 
     ``⟨T⟩ n = ¼ ε [E (Ē·n) + Ē (E·n) − |E|² n]`` for the field phasor E (V/m) and permittivity
-    ε (F/m).
+    ε (F/m): of CoefficientFunctions, or of values at points (arrays of shape (3, points)).
     """
     from ngsolve import Conj
 
-    conj = Conj(field)
+    conj = np.conj(field) if isinstance(field, np.ndarray) else Conj(field)
     stress_n = 0.25 * permittivity * (field * _dot(conj, normal) + conj * _dot(field, normal)
                                       - _dot(field, conj) * normal)
     return stress_n.real
@@ -121,6 +122,17 @@ class MembraneFields:
         """Surface force density f_Γ = [⟨T⟩ n] (N/m², real 3-vector CF), eqs. (7)₂ and (10)."""
         return (maxwell_traction(self.field("medium"), self._permittivity("medium"), self.normal)
                 - maxwell_traction(self.field("cell"), self._permittivity("cell"), self.normal))
+
+    def traction_values(self, mips) -> np.ndarray:
+        """f_Γ of :meth:`traction` at mapped points (N/m², (points, 3)): the fields and the normal
+        are evaluated once and the stress formed from their values (the CoefficientFunction of
+        :meth:`traction` evaluates each field six times)."""
+        from ngsolve import CF
+
+        values = evaluate(CF((self.field("medium"), self.field("cell"), self.normal)), mips).T
+        medium, cell, normal = values[:3], values[3:6], values[6:].real
+        return (maxwell_traction(medium, self._permittivity("medium"), normal)
+                - maxwell_traction(cell, self._permittivity("cell"), normal)).T
 
     def electrostatic_tension(self):
         """Time-averaged membrane stress ⟨t_Γ⟩ = −¼ C ``|[Ψ]|²`` (N/m, real scalar CF), eq. (5).
@@ -360,13 +372,18 @@ class MembraneSample:
 
 
 def membrane_sample(traction, mesh, order: int = 8, faces=None) -> MembraneSample:
-    """Evaluate the force density `traction` (N/m², 3-vector CF) once at the points of the rule of
-    polynomial `order` on the membrane triangles of the faces `faces` (1-based face descriptor
-    numbers, default all) of the curved, possibly deformed, mesh."""
+    """Evaluate the force density `traction` (N/m², a 3-vector CF, or a function of mapped points
+    returning its values (points, 3), e.g. :meth:`MembraneFields.traction_values`) once at the
+    points of the rule of polynomial `order` on the membrane triangles of the faces `faces`
+    (1-based face descriptor numbers, default all) of the curved, possibly deformed, mesh."""
+    from ngsolve import CoefficientFunction
+
     mips, weights, element, lam = _membrane_rule(mesh, order, faces=faces)
     face = membrane_elements(mesh.ngmesh)[2][element]
-    return MembraneSample(mesh=mesh, values=evaluate(traction, mips), weights=weights,
-                          element=element, barycentric=lam, face=face)
+    values = evaluate(traction, mips) if isinstance(traction, CoefficientFunction) \
+        else traction(mips)
+    return MembraneSample(mesh=mesh, values=values, weights=weights, element=element,
+                          barycentric=lam, face=face)
 
 
 def resultant(traction, mesh, faces=None, order: int = 8) -> np.ndarray:

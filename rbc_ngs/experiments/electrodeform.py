@@ -69,9 +69,11 @@ CHAMBER_MESHES = ("mirrored", "netgen")
 REMESH_QUALITY = 0.3  # remesh before a step whose start's mesh quality fell below this
 # the electric solver of the fixed point (benchmarks/RESULTS_electric_reuse.md measured the
 # choice); in NGSolve's TaskManager on all the threads ngsolve.SetNumThreads allows (a study's
-# worker: its share of the cores), which on the idle 2 cores halves each solve
+# worker: its share of the cores), which on the idle 2 cores halves each solve; CG to 1e-8 of
+# the cold start's preconditioned residual, five orders below the fixed point's δ = 1e-3 (at
+# paper the end point moves by < 1e-6 relative from 1e-10, in a third fewer iterations)
 ELECTRIC_SOLVER = dict(solver="cg", preconditioner="two_level_patches", refresh_iterations=40,
-                       parallel=True)
+                       parallel=True, tol=1e-8)
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
          "average_fixed_point_iterations": 3.4,
          # §5.1: the paper's COMSOL value for the ellipsoid of the 2.5 V diameters (this package's
@@ -268,7 +270,7 @@ class ElectroDeformation:
         fields = MembraneFields(solution)
         # the traction evaluated once: these loads and the reported half-cell force
         with TaskManager():
-            traction = membrane_sample(fields.traction(), self.domain.mesh, self.load_order)
+            traction = membrane_sample(fields.traction_values, self.domain.mesh, self.load_order)
         load = traction.nodal_loads(self.membrane)
         tension = None
         if self.settings.electrostatic_tension:

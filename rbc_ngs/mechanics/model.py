@@ -227,7 +227,10 @@ class SparseLDLT:
             return np.linalg.norm(b - matvec(y)) <= self.tol * np.linalg.norm(b)
 
         def solve(b):
-            b = np.asarray(b, dtype=float)
+            with TaskManager():  # the triangular solves on both cores
+                return solve_once(np.asarray(b, dtype=float))
+
+        def solve_once(b):
             if not state["factorised"] and self._inverse is not None:
                 iterations = [0]
 
@@ -243,8 +246,7 @@ class SparseLDLT:
                     return y
             if not state["factorised"]:
                 self._refill(A)
-                with TaskManager():
-                    self._inverse = self._matrix.Inverse(inverse="sparsecholesky")
+                self._inverse = self._matrix.Inverse(inverse="sparsecholesky")
                 self._rank_one = (h, c, inverse(h))
                 self.counts["factorisations"] += 1
                 state["factorised"] = True
@@ -364,6 +366,7 @@ class ShellModel:
         self._setup_reference()
         self._setup_pattern()
         self._factorisation = SparseLDLT()  # the tangents share one sparsity pattern
+        self._kept = None                   # see _first_order
         self.reference_volume = self.volume(np.zeros_like(X))
         if not self.reference_volume > 0.0:
             raise ValueError("triangles: the enclosed volume is not positive (orientation must be outward)")
@@ -465,13 +468,23 @@ class ShellModel:
                                     "inverted element")
 
     # ----------------------------------------------------------------------------- public API
+    def _first_order(self, x):
+        """(V, energies, element forces) at positions x, the last ones kept: Newton's line search
+        evaluates the energy at the state whose force it needs next, so both come from one pass."""
+        kept = self._kept
+        if kept is None or not np.array_equal(kept[0], x):
+            V, _ = self._volume(x)
+            energies, _, fe, _ = self._run(x, 1, self._pressure(V))
+            kept = self._kept = (x.copy(), V, energies, fe)
+        return kept[1:]
+
     def energy(self, u):
         """Energies (J): 'in_plane' (eq. 19, 31), 'bending' (eq. 34: kc part + kg 2 pi chi_Euler),
         'volume' (eq. 20), 'total'.  inf if some element is inadmissible."""
         x = self._positions(u)
-        energies = self._run(x, 0)[0]
+        V, energies, _ = self._first_order(x)
+        energies = energies.copy()
         energies[~np.isfinite(energies)] = np.inf
-        V = self._volume(x)[0]
         w_in = energies[:, 0].sum() * ENERGY
         w_b = energies[:, 1].sum() * ENERGY + 2.0 * math.pi * self.euler_characteristic \
             * self.params.gaussian_modulus
@@ -481,9 +494,7 @@ class ShellModel:
 
     def internal_force(self, u):
         """Gradient of energy(u)['total'] (eqs 40-43), (n, 3) in N."""
-        x = self._positions(u)
-        V, _ = self._volume(x)
-        energies, _, fe, _ = self._run(x, 1, self._pressure(V))
+        _, energies, fe = self._first_order(self._positions(u))
         self._check(energies)
         f = np.bincount(self._dofs.ravel(), fe.ravel(), minlength=3 * self.n_vertices)
         return f.reshape(-1, 3) * FORCE
