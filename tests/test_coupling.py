@@ -8,8 +8,8 @@ from ngsolve import BND
 from rbc_ngs.coupling import (FixedPointError, MembraneTension, MeshMotion, MeshQualityError,
                               area_gradients, area_hessians, consistent_nodal_loads, continuation,
                               extrapolate, fixed_point, remesh, shape_quality, split_voltage,
-                              tension_nodal_loads,
-                              voltage_schedule)
+                              tension_nodal_loads, voltage_schedule)
+from rbc_ngs.coupling import _mean_ratio
 from rbc_ngs.geometry import (CellShape, biconcave_profile, cell_surface, chamber_domain,
                               diameters, ellipsoid_domain, membrane_surface,
                               mirrored_chamber_domain)
@@ -278,6 +278,36 @@ def test_rebase_extends_increments_from_the_current_configuration(motion):
     assert motion.apply(d)["quality"] == quality
     motion.restore({"deformation": np.zeros((3, motion.mesh.nv)),
                     "displacement": np.zeros_like(d)})
+
+
+def _quality_at_every_point(motion, reference):
+    """min η of J_def J_ref⁻¹ over every quadrature point of every element (no affine shortcut);
+    `reference`: the Jacobians of the reference configuration at the same points."""
+    from ngsolve import TET, VOL, IntegrationRule, specialcf
+
+    points = motion.mesh.MapToAllElements(IntegrationRule(TET, 2), VOL)
+    J = np.asarray(specialcf.JacobianMatrix(3)(points)).reshape(-1, 3, 3)
+    return _mean_ratio(J @ np.linalg.inv(reference)).min()
+
+
+@pytest.mark.parametrize("chamber", ["netgen", "mirrored"])
+def test_quality_of_the_affine_elements_from_their_vertices(chamber):
+    # the quality evaluates Jacobians only on the curved elements (CAD-curved, or curved by a
+    # deformation on the mirrored mesh); the affine ones from their vertices: the same minimum
+    from ngsolve import TET, VOL, IntegrationRule, specialcf
+
+    domain = (chamber_domain(order=2, membrane_h=1.0e-6) if chamber == "netgen"
+              else mirrored_chamber_domain(order=2, membrane_h=1.0e-6, far_h=5e-6))
+    surface = membrane_surface(domain.mesh)
+    motion = MeshMotion(domain.mesh, surface.vertex_numbers, curvature=domain.curvature)
+    assert 0 < len(motion._curved) < 0.5 * domain.mesh.ne
+    points = motion.mesh.MapToAllElements(IntegrationRule(TET, 2), VOL)
+    reference = np.asarray(specialcf.JacobianMatrix(3)(points)).reshape(-1, 3, 3)
+    for d in (surface.vertices * np.array([0.3, -0.1, -0.05]),
+              1e-7 * np.sin(surface.vertices / 1e-6)):
+        quality = motion.apply(d)["quality"]
+        assert quality < 1.0
+        assert quality == pytest.approx(_quality_at_every_point(motion, reference), rel=1e-12)
 
 
 def test_impossible_motion_raises(motion):

@@ -71,7 +71,8 @@ REMESH_QUALITY = 0.3  # remesh before a step whose start's mesh quality fell bel
 # choice); in NGSolve's TaskManager on all the threads ngsolve.SetNumThreads allows (a study's
 # worker: its share of the cores), which on the idle 2 cores halves each solve; CG to 1e-8 of
 # the cold start's preconditioned residual, five orders below the fixed point's δ = 1e-3 (at
-# paper the end point moves by < 1e-6 relative from 1e-10, in a third fewer iterations)
+# paper the end point moves by 2.6e-7 relative from 1e-10; a warm solve needs 10 CG iterations
+# instead of 15, a cold one 21 instead of 28)
 ELECTRIC_SOLVER = dict(solver="cg", preconditioner="two_level_patches", refresh_iterations=40,
                        parallel=True, tol=1e-8)
 PAPER = {"half_force_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
