@@ -250,14 +250,16 @@ HEADER = """\
 
 `rbc-ngs electrodeform --acceleration aitken` (8 steps to 2.5 V). The electric solves of one
 coupled run replayed with each configuration of `PotentialSolver`, taking turns solve by solve
-(2 cores shared with other work: compare the ratios within a table). Every configuration stops
-CG at 1e-10 × the preconditioned residual norm of a zero start (the criterion of the cold
-solves before). The two coupled runs (the code before, this code) follow each other, so their
-wall times include the load of the moment (the coarse `before` run shared the cores with a
-second benchmark); the replay is the comparison. The experiment uses the warm start and the kept
-vertex-patch preconditioner on one thread (`electrodeform.ELECTRIC_SOLVER`), fastest in both
-tables; TaskManager lost 3-6x on the shared cores, the kept full factorisation needs 5 CG
-iterations but each costs the triangular solves of its fill-in. Written by
+(compare the ratios within a table). Every configuration of the replay stops CG at 1e-10 × the
+preconditioned residual norm of a zero start (the criterion of the cold solves before); the
+experiment itself stops at 1e-8 (`electrodeform.ELECTRIC_SOLVER`), hence the end point's
+difference of up to 1e-6 from the code before. Measured on the idle 2-core machine, where the
+experiment's choice, the warm start with the kept vertex-patch preconditioner in the
+TaskManager, is the fastest; on cores shared with other work (an earlier version of this file)
+the TaskManager lost 3-6x and one thread was faster, which is why a study gives each worker its
+share of the threads (`ngsolve.SetNumThreads`). The kept full factorisation needs 5 CG
+iterations but each costs the triangular solves of its fill-in. The two coupled runs (the code
+before, this code) follow each other; the replay is the comparison. Written by
 `benchmarks/electric_reuse.py --resolution R --write`.
 """
 
