@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import time
 from pathlib import Path
 
 from rbc_ngs import coupling
@@ -216,11 +217,14 @@ def fidelity_table(resolutions, from_json: bool) -> list[str]:
     return lines
 
 
-def compare(revision: str, resolutions, repeat: int) -> list[str]:
+def compare(revision: str, resolutions, repeat: int, pause: float) -> list[str]:
     """This code against `revision` (extracted with ``git archive``), run one after the other in
     fresh processes of the same interpreter (``rbc-ngs electrodeform --resolution R
     --acceleration aitken --json``), plus this code at δ = 1e-5 as the reference answer. The
-    runs are stored in ``electrodeform_runs/compare/``."""
+    machine slows down under sustained load (three runs of this code in a row: 38.6, 41.1,
+    45.1 s), so every run starts after `pause` seconds of idle, and the pairs alternate their
+    order (`revision` first in the first pair, this code first in the second, ...); the last
+    ratio is that of the summed totals. The runs are stored in ``electrodeform_runs/compare/``."""
     import subprocess
     import sys
     import tarfile
@@ -245,6 +249,7 @@ def compare(revision: str, resolutions, repeat: int) -> list[str]:
 
     def launch(code: Path, resolution: str, label: str, *extra) -> dict:
         path = store / f"{resolution}_{label}.json"
+        time.sleep(pause)
         print(f"running {label} at {resolution} ...", flush=True)
         subprocess.run([sys.executable, "-c", "import sys; from rbc_ngs.cli import main; "
                         "sys.exit(main(sys.argv[1:]))", "electrodeform", "--resolution",
@@ -263,9 +268,13 @@ def compare(revision: str, resolutions, repeat: int) -> list[str]:
              "(Newton iterations) | mesh update (s) × calls | remeshes | total (s) | F½ (pN) | "
              "axial / transverse / polar (µm) |", "|---" * 9 + "|"]
     for res in resolutions:
+        sums = {revision: 0.0, "this": 0.0}
         for k in range(repeat):
-            runs = {revision: launch(old, res, f"{revision}_{k}"),
-                    "this": launch(root, res, f"this_{k}")}
+            order = [(revision, old), ("this", root)][::1 if k % 2 == 0 else -1]
+            runs = {label: launch(code, res, f"{label}_{k}") for label, code in order}
+            runs = {label: runs[label] for label in (revision, "this")}  # table order
+            for label in sums:
+                sums[label] += runs[label]["wall_times_s"]["total"]
             if k == 0:
                 runs["this, δ = 1e-5"] = launch(root, res, "this_tol1e-5", "--tolerance", "1e-5")
             for label, r in runs.items():
@@ -278,7 +287,8 @@ def compare(revision: str, resolutions, repeat: int) -> list[str]:
                     f"{last['axial_m'] * 1e6:.3f} / {last['transverse_m'] * 1e6:.3f} / "
                     f"{last['polar_m'] * 1e6:.3f} |")
             new, before = runs["this"], runs[revision]
-            lines.append(f"| {res} | ratio {revision} / this | | | | | "
+            first = order[0][0]
+            lines.append(f"| {res} | ratio {revision} / this ({first} ran first) | | | | | "
                          f"**{before['wall_times_s']['total'] / new['wall_times_s']['total']:.2f}** "
                          "| | |")
             if k == 0:
@@ -288,6 +298,9 @@ def compare(revision: str, resolutions, repeat: int) -> list[str]:
                 lines.append(f"| {res} | this vs δ = 1e-5 | | | | | | "
                              f"{100 * change[0]:.3f} % | " + " / ".join(
                                  f"{100 * c:.3f} %" for c in change[1:]) + " |")
+        if repeat > 1:
+            lines.append(f"| {res} | ratio of the summed totals, {repeat} pairs | | | | | "
+                         f"**{sums[revision] / sums['this']:.2f}** | | |")
     return lines
 
 
@@ -311,14 +324,17 @@ def main() -> None:
                              "at δ = 1e-5; the table goes to RESULTS_speed.md")
     parser.add_argument("--repeat", type=int, default=1,
                         help="--compare: run the pair this many times (noisy machines)")
+    parser.add_argument("--pause", type=float, default=60.0,
+                        help="--compare: seconds of idle before each run (default 60)")
     args = parser.parse_args()
     RUNS.mkdir(exist_ok=True)
     if args.compare:
         text = [f"# The coupled experiment against {args.compare}: cost at the same answer", "",
                 " ".join(compare.__doc__.split()), f"Machine: {os.cpu_count()} cores.", "",
-                *compare(args.compare, args.resolutions, args.repeat), "",
+                *compare(args.compare, args.resolutions, args.repeat, args.pause), "",
                 f"Produced by `benchmarks/electrodeform.py --compare {args.compare} "
-                f"--resolutions {' '.join(args.resolutions)} --repeat {args.repeat}`."]
+                f"--resolutions {' '.join(args.resolutions)} --repeat {args.repeat} "
+                f"--pause {args.pause:g}`."]
         (HERE / "RESULTS_speed.md").write_text("\n".join(text) + "\n")
         print("\n".join(text))
         return
