@@ -212,10 +212,11 @@ class SparseLDLT:
         def matvec(y):
             return A @ y + c * h * (h @ y)
 
-        def inverse(b):  # A^-1 b by the factorisation
+        def inverse(b):  # A^-1 b by the factorisation (its triangular solves on both cores)
             rhs, x = self._matrix.CreateColVector(), self._matrix.CreateColVector()
             rhs.FV().NumPy()[:] = b
-            x.data = self._inverse * rhs
+            with TaskManager():
+                x.data = self._inverse * rhs
             return x.FV().NumPy().copy()
 
         def apply(b):  # the factorised matrix's inverse, its rank-one term by Sherman-Morrison
@@ -227,10 +228,7 @@ class SparseLDLT:
             return np.linalg.norm(b - matvec(y)) <= self.tol * np.linalg.norm(b)
 
         def solve(b):
-            with TaskManager():  # the triangular solves on both cores
-                return solve_once(np.asarray(b, dtype=float))
-
-        def solve_once(b):
+            b = np.asarray(b, dtype=float)
             if not state["factorised"] and self._inverse is not None:
                 iterations = [0]
 
@@ -246,7 +244,8 @@ class SparseLDLT:
                     return y
             if not state["factorised"]:
                 self._refill(A)
-                self._inverse = self._matrix.Inverse(inverse="sparsecholesky")
+                with TaskManager():
+                    self._inverse = self._matrix.Inverse(inverse="sparsecholesky")
                 self._rank_one = (h, c, inverse(h))
                 self.counts["factorisations"] += 1
                 state["factorised"] = True
