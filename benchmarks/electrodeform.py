@@ -327,6 +327,8 @@ def main() -> None:
     parser.add_argument("--pause", type=float, default=60.0,
                         help="--compare: seconds of idle before each run (default 60)")
     args = parser.parse_args()
+    if args.repeat < 1 or args.pause < 0:
+        parser.error("--repeat must be ≥ 1 and --pause ≥ 0")
     RUNS.mkdir(exist_ok=True)
     if args.compare:
         text = [f"# The coupled experiment against {args.compare}: cost at the same answer", "",

@@ -158,10 +158,10 @@ class MeshMotion:
         # motion is P1): its F is that of its vertices; only the curved ones need their points
         size = np.abs(J).max(axis=(1, 2, 3))[:, None, None, None]
         curved = np.any(np.abs(J - J[:, :1]) > 1e-12 * size, axis=(1, 2, 3))
-        self._curved, self._straight = np.flatnonzero(curved), np.flatnonzero(~curved)
+        self._curved, self._straight_tets = np.flatnonzero(curved), self._tets[~curved]
         self._points = points[self._curved].ravel()
         self._reference_inverse = np.linalg.inv(J[self._curved].reshape(-1, 3, 3))
-        self._reference_edges_inverse = np.linalg.inv(self._edges()[self._straight])
+        self._reference_edges_inverse = np.linalg.inv(self._straight_edges())
         self._assemble()
         self.last = None
 
@@ -200,11 +200,12 @@ class MeshMotion:
         with TaskManager():
             return np.asarray(self._jacobian(points)).reshape(-1, 3, 3)
 
-    def _edges(self) -> np.ndarray:
-        """Edge matrices (columns x_k − x_0, k = 1, 2, 3) of the straight tetrahedra through the
+    def _straight_edges(self) -> np.ndarray:
+        """Edge matrices (columns x_k − x_0, k = 1, 2, 3) of the affine elements through the
         currently deformed vertices, (elements, 3, 3)."""
         x = self._vertices + self._vertex_values(self.deformation).T
-        return (x[self._tets[:, 1:]] - x[self._tets[:, :1]]).transpose(0, 2, 1)
+        tets = self._straight_tets
+        return (x[tets[:, 1:]] - x[tets[:, :1]]).transpose(0, 2, 1)
 
     def quality(self) -> float:
         """Minimum relative element quality of the currently deformed mesh (against the reference).
@@ -215,7 +216,7 @@ class MeshMotion:
         an affine element F is constant: that of its vertex edges, D_def D_ref⁻¹.
         """
         F = np.concatenate([self._jacobians(self._points) @ self._reference_inverse,
-                            self._edges()[self._straight] @ self._reference_edges_inverse])
+                            self._straight_edges() @ self._reference_edges_inverse])
         return float(_mean_ratio(F).min())
 
     def apply(self, displacement) -> dict:

@@ -106,8 +106,8 @@ class SparseLDLT:
     cores) of A, in place of SuperLU's LU (benchmarks/electrodeform.py --compare prints the cost per
     mechanical solve); the rank-one term by Sherman-Morrison,
     (A + c h h^T)^-1 b = A^-1 b - A^-1 h c h^T A^-1 b / (1 + c h^T A^-1 h).  The NGSolve matrix
-    keeps the union of the sparsity patterns seen and is refilled, not rebuilt; :meth:`reduce`
-    gives the constrained matrices T^T K T on one fixed pattern, so that it is built once.
+    is refilled, not rebuilt, while the pattern stays; :meth:`reduce` gives the constrained
+    matrices T^T K T on one fixed pattern, so that it is built once.
     Reuse: Newton's tangents change little from one iteration (or solve) to the next, so a new
     matrix is first solved by conjugate gradients (on A + c h h^T) preconditioned with the last
     factorisation (and its rank-one term); if that needs more than `max_krylov` iterations the new
@@ -122,9 +122,8 @@ class SparseLDLT:
     def __init__(self, tol: float = 1e-8, max_krylov: int = 20):
         self.tol = float(tol)
         self.max_krylov = int(max_krylov)
-        self._keys = None       # sorted row * n + col of the NGSolve matrix's entries
         self._matrix = None
-        self._filled = None     # (indptr, indices, positions in _keys) of the last matrix refilled
+        self._pattern = None    # (indptr, indices) of the NGSolve matrix
         self._reduction = None  # (K.indptr, K.indices, T, A's indptr, indices, map): see reduce
         self.counts = {"factorisations": 0, "krylov_iterations": 0}
         self.forget()
@@ -170,28 +169,18 @@ class SparseLDLT:
         return sp.csr_matrix((cached[5] @ K.data, cached[4], cached[3]), shape=(T.shape[1],) * 2)
 
     def _refill(self, A) -> None:
-        """Put A's entries into the NGSolve matrix, rebuilt on the union pattern if A has new ones."""
+        """Put A's entries into the NGSolve matrix, built anew only when A's pattern differs from
+        the last one (the tangents of :meth:`reduce` all have one)."""
         from ngsolve.la import SparseMatrixd
 
-        n = A.shape[0]
-        filled = self._filled
-        if filled is None or not (np.array_equal(filled[0], A.indptr)
-                                  and np.array_equal(filled[1], A.indices)):  # another pattern
-            rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.indptr))
-            entries = rows * n + A.indices
-            if self._keys is not None:
-                # a binary search, not a set operation (the union is needed only on new entries)
-                position = np.minimum(np.searchsorted(self._keys, entries), self._keys.size - 1)
-            if self._keys is None or np.any(self._keys[position] != entries):  # new entries
-                self._keys = np.union1d(entries, entries if self._keys is None else self._keys)
-                rows, cols = np.divmod(self._keys, n)
-                self._matrix = SparseMatrixd.CreateFromCOO(rows, cols, np.zeros(self._keys.size),
-                                                           n, n)
-                position = np.searchsorted(self._keys, entries)
-            filled = self._filled = (A.indptr.copy(), A.indices.copy(), position)
-        values = np.zeros(self._keys.size)
-        values[filled[2]] = A.data
-        self._matrix.AsVector().FV().NumPy()[:] = values
+        if self._pattern is None or not (np.array_equal(self._pattern[0], A.indptr)
+                                         and np.array_equal(self._pattern[1], A.indices)):
+            n = A.shape[0]
+            rows = np.repeat(np.arange(n), np.diff(A.indptr))
+            self._matrix = SparseMatrixd.CreateFromCOO(rows, A.indices, np.zeros(A.nnz), n, n)
+            self._pattern = (A.indptr.copy(), A.indices.copy())
+        # a canonical CSR matrix lists its entries in the NGSolve matrix's order (row, column)
+        self._matrix.AsVector().FV().NumPy()[:] = A.data
 
     def __call__(self, A, h=None, c: float = 0.0):
         """solve(b) -> (A + c h h^T)^-1 b for the symmetric CSR matrix `A` (h None: A^-1 b)."""
@@ -206,7 +195,7 @@ class SparseLDLT:
         if self._stale:
             self.forget()
         if self._matrix is not None and self._matrix.height != A.shape[0]:  # other constraints
-            self._keys = self._matrix = self._filled = None
+            self._matrix = self._pattern = None
             self.forget()
 
         def matvec(y):
