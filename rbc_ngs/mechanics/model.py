@@ -238,10 +238,13 @@ class SparseLDLT:
                 self._rank_one = (h, c, inverse(h))
                 self.counts["factorisations"] += 1
                 state["factorised"] = True
-            y = apply(b)
-            if not converged(b, y):
-                y += apply(b - matvec(y))
-            if not converged(b, y):
+            # a zero pivot gives non-finite values: the residual check below reports it
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                y = apply(b)
+                if not converged(b, y):
+                    y += apply(b - matvec(y))
+                solved = converged(b, y)
+            if not solved:
                 error = np.linalg.norm(b - matvec(y)) / np.linalg.norm(b)
                 raise SingularTangent(f"the constrained tangent is singular or too ill-conditioned "
                                       f"to factorise (relative residual {error:.1e}); remove the "
