@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from rbc_ngs.mechanics import newton
 from rbc_ngs.mechanics.model import ShellTangent
 from rbc_ngs.mechanics.newton import (ConvergenceError, LinearConstraints, NewtonOptions,
                                       solve_load_steps)
@@ -245,13 +246,20 @@ def test_small_loads_converge_to_the_linear_response(force):
                                atol=1e-5 * np.abs(expected).max())
 
 
-def test_without_the_floor_small_loads_cannot_converge():
-    """The 1e-10 load with the floor pushed to a strain of 1e-20 (below rounding) fails."""
+@pytest.mark.parametrize("force", [1e-10, 1e-9])
+def test_the_residual_of_small_loads_stagnates_between_the_relative_tolerance_and_round_off(force):
+    """At the linearised response (exact to O(force²)) the residual is round-off: far above what the
+    relative tolerance alone asks for (so that the floors are needed) and far below the round-off
+    floor r_ε = 100 ε (F_s + |load|) of the module docstring (so that Newton may stop there)."""
     model = SpringNetwork(*octasphere(2))
-    constraints, load, _ = pull_problem(model, force=1e-10)
-    with pytest.raises(ConvergenceError):
-        solve_load_steps(model, load, [0.0, 1.0], constraints,
-                         options=NewtonOptions(reference_strain=1e-20, max_cuts=1))
+    constraints, load, _ = pull_problem(model, force=force)
+    solver = newton._Solver(model, constraints, QUIET)
+    f = load(1.0).ravel()
+    u = linear_response(model, constraints, load(1.0)).ravel()
+    residual = np.linalg.norm(constraints.T.T @ (f - model.internal_force(u.reshape(-1, 3)).ravel()))
+    load_norm = np.linalg.norm(constraints.T.T @ f)
+    assert residual > 10 * QUIET.residual_tol * load_norm
+    assert residual < 0.1 * (solver.force_roundoff + newton.ROUNDOFF_FACTOR * newton.EPS * load_norm)
 
 
 def test_loads_below_the_floor_leave_the_state_unchanged():

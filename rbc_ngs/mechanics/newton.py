@@ -22,23 +22,36 @@ damped by a backtracking (Armijo) line search on the total potential energy
 
 (``+inf`` for an inadmissible state, which is then rejected). The iterations of a sub-step start
 from the secant predictor (the last accepted sub-step extrapolated) when that state is admissible.
-A sub-step has converged when both the reduced residual and the last correction are small; it has
-failed on too many iterations, a failed line search, a growing residual or a singular tangent.
+Convergence of a sub-step: the reduced residual is at its tolerance and either the last correction
+is small or the residual is at round-off. The scales of the problem come from one uniform dilation
+``u_ref = ε_ref (X − X̄)`` of the reference mesh (``ε_ref = reference_strain``, 1e-4):
 
-The residual test is ``|Tᵀ r| ≤ max(residual_tol · max(|Tᵀ q_ext|, |Tᵀ r₀|), residual_tol ·
-|Tᵀ q_int(u_ref)|)`` with ``u_ref = ε_ref (X − X̄)`` a uniform dilation of the reference mesh by
-``ε_ref = reference_strain`` (1e-4). Why the absolute floor: the internal force is a sum of terms
-of the size of the stresses times the mesh, and its rounding error is that of a strain ~1e-16
-(the positions, and with them the strains and the enclosed volume, are rounded to ~1e-16
-relative), i.e. ``|q_int(u_ref)| / ε_ref × O(1e-16)`` — about 1e-23 N on the membranes here,
-independent of the load. A purely relative test asks for less than that below ~1e-15 N of load
-and can never be met (e.g. a 4 mV step: residual 2.4e-23 N, tolerance 1.7e-28 N). The floor
-scales with the model's stiffness, not with the load: it is the residual_tol-fraction of the
-force that a strain of ε_ref needs, so a state that meets it is in equilibrium to a strain
-equivalent of residual_tol · ε_ref = 1e-12, and it lies ~1e3 above the rounding level (1e-19 against
-1e-22 N on the coarse tweezers mesh; the margin shrinks in proportion to the mesh size). Loads below
-the floor leave the start state unchanged (zero load: no iteration at all); above it the usual
-relative test governs, and the correction test still has to be met.
+- ``F_s = |Tᵀ (q_int(u_ref) − q_int(0))| / ε_ref``, the force of a unit strain (N): the size of the
+  element force terms whose sum is the internal force;
+- ``ℓ = max |X − X̄|``, the size of the cell (m), and ``E_s = F_s ℓ``, the size of the energy terms
+  whose sum is Π.
+
+Round-off floors (ε the machine epsilon, ``ρ = ROUNDOFF_FACTOR`` = 100 for the ~10 rounded operations
+of each element term and the ~6 elements that meet at a node): the positions ``X + u`` are rounded
+to ``ε ℓ``, so the residual cannot be computed better than ``r_ε = ρ ε (F_s + |Tᵀ q_ext|)``, nor Π
+better than ``Π_ε = ρ ε (E_s + |W(u)| + |q_ext·u|)``, nor can a correction below ``δ_ε = ρ ε ℓ``
+move a node. Measured: the stress-free coarse tweezers membrane has ``|q_int(0)| = 0.06 ε F_s`` and
+the spring network of the tests stagnates at 0.3–0.9 ε F_s, whatever BLAS kernel rounds the solve.
+
+The residual tolerance is ``max(residual_tol · max(|Tᵀ q_ext|, |Tᵀ r₀|), residual_tol ε_ref F_s,
+r_ε)``. The second, absolute floor is the residual_tol-fraction of the force that a strain of ε_ref
+needs, so a state that meets it is in equilibrium to a strain equivalent of residual_tol · ε_ref =
+1e-12, ~45 r_ε: a purely relative test asks for less than round-off below ~1e-15 N of load and can
+never be met (e.g. a 4 mV step: residual 2.4e-23 N, relative tolerance 1.7e-28 N). Loads below the
+floor leave the start state unchanged (zero load: no iteration at all). A state within the
+tolerance is accepted when the last correction is at most ``max(displacement_tol · |u − u_start|,
+δ_ε)`` (a tiny sub-step makes the first bound round-off itself) or when the residual is at most
+``r_ε`` (then the correction is round-off noise whatever its size); and when the line search finds
+no step that lowers either Π or the residual, a state within the tolerance has stagnated at
+round-off and is accepted. None of these decisions depends on the last bits of a BLAS call: each
+compares a norm with a floor some orders of magnitude above its rounding. A sub-step has failed on
+too many iterations, a failed line search above the tolerance, a growing residual or a singular
+tangent.
 
 A failed sub-step is halved (at most
 ``max_cuts`` times within one load step); a sub-step that converged in at most ``easy_iterations``
@@ -54,6 +67,9 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import scipy.sparse as sp
 from .model import SingularTangent
+
+ROUNDOFF_FACTOR = 100.0  # ρ: rounded operations per element term × elements per node (docstring)
+EPS = float(np.finfo(float).eps)
 
 
 class ConvergenceError(RuntimeError):
@@ -215,8 +231,15 @@ class _Solver:
         self.stats = SolverStatistics()
         X = np.asarray(model.vertices, dtype=float)
         dilation = options.reference_strain * (X - X.mean(axis=0))
-        self.residual_floor = options.residual_tol * float(
-            np.linalg.norm(constraints.T.T @ self.internal_force(dilation.ravel())))
+        T = constraints.T
+        unit_strain_force = float(np.linalg.norm(T.T @ (
+            self.internal_force(dilation.ravel()) - self.internal_force(np.zeros(X.size))))) \
+            / options.reference_strain  # F_s
+        size = float(np.abs(X - X.mean(axis=0)).max())  # ℓ
+        self.residual_floor = options.residual_tol * options.reference_strain * unit_strain_force
+        self.force_roundoff = ROUNDOFF_FACTOR * EPS * unit_strain_force    # r_ε without the load
+        self.energy_roundoff = ROUNDOFF_FACTOR * EPS * unit_strain_force * size  # Π_ε without W, w
+        self.step_roundoff = ROUNDOFF_FACTOR * EPS * size                 # δ_ε
 
     def internal_force(self, u):
         t = time.perf_counter()
@@ -226,13 +249,19 @@ class _Solver:
         return f
 
     def potential(self, u, f_ext):
-        """Total potential energy Π(u) = internal energy − q_ext·u, eq. (18), (39)."""
+        """Total potential energy Π(u) = internal energy − q_ext·u, eq. (18), (39), and its
+        round-off Π_ε (module docstring)."""
         t = time.perf_counter()
         e = float(self.model.energy(u.reshape(-1, 3))["total"])
         self.stats.energies += 1
         self.stats.energy_time += time.perf_counter() - t
         w = float(f_ext @ u)
-        return e - w, abs(e) + abs(w)
+        return e - w, self.energy_roundoff + ROUNDOFF_FACTOR * EPS * (abs(e) + abs(w))
+
+    def residual(self, u, f_ext):
+        """Reduced residual norm |Tᵀ (q_ext − q_int(u))| and the full residual."""
+        r = f_ext - self.internal_force(u)
+        return float(np.linalg.norm(self.c.T.T @ r)), r
 
     def correction(self, u, r):
         """Newton correction δu = T δũ with Tᵀ K T δũ = Tᵀ r, K the tangent (44)–(46)."""
@@ -252,70 +281,73 @@ class _Solver:
             raise _SubstepFailed("non-finite Newton correction")
         return delta
 
-    def line_search(self, u0, delta, r, f_ext, pi0, scale0):
-        """Backtracking on Π along δu with the Armijo condition Π(α) ≤ Π(0) − c α |rᵀδu|; returns
-        (accepted step, new state, Π, scale of Π).
+    def line_search(self, u0, delta, r0, res0, f_ext, pi0, roundoff0):
+        """Backtracking along δu; returns (accepted step, new state, Π, Π_ε, residual norm,
+        residual) or raises :class:`_SubstepFailed`.
+
+        A step length α is accepted on the Armijo condition Π(α) ≤ Π(0) − c α |rᵀδu|, or, where
+        Π cannot resolve the step (|Π(α) − Π(0)| ≤ Π_ε: under loads of 1e-10 of the stiffness Π
+        ~ 1e-20 J is the difference of much larger rounded terms), when the reduced residual
+        decreases or is at its round-off r_ε. An inadmissible state (Π = +inf) is rejected.
 
         If δu is not a descent direction, δuᵀ K δu = rᵀδu < 0: the tangent is indefinite (an unstable
         equilibrium, e.g. past a bifurcation of a symmetric path) and δu a direction of negative
         curvature; the search then runs along −δu, which descends, so that a saddle is left for a
         stable state instead of being converged to.
-
-        Energy differences below the rounding level of Π (relative 1e-12 of its parts) count as no
-        increase, so that the quadratic end phase of Newton is not stopped by round-off. If Π
-        rises even for the shortest step along this descent direction, Π cannot resolve the
-        predicted decrease (α|rᵀδu| below its rounding, e.g. under loads of 1e-10 of the
-        stiffness, where Π ~ 1e-20 J is the difference of much larger rounded terms): the full
-        step is then taken if it is admissible and lowers the reduced residual |Tᵀ r| instead.
         """
-        slope = -float(r @ delta)  # dΠ/dα at α = 0
+        slope = -float(r0 @ delta)  # dΠ/dα at α = 0
         if slope > 0.0:  # δᵀKδ = rᵀδ < 0: K is indefinite and −δ descends along negative curvature
             delta, slope = -delta, -slope
         alpha = 1.0
         for _ in range(self.opt.max_backtracks):
             u = u0 + alpha * delta
-            pi, scale = self.potential(u, f_ext)
-            if np.isfinite(pi) and pi <= pi0 + self.opt.armijo * alpha * slope \
-                    + 1e-12 * max(scale, scale0):
-                return alpha * delta, u, pi, scale
+            pi, roundoff = self.potential(u, f_ext)
+            if np.isfinite(pi):
+                if pi <= pi0 + self.opt.armijo * alpha * slope:
+                    return (alpha * delta, u, pi, roundoff) + self.residual(u, f_ext)
+                if abs(pi - pi0) <= max(roundoff, roundoff0):
+                    res, r = self.residual(u, f_ext)
+                    if res < res0 or res <= self.force_roundoff + ROUNDOFF_FACTOR * EPS * \
+                            float(np.linalg.norm(self.c.T.T @ f_ext)):
+                        return alpha * delta, u, pi, roundoff, res, r
             alpha *= 0.5
-        u = u0 + delta
-        pi, scale = self.potential(u, f_ext)
-        T = self.c.T
-        if np.isfinite(pi) and np.linalg.norm(T.T @ (f_ext - self.internal_force(u))) \
-                < np.linalg.norm(T.T @ r):
-            return delta, u, pi, scale
         raise _SubstepFailed("line search found no admissible decrease of the potential energy "
                              "or of the residual")
 
     def newton(self, u_start, f_ext, guess):
         """Equilibrium for the dead load `f_ext`, starting from `guess` (3n,) if it is admissible
         and from the converged state `u_start` otherwise; returns (u, iterations, residual history)
-        or raises :class:`_SubstepFailed`."""
-        T = self.c.T
-        pi, scale = self.potential(guess, f_ext)
+        or raises :class:`_SubstepFailed`. The stopping rules are the module docstring's."""
+        pi, roundoff = self.potential(guess, f_ext)
         u = guess
         if not np.isfinite(pi):
             u = u_start
-            pi, scale = self.potential(u, f_ext)
-        r = f_ext - self.internal_force(u)
-        history = [float(np.linalg.norm(T.T @ r))]
-        tol = max(self.opt.residual_tol * max(np.linalg.norm(T.T @ f_ext), history[0]),
-                  self.residual_floor)
-        if history[0] <= tol:
+            pi, roundoff = self.potential(u, f_ext)
+        res, r = self.residual(u, f_ext)
+        history = [res]
+        load = float(np.linalg.norm(self.c.T.T @ f_ext))
+        at_roundoff = self.force_roundoff + ROUNDOFF_FACTOR * EPS * load  # r_ε
+        tol = max(self.opt.residual_tol * max(load, res), self.residual_floor, at_roundoff)
+        if res <= tol:
             return u, 0, history
         iteration = 0
         try:
             while iteration < self.opt.max_iterations:
                 iteration += 1
                 delta = self.correction(u, r)
-                step, u, pi, scale = self.line_search(u, delta, r, f_ext, pi, scale)
-                r = f_ext - self.internal_force(u)
-                history.append(float(np.linalg.norm(T.T @ r)))
-                if not np.isfinite(history[-1]) or history[-1] > self.opt.divergence * history[0]:
-                    raise _SubstepFailed(f"residual diverged ({history[-1]:.3e})")
-                if history[-1] <= tol and np.abs(step).max() <= \
-                        self.opt.displacement_tol * np.abs(u - u_start).max():
+                try:
+                    step, u, pi, roundoff, res, r = self.line_search(u, delta, r, res, f_ext, pi,
+                                                                      roundoff)
+                except _SubstepFailed:
+                    if res <= tol:  # nothing lowers Π or the residual: stagnated at round-off
+                        return u, iteration, history
+                    raise
+                history.append(res)
+                if not np.isfinite(res) or res > self.opt.divergence * history[0]:
+                    raise _SubstepFailed(f"residual diverged ({res:.3e})")
+                small_step = np.abs(step).max() <= max(
+                    self.opt.displacement_tol * np.abs(u - u_start).max(), self.step_roundoff)
+                if res <= tol and (small_step or res <= at_roundoff):
                     return u, iteration, history
             raise _SubstepFailed(f"no convergence in {self.opt.max_iterations} iterations "
                                  f"(residual {history[-1]:.3e}, tolerance {tol:.3e})")
