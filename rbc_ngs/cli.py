@@ -1,9 +1,8 @@
 """`rbc-ngs` command line: one sub-command per experiment.
 
 A command that is not an experiment (``fit``, :mod:`rbc_ngs.inverse`) provides ``add_arguments``,
-``run(args) -> dict`` and ``summary``. Each experiment module in :mod:`rbc_ngs.experiments`
-registered in ``COMMANDS`` provides
-``add_arguments(parser)`` (its option flags, destination = the option key), ``Settings``,
+``run(args) -> dict`` and ``summary``. Each experiment of :data:`rbc_ngs.registry.EXPERIMENTS`
+(the ``COMMANDS`` here) provides ``add_arguments(parser)`` (its option flags, destination = the option key), ``Settings``,
 ``simulate(settings, out=None, *, progress=False, ...) -> Result`` and ``summary(result) -> str``
 (a short human table of ``Result.to_dict()``). The CLI adds the common options:
 
@@ -35,15 +34,10 @@ from pathlib import Path
 
 from . import __version__
 from . import config as configuration
+from . import registry
 
-COMMANDS = {
-    "ellipsoid": ("rbc_ngs.experiments.ellipsoid", "coated ellipsoid in a uniform field (paper §5.1)"),
-    "tweezers": ("rbc_ngs.experiments.tweezers", "optical-tweezers stretching of a RBC (paper §5.2)"),
-    "electrodeform": ("rbc_ngs.experiments.electrodeform",
-                      "electro-deformation of a RBC between two electrodes (paper §5.3)"),
-    "fit": ("rbc_ngs.inverse", "fit membrane/electric parameters to measured diameters"),
-}
-RUN_PATHS = ("out", "json")  # run keys that name files
+COMMANDS = {name: (e.module_name, e.help) for name, e in registry.EXPERIMENTS.items()} | {
+    "fit": ("rbc_ngs.inverse", "fit membrane/electric parameters to measured diameters")}
 
 
 def _solver_failures() -> tuple:
@@ -110,55 +104,23 @@ def full_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _merge(into: dict, config: dict) -> None:
-    """Override `into` (normalised) by `config` (normalised), section by section."""
-    for key, value in config.items():
-        if key in configuration.SECTIONS:
-            into.setdefault(key, {}).update(value)
-        else:
-            into[key] = value
-
-
-def _configuration(command: str, module, parser, args) -> tuple[dict, dict]:
-    """(settings config, run options) of the parsed `args`: config file < flags < --set."""
+def _configuration(command: str, parser, args) -> tuple[dict, dict]:
+    """(settings config, run options) of the parsed `args`: config file < flags < --set
+    (:func:`rbc_ngs.config.layered`)."""
     given = dict(vars(args))
     given.pop("command")
     path, assignments = given.pop("config", None), given.pop("set", None) or []
-    merged: dict = {}
-
-    def layer(config: dict) -> dict:
-        """One source's values, its alias `frequency` as electrical.frequency (so that a later
-        source overrides either spelling; within one source both must agree)."""
-        if "frequency" in config and "electrical" in configuration.experiment_sections(command):
-            frequency = config.pop("frequency")
-            electrical = config.setdefault("electrical", {})
-            if electrical.get("frequency", frequency) != frequency:
-                raise ValueError(f"frequency = {frequency!r} and electrical.frequency = "
-                                 f"{electrical['frequency']!r} differ (frequency is an alias of "
-                                 "electrical.frequency): give one of them")
-            electrical["frequency"] = frequency
-        return config
-
-    if path is not None:
-        from_file = configuration.normalise(configuration.read_toml(path))
-        base = Path(path).parent
-        for key in (*RUN_PATHS, *getattr(module.Settings, "PATHS", ())):
-            if isinstance(from_file.get(key), str):
-                from_file[key] = str(base / from_file[key])
-        _merge(merged, layer(from_file))
-    _merge(merged, layer(given))
-    for text in assignments:
-        _merge(merged, layer(configuration.normalise(dict([configuration.parse_assignment(text)]))))
+    merged = configuration.layered(command, file=path, flags=given, sets=assignments)
     run_keys = ({a.dest for a in parser._actions}
                 - set(configuration.option_keys(command)) - {"help", "config", "set"})
     run = {"out": None, "json": None, "progress": True}
     for key in run_keys:
         if key in merged:
             run[key] = merged.pop(key)
-    for key in RUN_PATHS:
+    for key in configuration.RUN_PATHS:
         if run[key] is not None and not isinstance(run[key], str):
             raise ValueError(f"{key} must be a file name, got {run[key]!r}")
-    for key in run_keys - set(RUN_PATHS):
+    for key in run_keys - set(configuration.RUN_PATHS):
         if key in run and not isinstance(run[key], bool):
             raise ValueError(f"{key} must be true or false, got {run[key]!r}")
     return merged, run
@@ -202,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
             _check_outputs(run)
             result = module.run(args)
         else:
-            settings_config, run = _configuration(command, module, subparsers[command], args)
+            settings_config, run = _configuration(command, subparsers[command], args)
             settings = configuration.make_settings(command, settings_config)
             _check_outputs(run)
             options = {k: v for k, v in run.items() if k != "json"}

@@ -5,30 +5,44 @@ its ``Settings``, e.g. ``voltage_max``) plus the sections ``electrical``
 (:class:`~rbc_ngs.params.ElectricalParameters`), ``membrane``
 (:class:`~rbc_ngs.params.MembraneParameters`) and ``cell`` (:class:`~rbc_ngs.geometry.CellShape`),
 whose keys are those classes' fields. A dotted key (``"electrical.sigma_medium" = 0.1``, quoted
-in TOML) and a nested table (``[electrical]`` / ``sigma_medium = 0.1``) mean the same. The top-level
-``frequency`` (ellipsoid, electrodeform) is an alias of ``electrical.frequency``. Values are SI.
+in TOML) and a nested table (``[electrical]`` / ``sigma_medium = 0.1``) mean the same
+(:func:`flatten`, :func:`nest`). The top-level ``frequency`` (ellipsoid, electrodeform) is an alias
+of ``electrical.frequency`` (:data:`ALIASES`, resolved by :func:`normalise` within each source).
+Values are SI.
+
+Every consumer resolves its settings the same way (:func:`resolve`): defaults < config file <
+flags < ``--set`` assignments (later ones win), each source normalised on its own. The canonical
+form of settings (:func:`plain`, :func:`identity`) is what the study's point hash, the checkpoint
+of a run and JSON output use.
 
     >>> from rbc_ngs import config
     >>> result = config.run("tweezers", {"force_max": 20e-12, "steps": 1,
     ...                                  "resolution": "coarse", "membrane.persistence_length": 20e-9})
 
-This module imports no solver; :func:`make_settings` and :func:`run` import the experiment.
+This module imports no solver; :func:`make_settings`, :func:`resolve` and :func:`run` import the
+experiment.
 """
 from __future__ import annotations
 
 import dataclasses
-import importlib
+import hashlib
+import json
+import math
 import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
+
+from . import registry
 from .geometry import CellShape
 from .params import ElectricalParameters, MembraneParameters
 
 SECTIONS = ("electrical", "membrane", "cell")
-EXPERIMENTS = ("ellipsoid", "tweezers", "electrodeform")
 RUN_KEYS = ("out", "json", "progress", "resume", "overwrite")  # of a run, not of its Settings (CLI config only)
+RUN_PATHS = ("out", "json")  # run keys that name files (relative to a config file)
+ALIASES = {"frequency": ("electrical", "frequency")}  # top-level key → the section key it means
 SECTION_CLASSES = {"electrical": ElectricalParameters, "membrane": MembraneParameters,
                    "cell": CellShape}
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
@@ -41,10 +55,8 @@ def section_keys(section: str) -> tuple[str, ...]:
 
 
 def experiment(name: str):
-    """The module :mod:`rbc_ngs.experiments.<name>` (ValueError for an unknown name)."""
-    if name not in EXPERIMENTS:
-        raise ValueError(f"experiment must be one of {', '.join(EXPERIMENTS)}, got {name!r}")
-    return importlib.import_module(f"rbc_ngs.experiments.{name}")
+    """The module of the registered experiment `name` (ValueError for an unknown name)."""
+    return registry.experiment(name).module()
 
 
 def option_keys(name: str) -> tuple[str, ...]:
@@ -94,12 +106,15 @@ def parse_assignment(text: str) -> tuple[str, object]:
                          "a quoted string, an array) nor a bare word") from None
 
 
-def normalise(config: Mapping, experiment_name: str | None = None) -> dict:
+def normalise(config: Mapping, experiment_name: str | None = None, *, check: bool = True) -> dict:
     """`config` in canonical nested form: top-level options and one dict per section.
 
-    Dotted keys are split into their section; an unknown section or section key is a ValueError
-    naming the dotted key and listing the accepted ones, as is a key given twice. With
-    `experiment_name`, the top-level keys and the sections are checked against that experiment.
+    Dotted keys are split into their section; an alias (:data:`ALIASES`) becomes its section key
+    (both spellings given and different: ValueError); an unknown section or section key is a
+    ValueError naming the dotted key and listing the accepted ones, as is a key given twice. With
+    `experiment_name`, an alias is resolved only if the experiment has its section and (unless
+    `check` is False: a source that also holds run keys) the top-level keys and the sections are
+    checked against that experiment.
     """
     if not isinstance(config, Mapping):
         raise ValueError(f"a configuration must be a mapping of keys to values, got {config!r}")
@@ -134,8 +149,18 @@ def normalise(config: Mapping, experiment_name: str | None = None) -> dict:
             if key in out:
                 raise ValueError(f"{key} is given twice")
             out[key] = value
-    if experiment_name is not None:
-        options, sections = option_keys(experiment_name), experiment_sections(experiment_name)
+    sections = SECTIONS if experiment_name is None else experiment_sections(experiment_name)
+    for alias, (section, name) in ALIASES.items():
+        if alias in out and section in sections:
+            value = out.pop(alias)
+            table = out.setdefault(section, {})
+            if table.get(name, value) != value:
+                raise ValueError(f"{alias} = {value!r} and {section}.{name} = {table[name]!r} "
+                                 f"differ ({alias} is an alias of {section}.{name}): give one of "
+                                 "them")
+            table[name] = value
+    if experiment_name is not None and check:
+        options = option_keys(experiment_name)
         for key in out:
             if key in SECTIONS and key not in sections:
                 raise ValueError(f"section [{key}] is not used by {experiment_name}; its sections: "
@@ -165,13 +190,6 @@ def make_settings(experiment_name: str, config: Mapping):
     module = experiment(experiment_name)
     cfg = normalise(config, experiment_name)
     options = {k: v for k, v in cfg.items() if k not in SECTIONS}
-    if "frequency" in options:  # an alias of electrical.frequency
-        electrical = cfg.setdefault("electrical", {})
-        if "frequency" in electrical and electrical["frequency"] != options["frequency"]:
-            raise ValueError(f"frequency = {options['frequency']!r} and electrical.frequency = "
-                             f"{electrical['frequency']!r} differ (frequency is an alias of "
-                             "electrical.frequency): give one of them")
-        electrical["frequency"] = options.pop("frequency")
     defaults = module.Settings()
     for section in SECTIONS:
         if section not in cfg:
@@ -188,17 +206,124 @@ def make_settings(experiment_name: str, config: Mapping):
 
 def echo(settings) -> dict:
     """The inputs of a run as its JSON reports them: ``inputs`` (the options, keys with their unit
-    suffix from ``Settings.UNITS``, e.g. ``voltage_max_V``) and each section (its fields, SI)."""
-    units = getattr(type(settings), "UNITS", {})
+    suffix from :data:`rbc_ngs.registry.QUANTITIES`, e.g. ``voltage_max_V``) and each section (its
+    fields, SI)."""
     out = {"inputs": {}}
     for f in dataclasses.fields(settings):
         value = getattr(settings, f.name)
         if f.name in SECTIONS:
             out[f.name] = dataclasses.asdict(value)
         else:
-            unit = units.get(f.name)
-            out["inputs"][f"{f.name}_{unit}" if unit else f.name] = value
+            suffix = registry.quantity(f.name).suffix if f.name in registry.QUANTITIES else ""
+            out["inputs"][f"{f.name}_{suffix}" if suffix else f.name] = value
     return out
+
+
+def flatten(table: Mapping, prefix: str = "") -> dict:
+    """Nested tables → dotted keys (``{"electrical": {"sigma_medium": v}}`` →
+    ``{"electrical.sigma_medium": v}``); a key reached twice is a ValueError."""
+    flat = {}
+    for key, value in table.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            for k, v in flatten(value, dotted + ".").items():
+                if k in flat:
+                    raise ValueError(f"key {k} given twice")
+                flat[k] = v
+        elif dotted in flat:
+            raise ValueError(f"key {dotted} given twice")
+        else:
+            flat[dotted] = value
+    return flat
+
+
+def nest(flat: Mapping) -> dict:
+    """Dotted keys → nested tables (the inverse of :func:`flatten`)."""
+    nested: dict = {}
+    for key, value in flat.items():
+        *sections, last = key.split(".")
+        table = nested
+        for section in sections:
+            table = table.setdefault(section, {})
+        table[last] = value
+    return nested
+
+
+def plain(value):
+    """The canonical plain form of settings, results and configurations: JSON-ready data (dicts
+    with string keys, lists for tuples and arrays, Python numbers, a non-finite float as its
+    text ``"inf"``, a complex number as ``{"re", "im"}``, a path as text, a dataclass as the
+    dict of its fields). The JSON output, the point hash and the checkpoint identity use it."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, Mapping):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return plain(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(value, (complex, np.complexfloating)):
+        return {"re": float(value.real), "im": float(value.imag)}
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def identity(*values) -> str:
+    """16 hex digits of the SHA-256 of the canonical form of `values` (keys sorted): equal for
+    equal settings however they were spelled."""
+    text = json.dumps(plain(values), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _layer(experiment_name: str, source: Mapping, base: Path | None = None,
+           paths: tuple = ()) -> dict:
+    """One source normalised, its file names (`paths`) relative to the folder `base`."""
+    layer = normalise(source, experiment_name, check=False)
+    if base is not None:
+        for key in paths:
+            if isinstance(layer.get(key), str):
+                layer[key] = str(base / layer[key])
+    return layer
+
+
+def layered(experiment_name: str, *, file=None, flags: Mapping | None = None,
+            sets=()) -> dict:
+    """The configuration of `experiment_name` from its sources, in precedence order: the config
+    `file` (TOML path; file names in it relative to it) < `flags` (a mapping) < `sets`
+    (``"KEY=VALUE"`` texts, later ones win). Each source is normalised on its own (so that a later
+    source overrides either spelling of an alias), then merged section by section."""
+    paths = (*RUN_PATHS, *getattr(experiment(experiment_name).Settings, "PATHS", ()))
+    layers = []
+    if file is not None:
+        layers.append(_layer(experiment_name, read_toml(file), Path(file).parent, paths))
+    layers.append(_layer(experiment_name, flags or {}))
+    layers += [_layer(experiment_name, dict([parse_assignment(text)])) for text in sets]
+    merged: dict = {}
+    for layer in layers:
+        for key, value in layer.items():
+            if key in SECTIONS:
+                merged.setdefault(key, {}).update(value)
+            else:
+                merged[key] = value
+    return merged
+
+
+def resolve(experiment_name: str, *, file=None, flags: Mapping | None = None, sets=(),
+            run_keys=RUN_KEYS) -> tuple:
+    """(validated ``Settings``, run options) of `experiment_name` from its sources
+    (:func:`layered`): the run keys (`run_keys`: output paths, progress, …) are split off, the
+    rest is the experiment's configuration (:func:`make_settings`)."""
+    merged = layered(experiment_name, file=file, flags=flags, sets=sets)
+    run = {key: merged.pop(key) for key in run_keys if key in merged}
+    return make_settings(experiment_name, merged), run
 
 
 def run(experiment_name: str, config: Mapping, out=None, progress: bool = False) -> dict:

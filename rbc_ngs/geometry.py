@@ -348,24 +348,15 @@ def reuse_meshes(size: int = 4) -> None:
         domains.popitem(last=False)
 
 
-def _plain(value):
-    """`value` with arrays as nested lists, for a cache key that is its exact repr."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, dict):
-        return sorted((k, _plain(v)) for k, v in value.items())
-    return value
-
-
 def _reusable(build):
     """`build` (returns an ElectricDomain) served from the cache of :func:`reuse_meshes`."""
     @functools.wraps(build)
     def cached(*args, **kwargs):
         if _reuse["size"] == 0:
             return build(*args, **kwargs)
-        key = repr((build.__name__, _plain(args), _plain(kwargs)))
+        from .config import identity  # config imports this module: a late import
+
+        key = identity(build.__name__, args, kwargs)
         domains = _reuse["domains"]
         if key in domains:
             domains.move_to_end(key)

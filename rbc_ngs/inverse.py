@@ -55,10 +55,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .geometry import diameters
 from .params import ElectricalParameters, MembraneParameters
 
-EXPERIMENTS = ("tweezers", "electrodeform")
 LOAD_COLUMN = {"tweezers": ("force_pN", 1e-12), "electrodeform": ("voltage_V", 1.0)}
+EXPERIMENTS = tuple(LOAD_COLUMN)  # the registered experiments a fit can read data of
 DIAMETERS = ("axial", "transverse")
 PROFILE_POINTS = 9
 _NOT_IDENTIFIABLE = {"gaussian_modulus": "it adds the constant 2π χ k_g to the energy of a closed "
@@ -325,9 +326,14 @@ class TweezersForward:
         axes = {"axial": (1.0, 0.0, 0.0), "transverse": (0.0, 1.0, 0.0)}
         names = list(self.measurement.diameters)
         E = np.array([axes[n] for n in names])
-        pred = np.array([np.ptp((X + solution.path.steps[k].u) @ E.T, axis=0) for k in index])
+        which = [DIAMETERS.index(n) for n in names]
+
+        def measured_diameters(x):  # the stretch axis x, the symmetry axis z (Fig. 5)
+            return np.asarray(diameters(x, (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)))[which]
+
+        pred = np.array([measured_diameters(X + solution.path.steps[k].u) for k in index])
         if self.measurement.reference:
-            pred = pred - np.ptp(X @ E.T, axis=0)
+            pred = pred - measured_diameters(X)
         J = None
         if jacobian:
             dz = _material_directions(self.parameters, fitted, self.membrane, self.electrical)
@@ -550,15 +556,9 @@ def run(args) -> dict:
     configuration, flags not given are absent)."""
     from . import config as configuration
 
-    config = {}
-    if getattr(args, "config", None):
-        config = configuration.normalise(configuration.read_toml(args.config))
-    for text in getattr(args, "set", None) or []:
-        key, value = configuration.parse_assignment(text)
-        section, _, name = key.rpartition(".")
-        (config.setdefault(section, {}) if section else config)[name] = value
-    if getattr(args, "resolution", None):
-        config["resolution"] = args.resolution
+    flags = {"resolution": args.resolution} if getattr(args, "resolution", None) else {}
+    config = configuration.layered(args.experiment, file=getattr(args, "config", None),
+                                   flags=flags, sets=getattr(args, "set", None) or ())
     result = run_fit(args.experiment, args.data, args.parameters,
                      bounds=_parse_bounds(getattr(args, "bounds", None)), config=config)
     if getattr(args, "out", None):

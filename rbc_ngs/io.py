@@ -23,32 +23,16 @@ PRINCIPAL_STRETCHES = "principal_stretches"
 TENSION = "tension_N_per_m"
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(obj, (complex, np.complexfloating)):
-        return {"re": float(obj.real), "im": float(obj.imag)}
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
 def write_json(path, data) -> None:
-    """Write `data` (dicts, lists, numpy arrays and scalars) as indented JSON, atomically."""
+    """Write `data` (dicts, lists, numpy arrays and scalars) as indented JSON, atomically, in the
+    canonical plain form (:func:`rbc_ngs.config.plain`)."""
+    from .config import plain
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
     try:
-        tmp.write_text(json.dumps(_jsonable(data), indent=2) + "\n")
+        tmp.write_text(json.dumps(plain(data), indent=2) + "\n")
         tmp.replace(path)
     except BaseException:  # also an interrupt: no stray .tmp beside the (unchanged) file
         tmp.unlink(missing_ok=True)
@@ -265,6 +249,22 @@ def plot_fit(result: dict, path=None):
     return fig
 
 
+DISPLAY_UNITS = {"N": ("pN", 1e12), "m": ("µm", 1e6)}  # SI unit → (unit shown, factor)
+
+
+def _shown(variable) -> tuple[str, str, float]:
+    """(label, unit shown, factor) of a study variable or coordinate, from its CF attributes."""
+    unit = variable.attrs.get("units", "1")
+    shown, factor = DISPLAY_UNITS.get(unit, (unit, 1.0))
+    return variable.attrs.get("long_name", variable.name), shown, factor
+
+
+def _axis_label(variable, component=None) -> str:
+    label, unit, _ = _shown(variable)
+    label = label if component is None else f"{label}, {component}"
+    return label if unit == "1" else f"{label} ({unit})"
+
+
 def plot_study(dataset, directory) -> list[str]:
     """Figures of a parameter study (:mod:`rbc_ngs.study`): every output against a 1-D grid, or
     against the first key of a 2-D grid with one line per value of the second (a line family);
@@ -292,20 +292,20 @@ def plot_study(dataset, directory) -> list[str]:
             fig = _figure((6, 4))
             ax = fig.subplots()
             x_dim, families = dims[0], dims[1:]
-            x = dataset[x_dim].values
+            x = dataset[x_dim].values * _shown(dataset[x_dim])[2]
+            factor = _shown(variable)[2]
             family = values.stack(line=families) if families else values.expand_dims(line=[None])
             for label in family["line"].values:
-                y = family.sel(line=label).transpose(x_dim).values
+                y = family.sel(line=label).transpose(x_dim).values * factor
                 text = None if label is None else ", ".join(
-                    f"{d} = {v:.3g}" if isinstance(v, float) else f"{d} = {v}"
-                    for d, v in zip(families, label if isinstance(label, tuple) else (label,)))
+                    _legend_entry(dataset[d], v) for d, v in
+                    zip(families, label if isinstance(label, tuple) else (label,)))
                 ax.plot(x, y, "o-", markersize=3, label=text)
             positive = np.issubdtype(x.dtype, np.number) and np.all(x > 0)
             if positive and x.max() / x.min() > 10:
                 ax.set_xscale("log")
-            ax.set_xlabel(f"{x_dim} ({dataset[x_dim].attrs.get('units', '1')})")
-            title = name if component is None else f"{name} ({component})"
-            ax.set_ylabel(f"{title} ({variable.attrs.get('units', '1')})")
+            ax.set_xlabel(_axis_label(dataset[x_dim]))
+            ax.set_ylabel(_axis_label(variable, component))
             ax.grid(alpha=0.3)
             if families:
                 ax.legend(fontsize=7)
@@ -315,3 +315,13 @@ def plot_study(dataset, directory) -> list[str]:
             fig.savefig(path, dpi=120)
             paths.append(str(path))
     return paths
+
+
+def _legend_entry(coordinate, value) -> str:
+    """``σ_medium = 0.01 S/m``: a family's label, value and unit (shown units, e.g. µm)."""
+    label, unit, factor = _shown(coordinate)
+    if isinstance(value, (float, np.floating)):
+        text = f"{value * factor:.3g}"
+    else:
+        text = str(value)
+    return f"{label} = {text}" + ("" if unit == "1" else f" {unit}")

@@ -7,7 +7,7 @@ experiment's ``--config`` accepts: option keys, sections ``[base.electrical]``, 
 ``--set``: ``frequency``, ``electrical.sigma_medium``, ``cell.radius``, ``voltage_max``, written as a
 nested table or quoted, both mean the same), optional ``[[points]]`` tables (an explicit list of
 overrides, crossed with the grid along the dimension ``point``) and ``outputs``, the result names
-collected (default :data:`DEFAULT_OUTPUTS`)::
+collected (default: the experiment's ``defaults`` in :data:`rbc_ngs.registry.EXPERIMENTS`)::
 
     experiment = "ellipsoid"
     outputs = ["half_force_N", "analytic_half_force_N"]
@@ -69,41 +69,22 @@ rbc_ngs importable; OUT is written by the submitting process only.
 from __future__ import annotations
 
 import copy
-import hashlib
 import itertools
 import json
 import math
 import os
 import time
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-EXPERIMENTS = ("ellipsoid", "tweezers", "electrodeform")
-DEFAULT_OUTPUTS = {
-    "ellipsoid": ("half_force_N", "analytic_half_force_N", "error_traction_l2"),
-    "electrodeform": ("half_force_N", "applied_half_force_N", "axial_m", "transverse_m",
-                      "polar_m", "axial_stretch", "deformation_index"),
-    "tweezers": ("axial_m", "transverse_m", "polar_m"),
-}
-# outputs read at every load step of the result's ``steps``, along this dimension (its step key)
-STEP_DIMENSION = {"tweezers": "force_N"}
+from . import __version__, registry
+from . import config as configuration
+from .registry import COMPONENTS
+
 STUDY_KEYS = ("experiment", "base", "grid", "points", "outputs", "description")
-COMPONENTS = ("x", "y", "z")
-# units of grid keys (their last dotted part); result names carry theirs as a suffix
-KEY_UNITS = {
-    "frequency": "Hz", "sigma_cell": "S/m", "sigma_medium": "S/m", "eps_cell": "1",
-    "eps_medium": "1", "membrane_capacitance": "F/m^2", "membrane_conductance": "S/m^2",
-    "electrode_capacitance": "F/m^2", "electrode_conductance": "S/m^2", "voltage_max": "V",
-    "field": "V/m", "gap": "m", "electrode_size": "m", "radius": "m", "semi_axes": "m",
-    "membrane_h": "m", "far_h": "m", "force_max": "N", "contact_diameter": "m", "maxh": "m",
-    "contour_length": "m", "rest_length": "m", "persistence_length": "m", "temperature": "K",
-    "bending_modulus": "J", "gaussian_modulus": "J", "area_penalty": "N/m",
-    "volume_penalty": "Pa", "spontaneous_curvature": "1/m",
-}
-NAME_UNITS = {"_N": "N", "_m": "m", "_m2": "m^2", "_m3": "m^3", "_V": "V", "_Hz": "Hz", "_s": "s",
-              "_V_per_m": "V/m", "_N_per_m2": "N/m^2"}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -117,32 +98,6 @@ def shipped(name: str) -> Path:
         names = sorted(p.stem for p in path.parent.glob("*.toml"))
         raise ValueError(f"study {name!r} is not shipped; shipped: {', '.join(names)}")
     return path
-
-
-def _flatten(table: dict, prefix: str = "") -> dict:
-    """Nested tables → dotted keys (``{"electrical": {"sigma_medium": v}}`` → ``electrical.sigma_medium``)."""
-    flat = {}
-    for key, value in table.items():
-        dotted = f"{prefix}{key}"
-        if isinstance(value, dict):
-            flat.update(_flatten(value, dotted + "."))
-        elif dotted in flat:
-            raise ValueError(f"study: key {dotted} given twice")
-        else:
-            flat[dotted] = value
-    return flat
-
-
-def _nest(flat: dict) -> dict:
-    """Dotted keys → nested tables (the inverse of :func:`_flatten`)."""
-    nested = {}
-    for key, value in flat.items():
-        *sections, last = key.split(".")
-        table = nested
-        for section in sections:
-            table = table.setdefault(section, {})
-        table[last] = value
-    return nested
 
 
 def load(study) -> dict:
@@ -160,79 +115,92 @@ def load(study) -> dict:
     if unknown:
         raise ValueError(f"study: unknown key(s) {', '.join(unknown)}; accepted: "
                          f"{', '.join(STUDY_KEYS)}")
-    experiment = study.get("experiment")
-    if experiment not in EXPERIMENTS:
-        raise ValueError(f"study: experiment must be one of {', '.join(EXPERIMENTS)}, "
-                         f"got {experiment!r}")
-    base = _flatten(study.get("base", {}))
-    grid = _flatten(study.get("grid", {}))
+    try:
+        e = registry.experiment(study.get("experiment"))
+        base = configuration.flatten(study.get("base", {}))
+        grid = configuration.flatten(study.get("grid", {}))
+    except ValueError as exc:
+        raise ValueError(f"study: {exc}") from None
+    experiment = e.name
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
             raise ValueError(f"study: grid.{key} must be a non-empty list of values, got {values!r}")
-        if len(set(map(_canonical, values))) != len(values):
+        if len({configuration.identity(v) for v in values}) != len(values):
             raise ValueError(f"study: grid.{key} repeats a value: {values!r}")
     points = study.get("points", [])
     if not isinstance(points, list) or not all(isinstance(p, dict) for p in points):
         raise ValueError("study: points must be a list of tables ([[points]])")
-    points = [_flatten(p) for p in points]
+    points = [configuration.flatten(p) for p in points]
     if points and any(set(p) != set(points[0]) for p in points):
         raise ValueError("study: every [[points]] table must set the same keys")
-    if points and set(points[0]) & set(grid):
-        raise ValueError(f"study: key(s) {', '.join(sorted(set(points[0]) & set(grid)))} "
-                         "both in [grid] and [[points]]")
-    outputs = study.get("outputs", DEFAULT_OUTPUTS[experiment])
+    sources = {"[base]": base, "[grid]": grid, "[[points]]": points[0] if points else {}}
+    meant = {name: {_meaning(k) for k in keys} for name, keys in sources.items()}
+    for a, b in (("[base]", "[grid]"), ("[base]", "[[points]]"), ("[grid]", "[[points]]")):
+        if meant[a] & meant[b]:
+            raise ValueError(f"study: {', '.join(sorted(meant[a] & meant[b]))} set both in {a} "
+                             f"and {b}: give each key in one of them")
+    outputs = study.get("outputs", e.defaults)
     if isinstance(outputs, str) or not all(isinstance(o, str) for o in outputs) or not outputs:
         raise ValueError(f"study: outputs must be a non-empty list of result names, got {outputs!r}")
-    if experiment in STEP_DIMENSION and STEP_DIMENSION[experiment] in grid:
-        raise ValueError(f"study: {STEP_DIMENSION[experiment]} is the load-step dimension of "
-                         f"{experiment}, not a grid key")
-    from . import config as configuration
-
+    try:
+        for name in outputs:
+            e.output(name)
+    except ValueError as exc:
+        raise ValueError(f"study: {exc}") from None
+    if e.step is not None and e.step in grid:
+        raise ValueError(f"study: {e.step} is the load-step dimension of {experiment}, not a "
+                         "grid key")
     sample = base | {k: v[0] for k, v in grid.items()} | (points[0] if points else {})
     try:  # the keys (values are checked per point: a bad value is a failed point)
-        configuration.normalise(_nest(sample), experiment)
+        configuration.normalise(configuration.nest(sample), experiment)
     except ValueError as exc:
         raise ValueError(f"study: {exc}") from None
     return {"experiment": experiment, "base": base, "grid": grid, "points": points,
             "outputs": tuple(outputs), "description": study.get("description", "")}
 
 
+def _meaning(key: str) -> str:
+    """The dotted key that `key` means (an alias as its section key)."""
+    alias = configuration.ALIASES.get(key)
+    return ".".join(alias) if alias else key
+
+
 def expand(study: dict) -> list[dict]:
     """The points of a :func:`load`-ed study in grid order (last grid key fastest, then
     ``[[points]]``): each ``{"index": its multi-index, "coords": {key: value}, "config": nested
-    configuration, "hash": its point hash}``."""
+    configuration, "hash": its point hash}``. Two points with the same settings are a ValueError
+    (before anything runs)."""
     keys = list(study["grid"])
     shape = [len(study["grid"][k]) for k in keys]
     extra = study["points"] or [{}]
-    points = []
+    points, seen = [], {}
     for index in itertools.product(*(range(n) for n in shape)):
         for p, overrides in enumerate(extra):
             coords = {k: study["grid"][k][i] for k, i in zip(keys, index)} | overrides
             flat = study["base"] | coords
-            points.append({"index": index + ((p,) if study["points"] else ()), "coords": coords,
-                           "config": _nest(flat),
-                           "hash": point_hash(study["experiment"], flat)})
+            point = {"index": index + ((p,) if study["points"] else ()), "coords": coords,
+                     "config": configuration.nest(flat),
+                     "hash": point_hash(study["experiment"], flat)}
+            if point["hash"] in seen:
+                raise ValueError(f"study: the points {seen[point['hash']]} and {coords} are the "
+                                 "same settings")
+            seen[point["hash"]] = coords
+            points.append(point)
     return points
 
 
-def _canonical(value):
-    """Numbers as floats (1 and 1.0 are one setting), recursively; for hashing and comparing."""
-    if isinstance(value, bool) or value is None or isinstance(value, str):
-        return value
-    if isinstance(value, (int, float, np.integer, np.floating)):
-        return float(value)
-    if isinstance(value, (list, tuple)):
-        return tuple(_canonical(v) for v in value)
-    if isinstance(value, dict):
-        return tuple(sorted((k, _canonical(v)) for k, v in value.items()))
-    raise ValueError(f"study: value {value!r} is not a TOML value")
-
-
 def point_hash(experiment: str, config: dict) -> str:
-    """Hash of a point's settings: the experiment and the configuration (nested or dotted keys
-    alike, numbers as floats), 16 hex digits of SHA-256."""
-    text = json.dumps([experiment, _canonical(_flatten(config))], separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    """A point's identity: the experiment and its validated ``Settings`` in canonical form
+    (:func:`rbc_ngs.config.identity`), so that spellings of the same settings — an alias or its
+    section key, nested or dotted keys, 2 or 2.0, a default given or omitted — are one point. A
+    configuration that does not validate (it will be a failed point) is identified by its
+    canonical dotted form."""
+    try:
+        settings = configuration.make_settings(experiment, configuration.nest(
+            configuration.flatten(config)))
+    except ValueError:
+        return configuration.identity(experiment, "invalid", configuration.flatten(config))
+    return configuration.identity(experiment, settings)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -241,8 +209,6 @@ def point_hash(experiment: str, config: dict) -> str:
 
 def run_config(experiment: str, config: dict) -> dict:
     """The default point runner: :func:`rbc_ngs.config.run` (the experiment's JSON result)."""
-    from . import config as configuration
-
     return configuration.run(experiment, config, out=None, progress=False)
 
 
@@ -258,13 +224,13 @@ def run_point(experiment: str, config: dict, *, runner=run_config, threads: int 
     "seconds": the runner's wall time, "result": the JSON-ready result or None}``. Every
     exception becomes a failed point (``"TypeName: message"``)."""
     from .geometry import reuse_meshes
-    from .io import _jsonable
 
     _limit_threads(threads)
     reuse_meshes(4 if reuse else 0)
     start = time.perf_counter()
     try:
-        result, status, error = _jsonable(runner(experiment, copy.deepcopy(config))), "ok", ""
+        result, status, error = configuration.plain(runner(experiment, copy.deepcopy(config))), \
+            "ok", ""
     except Exception as exc:  # a failing point is reported, the study goes on
         message = " ".join(str(exc).split())
         result, status, error = None, "failed", f"{type(exc).__name__}: {message}"
@@ -277,17 +243,23 @@ def run_point(experiment: str, config: dict, *, runner=run_config, threads: int 
 # ---------------------------------------------------------------------------------------------
 
 def _read_record(path: Path, point: dict, experiment: str) -> dict | None:
-    """The stored record of `point` if it finished ok (and is the same point), else None."""
+    """The stored record of `point` if it finished ok (and is the same point: the same
+    identity), else None. A record of another package version is used with a warning."""
     try:
         record = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return None
-    from .io import _jsonable
-
-    stored = json.loads(json.dumps(_jsonable(point["config"])))  # e.g. inf as JSON stores it
-    same = record.get("experiment") == experiment and \
-        _canonical(record.get("config", {})) == _canonical(stored)
-    return record if same and record.get("status") == "ok" else None
+    if not isinstance(record, dict) or record.get("status") != "ok" or \
+            record.get("experiment") != experiment:
+        return None
+    identity = record.get("identity") or point_hash(experiment, record.get("config", {}))
+    if identity != point["hash"]:
+        return None
+    if record.get("version") != __version__:
+        warnings.warn(f"study: resuming {path.name}, a record of rbc_ngs "
+                      f"{record.get('version', 'of unknown version')} (this is {__version__})",
+                      stacklevel=3)
+    return record
 
 
 def _cluster(workers, threads_per_worker):
@@ -361,7 +333,8 @@ def run(study, client=None, *, out=None, workers: int | None = None, threads_per
                 except Exception as exc:  # the task itself was lost (e.g. its worker died)
                     outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
                                "seconds": math.nan, "result": None}
-                record = {"experiment": study["experiment"], "coords": points[i]["coords"],
+                record = {"experiment": study["experiment"], "identity": points[i]["hash"],
+                          "version": __version__, "coords": points[i]["coords"],
                           "config": points[i]["config"], **outcome}
                 if out is not None:
                     write_json(out / "points" / f"{points[i]['hash']}.json", record)
@@ -382,39 +355,6 @@ def run(study, client=None, *, out=None, workers: int | None = None, threads_per
 # results: Dataset, CSV
 # ---------------------------------------------------------------------------------------------
 
-def units(name: str) -> str:
-    """Units of a result name (by its suffix, e.g. ``half_force_N`` → N) or grid key."""
-    last = name.split(".")[-1]
-    if last in KEY_UNITS:
-        return KEY_UNITS[last]
-    for suffix in sorted(NAME_UNITS, key=len, reverse=True):
-        if last.endswith(suffix):
-            return NAME_UNITS[suffix]
-    return "1"
-
-
-def output_value(experiment: str, result: dict, name: str):
-    """Output `name` of a point's result: a top-level entry, else the last step's entry, else a
-    derived quantity of the last step — ``axial_stretch`` (axial diameter / the reference's) and
-    ``deformation_index`` ((axial − transverse)/(axial + transverse)); for an experiment with a
-    load-step dimension, the list over its ``steps``. None if the result has no such entry."""
-    steps = result.get("steps") or []
-    if experiment in STEP_DIMENSION:
-        if not steps or name not in steps[0]:
-            return None
-        return [step[name] for step in steps]
-    if name in result:
-        return result[name]
-    last = steps[-1] if steps else {}
-    if name in last:
-        return last[name]
-    if name == "axial_stretch" and "axial_m" in last and "reference_diameters_m" in result:
-        return last["axial_m"] / result["reference_diameters_m"][0]
-    if name == "deformation_index" and "axial_m" in last and "transverse_m" in last:
-        return (last["axial_m"] - last["transverse_m"]) / (last["axial_m"] + last["transverse_m"])
-    return None
-
-
 def _coordinate(values: list):
     """Grid values as a coordinate array: numbers or strings as they are, others (e.g. semi-axes
     triples) as their JSON text."""
@@ -425,102 +365,97 @@ def _coordinate(values: list):
     return np.asarray([json.dumps(v) for v in values], dtype=object)
 
 
-def assemble(study: dict, points: list, records: list):
-    """The xarray Dataset of a study's point records (see the module docstring)."""
+def _attributes(key: str) -> dict:
+    """CF attributes of a coordinate or variable: ``units`` and ``long_name`` (the registry's)."""
+    q = registry.quantity(key)
+    return {"units": q.unit, "long_name": q.label}
+
+
+def _point_dataset(study: dict, point: dict, record: dict):
+    """One point's record as a Dataset: length-1 dimensions for the grid keys (and ``point``),
+    the outputs over the load steps (an experiment with a step key) and ``component`` (a
+    vector); a failed point holds only its status, error and seconds."""
     import xarray as xr
 
-    experiment = study["experiment"]
+    e = registry.experiment(study["experiment"])
     keys = list(study["grid"])
     dims = keys + (["point"] if study["points"] else [])
-    shape = tuple(len(study["grid"][k]) for k in keys) + \
-        ((len(study["points"]),) if study["points"] else ())
-    coords = {k: (k, _coordinate(study["grid"][k]), {"units": units(k)}) for k in keys}
+    coords = {k: (k, _coordinate([point["coords"][k]])) for k in keys}
     if study["points"]:
-        for key in study["points"][0]:
-            coords[key] = ("point", _coordinate([p[key] for p in study["points"]]),
-                           {"units": units(key)})
-    status = np.full(shape, "failed", dtype=object)
-    error = np.full(shape, "", dtype=object)
-    seconds = np.full(shape, np.nan)
-    values = {name: {} for name in study["outputs"]}
-    for point, record in zip(points, records):
-        index = point["index"]
-        status[index], error[index] = record["status"], record["error"]
-        seconds[index] = record["seconds"]
-        if record["status"] == "ok":
-            for name in study["outputs"]:
-                value = output_value(experiment, record["result"], name)
-                if value is not None:
-                    values[name][index] = (np.asarray(value, dtype=float), record["result"])
-    data = {"status": (dims, status), "error": (dims, error),
-            "seconds": (dims, seconds, {"units": "s"})}
-    step = STEP_DIMENSION.get(experiment)
-    if step is not None:  # the union of the points' load steps
-        steps = sorted({s[step] for _, result in itertools.chain(*(v.values() for v in
-                        values.values())) for s in result["steps"]})
-        coords[step] = (step, np.asarray(steps, dtype=float), {"units": units(step)})
-    absent = []
-    for name, per_point in values.items():
-        if not per_point:
-            absent.append(name)
-            continue
-        sample = next(iter(per_point.values()))[0]
-        extra_dims = [step] if step is not None else []
-        vector = sample.shape[-1:] == (3,) and sample.ndim == len(extra_dims) + 1
-        extra_dims += ["component"] if vector else []
-        extra_shape = tuple(len(coords[step][1]) if d == step else 3 for d in extra_dims)
-        array = np.full(shape + extra_shape, np.nan)
-        for index, (value, result) in per_point.items():
-            if step is not None:
-                where = np.searchsorted(coords[step][1], [s[step] for s in result["steps"]])
-                array[index][where] = value
-            else:
-                array[index] = value
-        data[name] = (dims + extra_dims, array, {"units": units(name)})
-    if any("component" in v[0] for v in data.values()):
-        coords["component"] = ("component", np.asarray(COMPONENTS, dtype=object))
-    failed = int((status != "ok").sum())
-    attrs = {"experiment": experiment, "description": study["description"],
-             "base": json.dumps(_nest(study["base"])), "failed": failed,
-             "absent_outputs": ", ".join(absent)}
-    return xr.Dataset(data, coords=coords, attrs=attrs)
+        coords["point"] = ("point", [point["index"][-1]])
+        coords.update({k: ("point", _coordinate([point["coords"][k]]))
+                       for k in study["points"][0]})
+    ones = (1,) * len(dims)
+    data = {"status": (dims, np.full(ones, record["status"], dtype=object)),
+            "error": (dims, np.full(ones, record["error"], dtype=object)),
+            "seconds": (dims, np.full(ones, float(record["seconds"])))}
+    if record["status"] == "ok":
+        result = record["result"]
+        if e.step is not None:
+            coords[e.step] = (e.step, np.asarray([s[e.step] for s in result["steps"]], float))
+        for name, value in registry.outputs(e.name, result, study["outputs"]).items():
+            value = np.asarray(value, dtype=float)
+            extra = ([e.step] if e.step is not None else []) + \
+                (["component"] if e.output(name).vector else [])
+            data[name] = (dims + extra, value.reshape(ones + value.shape))
+        if any(e.output(n).vector for n in study["outputs"]):
+            coords["component"] = ("component", np.asarray(COMPONENTS, dtype=object))
+    return xr.Dataset(data, coords=coords)
+
+
+def assemble(study: dict, points: list, records: list):
+    """The xarray Dataset of a study's point records (see the module docstring): one Dataset per
+    point combined by their coordinates (``xr.combine_by_coords``, outputs of a failed point and
+    load steps a point did not reach as NaN), in the grid's order."""
+    import xarray as xr
+
+    e = registry.experiment(study["experiment"])
+    parts = [_point_dataset(study, p, r) for p, r in zip(points, records)]
+    present = {name for part in parts for name in study["outputs"] if name in part}
+    dataset = xr.combine_by_coords(parts, compat="no_conflicts", combine_attrs="drop",
+                                   join="outer")
+    order = {k: _coordinate(v) for k, v in study["grid"].items()}
+    dataset = dataset.reindex(order)
+    if study["points"]:
+        dataset = dataset.sortby("point")
+    for name in dataset.variables:
+        if name in study["grid"] or name in study["outputs"] or name == e.step or \
+                (study["points"] and name in study["points"][0]):
+            dataset[name].attrs.update(_attributes(name))
+    dataset["seconds"].attrs.update(units="s", long_name="wall time of the point")
+    absent = [n for n in study["outputs"] if n not in present]
+    dataset = dataset.drop_vars([n for n in absent if n in dataset])
+    point_dims = list(study["grid"]) + (["point"] if study["points"] else [])
+    dataset = dataset.transpose(*point_dims, ...)
+    dataset.attrs.update(experiment=e.name, description=study["description"],
+                         base=json.dumps(configuration.nest(study["base"])),
+                         failed=int((dataset["status"].values != "ok").sum()),
+                         absent_outputs=", ".join(absent))
+    return dataset
 
 
 def write_csv(dataset, path) -> None:
     """``study.csv``: one row per point (and load step): grid keys, outputs (vectors as NAME_x,
-    NAME_y, NAME_z), status, error, seconds."""
-    import csv
-
-    point_dims = [d for d in dataset["status"].dims]
-    step = STEP_DIMENSION.get(dataset.attrs["experiment"])
+    NAME_y, NAME_z), status, error, seconds (``Dataset.to_dataframe``)."""
+    e = registry.experiment(dataset.attrs["experiment"])
+    flat = dataset.copy()
     outputs = [n for n in dataset.data_vars if n not in ("status", "error", "seconds")]
-    header = [d for d in point_dims if d != "point"] + \
-        [c for c in dataset.coords if dataset.coords[c].dims == ("point",)] + \
-        ([step] if step in dataset.dims else [])
     columns = []
     for name in outputs:
         if "component" in dataset[name].dims:
-            columns += [(name, c) for c in COMPONENTS]
+            for c in COMPONENTS:
+                flat[f"{name}_{c}"] = dataset[name].sel(component=c, drop=True)
+                columns.append(f"{name}_{c}")
+            flat = flat.drop_vars(name)
         else:
-            columns.append((name, None))
-    rows = []
-    steps = dataset[step].values if step in dataset.dims else [None]
-    for index in np.ndindex(dataset["status"].shape):
-        where = dict(zip(point_dims, index))
-        point = dataset.isel(where)
-        for s in steps:
-            here = point if s is None else point.sel({step: s})
-            row = [here[c].item() for c in header]
-            for name, component in columns:
-                v = here[name] if component is None else here[name].sel(component=component)
-                row.append(float(v))
-            rows.append(row + [here["status"].item(), here["error"].item(),
-                               float(here["seconds"])])
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(header + [n if c is None else f"{n}_{c}" for n, c in columns]
-                        + ["status", "error", "seconds"])
-        writer.writerows(rows)
+            columns.append(name)
+    if "component" in flat.dims:
+        flat = flat.drop_dims("component")
+    table = flat.to_dataframe().reset_index()
+    keys = [d for d in dataset["status"].dims if d != "point"] + \
+        [c for c in dataset.coords if dataset.coords[c].dims == ("point",) and c != "point"] + \
+        ([e.step] if e.step in dataset.dims else [])
+    table[keys + columns + ["status", "error", "seconds"]].to_csv(path, index=False, na_rep="nan")
 
 
 def write_outputs(dataset, out) -> dict:

@@ -34,8 +34,17 @@ def test_nested_and_quoted_grid_keys_mean_the_same():
 
 
 def test_point_hash_is_the_settings_not_their_spelling():
+    """Nested or dotted keys, an int or a float for a real, an alias or its section key, a
+    default given or omitted: one point (the hash of the validated Settings)."""
     h = study.point_hash("ellipsoid", {"electrical": {"sigma_medium": 0.05}, "order": 2})
-    assert h == study.point_hash("ellipsoid", {"order": 2.0, "electrical.sigma_medium": 0.05})
+    assert h == study.point_hash("ellipsoid", {"order": 2, "electrical.sigma_medium": 0.05})
+    assert h == study.point_hash("ellipsoid", {"order": 2, "electrical.sigma_medium": 0.05,
+                                               "field": PAPER_FIELD, "resolution": "coarse"})
+    f = study.point_hash("electrodeform", {"frequency": 4e5, "voltage_max": 1})
+    assert f == study.point_hash("electrodeform", {"electrical.frequency": 400000,
+                                                   "voltage_max": 1.0})
+    assert study.point_hash("ellipsoid", {"order": 2.0}) != study.point_hash("ellipsoid",
+                                                                            {"order": 2})
     assert h != study.point_hash("ellipsoid", {"electrical": {"sigma_medium": 0.1}, "order": 2})
     assert h != study.point_hash("electrodeform", {"electrical": {"sigma_medium": 0.05},
                                                    "order": 2})

@@ -47,7 +47,6 @@ import json
 import re
 import time
 from pathlib import Path
-from typing import ClassVar
 
 import numpy as np
 
@@ -110,8 +109,6 @@ class Settings:
     membrane: MembraneParameters = MembraneParameters()
     cell: CellShape = CellShape()
 
-    UNITS: ClassVar[dict] = {"voltage_max": "V", "frequency": "Hz", "membrane_h": "m",
-                             "far_h": "m", "gap": "m", "electrode_size": "m"}
 
     def __post_init__(self):
         def put(name, value):
@@ -550,7 +547,7 @@ def _read_checkpoint(out: Path, inputs: dict) -> tuple[dict, State]:
     computation: ValueError naming the file and what to do if it cannot be read, is not JSON
     (e.g. truncated), lacks a key, holds a non-number or a NaN, was written with other inputs
     (:data:`SOLVER_CONTROLS` may differ), or names a remeshed electric mesh that is missing."""
-    from ..io import _jsonable
+    from ..config import plain
 
     path = out / CHECKPOINT
 
@@ -601,7 +598,7 @@ def _read_checkpoint(out: Path, inputs: dict) -> tuple[dict, State]:
          and all(w.shape == u.shape for _, w in history),
          "state.u_m, load_N and history must be (vertices, 3) arrays")
     need(voltage == steps[-1]["voltage_V"], "state.voltage_V is not the last step's potential")
-    inputs = json.loads(json.dumps(_jsonable(inputs)))
+    inputs = json.loads(json.dumps(plain(inputs)))
     written = data["inputs"]
     changed = sorted(k for k in inputs.keys() | written.keys()
                      if written.get(k) != inputs.get(k) and k not in SOLVER_CONTROLS)

@@ -89,8 +89,6 @@ class Settings:
     export_loads: str | None = None
     electrical: ElectricalParameters | None = None
 
-    UNITS: ClassVar[dict] = {"semi_axes": "m", "field": "V_per_m", "frequency": "Hz",
-                             "membrane_h": "m", "far_h": "m", "moved_from": "m"}
     PATHS: ClassVar[tuple] = ("export_traction", "export_loads")  # relative to the config file
 
     def __post_init__(self):

@@ -45,7 +45,6 @@ import io
 import time
 from importlib import resources
 from pathlib import Path
-from typing import ClassVar
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -78,7 +77,6 @@ class Settings:
     membrane: MembraneParameters = MembraneParameters()
     cell: CellShape = CellShape()
 
-    UNITS: ClassVar[dict] = {"force_max": "N", "contact_diameter": "m", "maxh": "m"}
 
     def __post_init__(self):
         def put(name, value):

@@ -1,0 +1,186 @@
+"""Which experiments exist, what they report, and the unit and label of every configuration key.
+
+The command line, studies, fits, figures and the documentation all read this module: adding an
+experiment, an output or a configuration key with a unit is one entry here.
+
+- :data:`EXPERIMENTS`: name → :class:`Experiment` (the module that provides ``Settings``,
+  ``simulate`` and ``Result``, the command's help, its outputs, the load-step key of a result
+  whose outputs are per step).
+- :data:`QUANTITIES`: configuration key (an option of an experiment or a field of a section, the
+  last part of a dotted key) → :class:`Quantity` (SI unit, label for tables and figures).
+
+An output name carries its unit and, for a component, its axis (DESIGN.md): ``half_force_N`` of
+the ellipsoid is the vector (dimension ``component``), ``axial_m`` a number. :func:`outputs` reads
+an experiment's outputs from its JSON result (:meth:`Result.to_dict`), which is what a study
+records and a fit compares.
+
+This module imports no solver; :meth:`Experiment.module` imports the experiment.
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+
+COMPONENTS = ("x", "y", "z")
+
+
+@dataclasses.dataclass(frozen=True)
+class Quantity:
+    """SI unit (``"1"``: dimensionless) and the label of a figure axis or a table column."""
+
+    unit: str
+    label: str
+
+    @property
+    def suffix(self) -> str:
+        """The unit as a name suffix: ``V/m`` → ``V_per_m``, ``m^2`` → ``m2`` (empty for 1)."""
+        return "" if self.unit == "1" else self.unit.replace("/", "_per_").replace("^", "")
+
+    def axis(self) -> str:
+        """``label (unit)``, for a figure axis."""
+        return self.label if self.unit == "1" else f"{self.label} ({self.unit})"
+
+
+@dataclasses.dataclass(frozen=True)
+class Output(Quantity):
+    """A reported number of an experiment: its name, unit, label and whether it is a vector
+    (dimension ``component``)."""
+
+    name: str = ""
+    vector: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """An experiment: its module (``Settings``, ``simulate``, ``Result``, ``add_arguments``,
+    ``summary``), its command's help, its outputs (the first ones are a study's default) and,
+    for an experiment reported per load step, the step key of ``Result.to_dict()["steps"]``."""
+
+    name: str
+    module_name: str
+    help: str
+    outputs: tuple[Output, ...]
+    defaults: tuple[str, ...]
+    step: str | None = None
+
+    def module(self):
+        """The experiment's module (imports its solvers)."""
+        return importlib.import_module(self.module_name)
+
+    def output(self, name: str) -> Output:
+        """The output `name` (ValueError naming the accepted ones)."""
+        for output in self.outputs:
+            if output.name == name:
+                return output
+        raise ValueError(f"{self.name} has no output {name!r}; its outputs: "
+                         f"{', '.join(o.name for o in self.outputs)}")
+
+
+def _out(name, unit, label, vector=False) -> Output:
+    return Output(unit=unit, label=label, name=name, vector=vector)
+
+
+_DIAMETERS = (_out("axial_m", "m", "axial diameter"),
+              _out("transverse_m", "m", "transverse diameter"),
+              _out("polar_m", "m", "polar diameter"))
+
+EXPERIMENTS = {e.name: e for e in (
+    Experiment(
+        "ellipsoid", "rbc_ngs.experiments.ellipsoid",
+        "coated ellipsoid in a uniform field (paper §5.1)",
+        (_out("half_force_N", "N", "half-cell force", vector=True),
+         _out("analytic_half_force_N", "N", "half-cell force, Appendix B", vector=True),
+         _out("half_force_relative_error", "1", "relative error of the half-cell force"),
+         _out("error_traction_l2", "1", "relative L2 error of the traction"),
+         _out("error_traction_l2_direct_En", "1", "relative L2 error of the traction, E_n = −∇Ψ·n"),
+         _out("error_jump_l2", "1", "relative L2 error of the potential jump")),
+        ("half_force_N", "analytic_half_force_N", "error_traction_l2")),
+    Experiment(
+        "tweezers", "rbc_ngs.experiments.tweezers",
+        "optical-tweezers stretching of a RBC (paper §5.2)",
+        _DIAMETERS + (_out("area_change", "1", "area change"),
+                      _out("volume_change", "1", "volume change")),
+        ("axial_m", "transverse_m", "polar_m"), step="force_N"),
+    Experiment(
+        "electrodeform", "rbc_ngs.experiments.electrodeform",
+        "electro-deformation of a RBC between two electrodes (paper §5.3)",
+        (_out("half_force_N", "N", "half-cell force"),
+         _out("applied_half_force_N", "N", "applied half-cell load"),
+         _out("half_force_vector_N", "N", "half-cell force", vector=True)) + _DIAMETERS
+        + (_out("axial_stretch", "1", "axial stretch"),
+           _out("deformation_index", "1", "deformation index"),
+           _out("area_change", "1", "area change"),
+           _out("volume_change", "1", "volume change")),
+        ("half_force_N", "applied_half_force_N", "axial_m", "transverse_m", "polar_m",
+         "axial_stretch", "deformation_index")),
+)}
+
+QUANTITIES = {key: Quantity(unit, label) for key, (unit, label) in {
+    # options of the experiments
+    "frequency": ("Hz", "frequency"), "voltage_max": ("V", "Ψ_max"), "field": ("V/m", "E∞"),
+    "gap": ("m", "electrode gap"), "electrode_size": ("m", "electrode size"),
+    "semi_axes": ("m", "semi-axes"), "moved_from": ("m", "meshed semi-axes"),
+    "membrane_h": ("m", "membrane mesh size"), "far_h": ("m", "far-field mesh size"),
+    "force_max": ("N", "F_max"), "force_N": ("N", "force on each bead"),
+    "contact_diameter": ("m", "contact diameter"), "maxh": ("m", "membrane mesh size"),
+    # [electrical]
+    "sigma_cell": ("S/m", "σ_cell"), "sigma_medium": ("S/m", "σ_medium"), "eps_cell": ("1", "ε_cell"),
+    "eps_medium": ("1", "ε_medium"), "membrane_capacitance": ("F/m^2", "C_m"),
+    "membrane_conductance": ("S/m^2", "G_m"), "electrode_capacitance": ("F/m^2", "C_e"),
+    "electrode_conductance": ("S/m^2", "G_e"),
+    # [membrane]
+    "contour_length": ("m", "L_max"), "rest_length": ("m", "L_0"),
+    "persistence_length": ("m", "p"), "temperature": ("K", "T"), "bending_modulus": ("J", "k_c"),
+    "gaussian_modulus": ("J", "k_g"), "area_penalty": ("N/m", "k_surf"),
+    "volume_penalty": ("Pa", "k_vol"), "spontaneous_curvature": ("1/m", "J_0"),
+    "exponent_q": ("1", "q"),
+    # [cell]
+    "radius": ("m", "cell radius"),
+}.items()}
+
+
+def experiment(name: str) -> Experiment:
+    """The registered experiment `name` (ValueError naming the accepted ones)."""
+    if name not in EXPERIMENTS:
+        raise ValueError(f"experiment must be one of {', '.join(EXPERIMENTS)}, got {name!r}")
+    return EXPERIMENTS[name]
+
+
+def quantity(key: str) -> Quantity:
+    """Unit and label of a configuration key (dotted or not) or of an output name of any
+    experiment; a key without an entry is dimensionless and labelled by its name."""
+    last = key.split(".")[-1]
+    if last in QUANTITIES:
+        return QUANTITIES[last]
+    for e in EXPERIMENTS.values():
+        for output in e.outputs:
+            if output.name == last:
+                return Quantity(output.unit, output.label)
+    return Quantity("1", last)
+
+
+def outputs(name: str, result: dict, names=None) -> dict:
+    """The outputs `names` (default: every registered one) of experiment `name` read from its
+    JSON result: a top-level entry, else the last step's entry, else a derived quantity of the
+    last step — ``axial_stretch`` (axial diameter / the reference's) and ``deformation_index``
+    ((axial − transverse)/(axial + transverse)); for an experiment with a load-step key, the
+    list over its ``steps``. Names the result does not hold are left out."""
+    e = experiment(name)
+    steps = result.get("steps") or []
+    last = steps[-1] if steps else {}
+    values = {}
+    for output in e.outputs if names is None else [e.output(n) for n in names]:
+        key = output.name
+        if e.step is not None:
+            if steps and key in steps[0]:
+                values[key] = [step[key] for step in steps]
+        elif key in result:
+            values[key] = result[key]
+        elif key in last:
+            values[key] = last[key]
+        elif key == "axial_stretch" and "axial_m" in last and "reference_diameters_m" in result:
+            values[key] = last["axial_m"] / result["reference_diameters_m"][0]
+        elif key == "deformation_index" and "axial_m" in last and "transverse_m" in last:
+            values[key] = (last["axial_m"] - last["transverse_m"]) / \
+                (last["axial_m"] + last["transverse_m"])
+    return values
