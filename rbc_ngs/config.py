@@ -205,16 +205,16 @@ def make_settings(experiment_name: str, config: Mapping):
 
 
 def echo(settings) -> dict:
-    """The inputs of a run as its JSON reports them: ``inputs`` (the options, keys with their unit
-    suffix from :data:`rbc_ngs.registry.QUANTITIES`, e.g. ``voltage_max_V``) and each section (its
-    fields, SI)."""
+    """The inputs of a run as its JSON reports them: ``inputs`` (the options, keys with the unit
+    suffix their field declares, :func:`rbc_ngs.registry.option`, e.g. ``voltage_max_V``) and each
+    section (its fields, SI)."""
     out = {"inputs": {}}
     for f in dataclasses.fields(settings):
         value = getattr(settings, f.name)
         if f.name in SECTIONS:
             out[f.name] = dataclasses.asdict(value)
         else:
-            suffix = registry.quantity(f.name).suffix if f.name in registry.QUANTITIES else ""
+            suffix = f.metadata["quantity"].suffix if "quantity" in f.metadata else ""
             out["inputs"][f"{f.name}_{suffix}" if suffix else f.name] = value
     return out
 
@@ -326,8 +326,11 @@ def resolve(experiment_name: str, *, file=None, flags: Mapping | None = None, se
     return make_settings(experiment_name, merged), run
 
 
-def run(experiment_name: str, config: Mapping, out=None, progress: bool = False) -> dict:
-    """``simulate(make_settings(experiment_name, config), out=out, progress=progress).to_dict()``:
-    every reported number of the run (the JSON of ``rbc-ngs <experiment> --json``)."""
+def run(experiment_name: str, config: Mapping, out=None, progress: bool = False,
+        stops=None) -> dict:
+    """``simulate(make_settings(experiment_name, config), stops=stops, out=out,
+    progress=progress).to_dict()``: every reported number of the run (the JSON of
+    ``rbc-ngs <experiment> --json``)."""
     settings = make_settings(experiment_name, config)
-    return experiment(experiment_name).simulate(settings, out=out, progress=progress).to_dict()
+    return experiment(experiment_name).simulate(settings, stops=stops, out=out,
+                                                progress=progress).to_dict()

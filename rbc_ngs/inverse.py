@@ -318,7 +318,7 @@ class TweezersForward:
         values = [p.from_fitted(v) for p, v in zip(self.parameters, fitted)]
         membrane, _ = apply_parameters(self.parameters, values, self.membrane, self.electrical)
         solution = self.tw.simulate(dataclasses.replace(self.settings, membrane=membrane),
-                                    surface=self.surface, forces=self.measurement.load)
+                                    surface=self.surface, stops=self.measurement.load)
         self.solves += 1
         X = self.surface.vertices
         force = np.array([s.load_factor for s in solution.path.steps]) * self.settings.force_max
@@ -432,13 +432,13 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
 
 # ------------------------------------------------------------------------------ electrodeform
 class ElectrodeformForward:
-    """Diameters of the electro-deformation experiment at the measured voltages (one coupled run to
-    the largest voltage per measured frequency, :func:`rbc_ngs.config.run`), their Jacobian by
-    forward differences of step `step` in the fitted variables, the 1 + n_params runs mapped on a
+    """Diameters of the electro-deformation experiment at the measured voltages (one coupled run
+    per measured frequency, to that frequency's largest voltage, whose schedule stops at every
+    measured voltage: ``stops``, :func:`rbc_ngs.config.run`), their Jacobian by forward
+    differences of step `step` in the fitted variables, the 1 + n_params runs mapped on a
     dask.distributed `client` when given (as the study engine's tasks,
-    :func:`rbc_ngs.study.run_point`). Between converged steps the diameters are interpolated
-    linearly in Ψ² (they are ∝ Ψ² at small deformation); the fixed-point `tolerance` defaults to
-    1e-6 so that the differences are not swamped by the iteration error."""
+    :func:`rbc_ngs.study.run_point`). The fixed-point `tolerance` defaults to 1e-6 so that the
+    differences are not swamped by the iteration error."""
 
     jacobian = "finite differences (forward, 1 + n_params coupled runs per evaluation)"
 
@@ -447,11 +447,13 @@ class ElectrodeformForward:
         self.measurement = measurement
         self.parameters = parameters
         self.membrane, self.electrical = membrane, electrical
-        self.base = dict(base, voltage_max=float(measurement.load.max()))
+        self.base = dict(base)
         self.base.setdefault("tolerance", 1e-6)
         self.base.setdefault("max_iterations", 40)
         self.frequencies = (np.unique(measurement.frequency) if measurement.frequency is not None
                             else np.array([self.electrical.frequency]))
+        self.rows = [np.ones(measurement.load.size, bool) if measurement.frequency is None
+                     else measurement.frequency == f for f in self.frequencies]
         self.client = client
         self.step = float(step)
         self.solves = 0
@@ -464,16 +466,19 @@ class ElectrodeformForward:
         return dict(self.base, membrane=dataclasses.asdict(membrane),
                     electrical=dataclasses.asdict(electrical))
 
+    def _stops(self, k: int) -> np.ndarray:
+        """The measured voltages at the `k`-th frequency."""
+        return self.measurement.load[self.rows[k]]
+
     def _predict(self, results) -> np.ndarray:
+        """The diameters of the converged steps at the measured voltages (minus the reference)."""
         m = self.measurement
         out = {n: np.empty(m.load.size) for n in m.diameters}
-        for frequency, result in zip(self.frequencies, results):
-            rows = (np.ones(m.load.size, bool) if m.frequency is None else m.frequency == frequency)
-            v2 = np.array([0.0] + [s["voltage_V"] ** 2 for s in result["steps"]])
+        for k, result in enumerate(results):
+            at = {s["voltage_V"]: s for s in result["steps"]}
             for n in m.diameters:
-                ref = result["reference_diameters_m"][DIAMETERS.index(n)]
-                d = np.array([ref] + [s[f"{n}_m"] for s in result["steps"]])
-                out[n][rows] = np.interp(m.load[rows] ** 2, v2, d) - (ref if m.reference else 0.0)
+                ref = result["reference_diameters_m"][DIAMETERS.index(n)] if m.reference else 0.0
+                out[n][self.rows[k]] = [at[v][f"{n}_m"] - ref for v in self._stops(k)]
         return np.concatenate([out[n] for n in m.diameters])
 
     def __call__(self, fitted, jacobian=True):
@@ -483,18 +488,22 @@ class ElectrodeformForward:
         if jacobian:
             points += [points[0] + self.step * np.eye(len(points[0]))[j]
                        for j in range(len(points[0]))]
-        configs = [self._config(p, f) for p in points for f in self.frequencies]
+        configs, stops = [], []
+        for p in points:
+            for k, f in enumerate(self.frequencies):
+                configs.append(dict(self._config(p, f), voltage_max=float(self._stops(k).max())))
+                stops.append(self._stops(k))
         if self.client is not None:  # the study engine's task: one thread per worker
             from .study import run_point
 
             records = self.client.gather(self.client.map(
-                run_point, ["electrodeform"] * len(configs), configs, pure=False))
+                run_point, ["electrodeform"] * len(configs), configs, stops, pure=False))
             failed = [r["error"] for r in records if r["status"] != "ok"]
             if failed:
                 raise RuntimeError(f"electrodeform forward run failed: {failed[0]}")
             results = [r["result"] for r in records]
         else:
-            results = [config.run("electrodeform", c) for c in configs]
+            results = [config.run("electrodeform", c, stops=v) for c, v in zip(configs, stops)]
         self.solves += len(configs)
         nf = len(self.frequencies)
         preds = [self._predict(results[i * nf:(i + 1) * nf]) for i in range(len(points))]

@@ -6,8 +6,10 @@ experiment, an output or a configuration key with a unit is one entry here.
 - :data:`EXPERIMENTS`: name → :class:`Experiment` (the module that provides ``Settings``,
   ``simulate`` and ``Result``, the command's help, its outputs, the load-step key of a result
   whose outputs are per step).
-- :data:`QUANTITIES`: configuration key (an option of an experiment or a field of a section, the
-  last part of a dotted key) → :class:`Quantity` (SI unit, label for tables and figures).
+- an experiment's option declares its unit and label where it is defined, on its ``Settings``
+  field (:func:`option`); :data:`QUANTITIES` holds those of the sections' fields (the last part
+  of a dotted key) and of the load-step keys → :class:`Quantity` (SI unit, label for tables and
+  figures). :func:`quantity` reads both.
 
 An output name carries its unit and, for a component, its axis (DESIGN.md): ``half_force_N`` of
 the ellipsoid is the vector (dimension ``component``), ``axial_m`` a number. :func:`outputs` reads
@@ -76,6 +78,29 @@ class Experiment:
                          f"{', '.join(o.name for o in self.outputs)}")
 
 
+def option(default, unit: str, label: str):
+    """A ``Settings`` field with a unit and a label (``dataclasses.field`` metadata), e.g.
+    ``gap: float = option(20e-6, "m", "electrode gap")``."""
+    return dataclasses.field(default=default, metadata={"quantity": Quantity(unit, label)})
+
+
+class Reported:
+    """The protocol of an experiment's ``Result`` (a dataclass whose first field is ``data``, the
+    JSON-ready dict of every reported number): :meth:`to_dict` and :meth:`outputs`. Each Result
+    names its experiment in ``EXPERIMENT``."""
+
+    EXPERIMENT = ""
+
+    def to_dict(self) -> dict:
+        """Every reported number (SI, JSON-ready): the JSON of ``rbc-ngs <experiment> --json``."""
+        return self.data
+
+    def outputs(self) -> dict:
+        """The registered outputs (:func:`outputs`): numbers, vectors, or lists over the load
+        steps of an experiment with a step key."""
+        return outputs(self.EXPERIMENT, self.data)
+
+
 def _out(name, unit, label, vector=False) -> Output:
     return Output(unit=unit, label=label, name=name, vector=vector)
 
@@ -116,13 +141,7 @@ EXPERIMENTS = {e.name: e for e in (
 )}
 
 QUANTITIES = {key: Quantity(unit, label) for key, (unit, label) in {
-    # options of the experiments
-    "frequency": ("Hz", "frequency"), "voltage_max": ("V", "Ψ_max"), "field": ("V/m", "E∞"),
-    "gap": ("m", "electrode gap"), "electrode_size": ("m", "electrode size"),
-    "semi_axes": ("m", "semi-axes"), "moved_from": ("m", "meshed semi-axes"),
-    "membrane_h": ("m", "membrane mesh size"), "far_h": ("m", "far-field mesh size"),
-    "force_max": ("N", "F_max"), "force_N": ("N", "force on each bead"),
-    "contact_diameter": ("m", "contact diameter"), "maxh": ("m", "membrane mesh size"),
+    "force_N": ("N", "force on each bead"),  # the load-step key of tweezers
     # [electrical]
     "sigma_cell": ("S/m", "σ_cell"), "sigma_medium": ("S/m", "σ_medium"), "eps_cell": ("1", "ε_cell"),
     "eps_medium": ("1", "ε_medium"), "membrane_capacitance": ("F/m^2", "C_m"),
@@ -146,9 +165,14 @@ def experiment(name: str) -> Experiment:
     return EXPERIMENTS[name]
 
 
-def quantity(key: str) -> Quantity:
-    """Unit and label of a configuration key (dotted or not) or of an output name of any
-    experiment; a key without an entry is dimensionless and labelled by its name."""
+def quantity(key: str, settings=None) -> Quantity:
+    """Unit and label of a configuration key (dotted or not: an option of the ``Settings`` class
+    `settings`, declared by :func:`option`, or a section's field), of a load-step key or of an
+    output name of any experiment; a key without one is dimensionless and labelled by its name."""
+    if settings is not None and "." not in key:
+        for f in dataclasses.fields(settings):
+            if f.name == key and "quantity" in f.metadata:
+                return f.metadata["quantity"]
     last = key.split(".")[-1]
     if last in QUANTITIES:
         return QUANTITIES[last]

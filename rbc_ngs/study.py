@@ -41,8 +41,10 @@ Command line: ``rbc-ngs study STUDY.toml --out DIR [--workers N] [--threads-per-
 :func:`run`. Shipped studies: ``rbc_ngs/data/studies/`` (:func:`shipped`).
 
 Engine: Dask distributed. Without a client or scheduler address, a ``LocalCluster`` of `workers`
-processes (default: the machine's cores) with `threads_per_worker` threads (default 1) is started
-and closed; ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` and
+processes (default: the machine's cores) is started and closed; each worker runs one point at a
+time (Dask thread pool of one) with `threads_per_worker` = T threads (default 1) for that point's
+NGSolve, BLAS and numba work, and a point holds a per-process lock while it runs, so that two
+points never share a process's mesh cache on any cluster; ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` and
 ``NUMBA_NUM_THREADS`` are set to T in each worker's environment before it starts (so before
 numpy, numba or NGSolve are imported), and every task sets NGSolve's (ngcore's) thread count,
 used by every TaskManager, to T (netgen's MeshingParameters offer no thread option in this
@@ -73,6 +75,7 @@ import itertools
 import json
 import math
 import os
+import threading
 import time
 import tomllib
 import warnings
@@ -207,9 +210,12 @@ def point_hash(experiment: str, config: dict) -> str:
 # one point, on a worker
 # ---------------------------------------------------------------------------------------------
 
-def run_config(experiment: str, config: dict) -> dict:
+def run_config(experiment: str, config: dict, stops=None) -> dict:
     """The default point runner: :func:`rbc_ngs.config.run` (the experiment's JSON result)."""
-    return configuration.run(experiment, config, out=None, progress=False)
+    return configuration.run(experiment, config, out=None, progress=False, stops=stops)
+
+
+_ONE_TASK = threading.Lock()  # one point at a time in a process: they share its mesh cache
 
 
 def _limit_threads(threads: int) -> None:
@@ -218,24 +224,30 @@ def _limit_threads(threads: int) -> None:
     ngsolve.SetNumThreads(int(threads))
 
 
-def run_point(experiment: str, config: dict, *, runner=run_config, threads: int = 1,
+def run_point(experiment: str, config: dict, stops=None, *, runner=run_config, threads: int = 1,
               reuse: bool = True) -> dict:
     """One point (the task a worker runs): ``{"status": "ok" | "failed", "error": message,
     "seconds": the runner's wall time, "result": the JSON-ready result or None}``. Every
-    exception becomes a failed point (``"TypeName: message"``)."""
+    exception becomes a failed point (``"TypeName: message"``). `stops`: the loads at which the
+    caller wants states (a fit's measured ones), passed to the runner when given. Points run one
+    at a time in a process (a lock), `threads` threads each: the per-process mesh cache and a
+    mesh deformed by a coupled run are never shared by two running points, whatever the
+    worker's thread count."""
     from .geometry import reuse_meshes
 
-    _limit_threads(threads)
-    reuse_meshes(4 if reuse else 0)
-    start = time.perf_counter()
-    try:
-        result, status, error = configuration.plain(runner(experiment, copy.deepcopy(config))), \
-            "ok", ""
-    except Exception as exc:  # a failing point is reported, the study goes on
-        message = " ".join(str(exc).split())
-        result, status, error = None, "failed", f"{type(exc).__name__}: {message}"
-    return {"status": status, "error": error, "seconds": time.perf_counter() - start,
-            "result": result}
+    with _ONE_TASK:
+        _limit_threads(threads)
+        reuse_meshes(4 if reuse else 0)
+        start = time.perf_counter()
+        try:
+            extra = {} if stops is None else {"stops": stops}
+            result = configuration.plain(runner(experiment, copy.deepcopy(config), **extra))
+            status, error = "ok", ""
+        except Exception as exc:  # a failing point is reported, the study goes on
+            message = " ".join(str(exc).split())
+            result, status, error = None, "failed", f"{type(exc).__name__}: {message}"
+        return {"status": status, "error": error, "seconds": time.perf_counter() - start,
+                "result": result}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -263,8 +275,10 @@ def _read_record(path: Path, point: dict, experiment: str) -> dict | None:
 
 
 def _cluster(workers, threads_per_worker):
-    """A LocalCluster of `workers` processes × `threads_per_worker` threads, the thread variables
-    of numerical libraries set in each worker's environment before it starts."""
+    """A LocalCluster of `workers` processes, each running one task at a time with
+    `threads_per_worker` threads for NGSolve, BLAS and numba: the thread variables of the
+    numerical libraries set in each worker's environment before it starts (Dask's own thread
+    pool has one thread, so that no two points share a process)."""
     import dask
     from distributed import LocalCluster
 
@@ -273,8 +287,8 @@ def _cluster(workers, threads_per_worker):
     environ.update({name: threads for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                                                "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")})
     with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
-        return LocalCluster(n_workers=int(workers), threads_per_worker=int(threads_per_worker),
-                            processes=True, dashboard_address=None)
+        return LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                            dashboard_address=None)
 
 
 def run(study, client=None, *, out=None, workers: int | None = None, threads_per_worker: int = 1,
@@ -365,9 +379,9 @@ def _coordinate(values: list):
     return np.asarray([json.dumps(v) for v in values], dtype=object)
 
 
-def _attributes(key: str) -> dict:
+def _attributes(key: str, experiment: str) -> dict:
     """CF attributes of a coordinate or variable: ``units`` and ``long_name`` (the registry's)."""
-    q = registry.quantity(key)
+    q = registry.quantity(key, configuration.experiment(experiment).Settings)
     return {"units": q.unit, "long_name": q.label}
 
 
@@ -421,7 +435,7 @@ def assemble(study: dict, points: list, records: list):
     for name in dataset.variables:
         if name in study["grid"] or name in study["outputs"] or name == e.step or \
                 (study["points"] and name in study["points"][0]):
-            dataset[name].attrs.update(_attributes(name))
+            dataset[name].attrs.update(_attributes(name, e.name))
     dataset["seconds"].attrs.update(units="s", long_name="wall time of the point")
     absent = [n for n in study["outputs"] if n not in present]
     dataset = dataset.drop_vars([n for n in absent if n in dataset])
@@ -497,7 +511,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--workers", type=int, metavar="N", help="LocalCluster worker processes "
                         "(default: the machine's cores)")
     parser.add_argument("--threads-per-worker", type=int, default=1, metavar="T",
-                        help="threads of each worker (NGSolve, BLAS, numba)")
+                        help="threads of each point's NGSolve, BLAS and numba work (one point "
+                             "at a time per worker process)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="submit to this running Dask scheduler instead of a LocalCluster")
     parser.add_argument("--no-progress", "--quiet", dest="progress", action="store_false",

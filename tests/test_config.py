@@ -236,8 +236,7 @@ def test_echo_has_unit_suffixes_and_the_sections_in_si(experiment, suffixed):
     assert set(echo) == {"inputs", *sections}
     assert suffixed <= set(echo["inputs"])
     dimensionless = set(echo["inputs"]) - suffixed
-    assert not {k for k in dimensionless if k in registry.QUANTITIES
-                and registry.QUANTITIES[k].unit != "1"}
+    assert all(registry.quantity(k, type(settings)).unit == "1" for k in dimensionless)
     for section in sections:  # each section echoes its class's fields: it is a valid config again
         assert set(echo[section]) == set(config.section_keys(section))
     again = {s: {k: v for k, v in echo[s].items() if v is not None} for s in sections}

@@ -22,7 +22,7 @@ SIGMA = 0.05e-9  # noise σ of the synthetic diameters (m); the two-parameter es
 
 def synthetic_data(path, truth: MembraneParameters, noise=0.0, seed=0, transverse=True):
     """Diameters of the forward model at `truth`, with Gaussian noise of `noise` σ (m), as a CSV."""
-    s = tweezers.simulate(tweezers.Settings(**OPTIONS, membrane=truth), forces=FORCES)
+    s = tweezers.simulate(tweezers.Settings(**OPTIONS, membrane=truth), stops=FORCES)
     rng = np.random.default_rng(seed)
     cols = ["axial", "transverse"] if transverse else ["axial"]
     lines = ["# synthetic", "force_pN," + ",".join(f"{c}_um,{c}_err_um" for c in cols)]

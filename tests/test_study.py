@@ -294,3 +294,35 @@ def test_cli_bad_study_is_exit_2(tmp_path, capsys):
 def test_an_unknown_key_is_a_bad_study_not_failed_points():
     with pytest.raises(ValueError, match="electrical.sigma_medum"):
         study.load({"experiment": "ellipsoid", "grid": {"electrical.sigma_medum": [0.1]}})
+
+
+def test_threads_per_worker_runs_one_point_at_a_time_with_the_same_numbers(tmp_path):
+    """Two coarse electrodeform points on one worker with T = 2 threads each (they used to run
+    concurrently in one process and share its mesh cache: "cannot evaluate ProxyFunction without
+    userdata") give the numbers of T = 1; the fixed point is converged to 1e-6 so that a
+    different summation order can only change them by its iteration error."""
+    spectrum = {"experiment": "electrodeform",
+                "base": {"resolution": "coarse", "voltage_max": 1.2, "steps": 2,
+                         "tolerance": 1e-6, "max_iterations": 30},
+                "grid": {"frequency": [4e5, 3e6]}}
+    runs = {t: study.run(spectrum, out=tmp_path / f"t{t}", workers=1, threads_per_worker=t)
+            for t in (2, 1)}
+    for t, ds in runs.items():
+        assert list(ds["status"].values) == ["ok", "ok"], list(ds["error"].values)
+    for name in ("half_force_N", "axial_m", "transverse_m", "polar_m"):
+        np.testing.assert_allclose(runs[2][name].values, runs[1][name].values, rtol=1e-5)
+
+
+def test_spellings_of_one_point_resume_and_conflicts_are_refused(client, tmp_path):
+    """`frequency` and `electrical.frequency` are one point: a re-run spelled the other way
+    resumes every point; a key in [base] and [grid], or two equal points, are refused."""
+    first = dict(SPECTRUM, grid={"frequency": [1e5, 1e6]})
+    study.run(first, client, out=tmp_path, runner=dipole_runner)
+    other = dict(SPECTRUM, grid={"electrical.frequency": [1e5, 1e6]})
+    again = study.run(other, client, out=tmp_path, runner=dipole_runner)
+    assert again.attrs["skipped"] == 2 and len(list((tmp_path / "points").glob("*.json"))) == 2
+    with pytest.raises(ValueError, match=r"set both in \[base\] and \[grid\]"):
+        study.load(dict(first, base={"electrical.frequency": 1e5}))
+    with pytest.raises(ValueError, match="same settings"):
+        study.expand(study.load({"experiment": "ellipsoid", "points": [{"field": 1e5},
+                                                                       {"field": 100000}]}))

@@ -150,7 +150,8 @@ def test_newton_counts_include_rejected_substeps(monkeypatch):
     counts still add up to every Newton correction computed (one linear solve each)."""
     from rbc_ngs.mechanics.newton import NewtonOptions
 
-    monkeypatch.setattr(tweezers, "NewtonOptions", lambda: NewtonOptions(max_iterations=6))
+    monkeypatch.setattr(tweezers, "NewtonOptions",
+                        lambda **options: NewtonOptions(max_iterations=6, **options))
     r = tweezers.simulate(tweezers.Settings(force_max=20e-12, steps=1, resolution="coarse")).to_dict()
     assert r["solver"]["rejected_substeps"] > 0
     assert r["newton_iterations"] == sum(s["newton_iterations"] for s in r["steps"]) \
@@ -243,3 +244,18 @@ def test_medium_matches_mills2004():
     assert m["axial_rms_deviation_m"] <= 0.5e-6
     assert abs(r["area_change"]) <= 0.01 and abs(r["volume_change"]) <= 0.005
     assert r["max_reaction_relative"] <= 1e-6
+
+
+def test_residual_tol_reaches_newton_and_is_checked(monkeypatch):
+    """The option is Newton's relative residual tolerance of every load step, echoed in the
+    inputs; a tolerance outside (0, 1) names the option."""
+    from rbc_ngs.mechanics.newton import NewtonOptions
+
+    used = []
+    monkeypatch.setattr(tweezers, "NewtonOptions",
+                        lambda **options: used.append(options) or NewtonOptions(**options))
+    r = tweezers.simulate(tweezers.Settings(force_max=20e-12, steps=1, resolution="coarse",
+                                            residual_tol=1e-10)).to_dict()
+    assert used == [{"residual_tol": 1e-10}] and r["inputs"]["residual_tol"] == 1e-10
+    with pytest.raises(ValueError, match="residual_tol"):
+        tweezers.Settings(residual_tol=0.0)

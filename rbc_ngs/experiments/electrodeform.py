@@ -50,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import checks, coupling
+from .. import checks, coupling, registry
 from ..geometry import CellShape, check_rotation, diameters
 from ..params import ElectricalParameters, MembraneParameters, electrical_at
 
@@ -87,17 +87,17 @@ class Settings:
     None: from `resolution`. `frequency` is an alias of ``electrical.frequency`` (both given and
     different: ValueError)."""
 
-    voltage_max: float = 2.5          # Ψ_max (V)
+    voltage_max: float = registry.option(2.5, "V", "Ψ_max")
     steps: int = 8                    # potential steps, quadratic spacing
-    frequency: float | None = None    # Hz, alias of electrical.frequency
+    frequency: float | None = registry.option(None, "Hz", "frequency")  # alias of electrical.frequency
     resolution: str = "coarse"
     order: int | None = None
-    membrane_h: float | None = None   # m
-    far_h: float | None = None        # m
+    membrane_h: float | None = registry.option(None, "m", "membrane mesh size")
+    far_h: float | None = registry.option(None, "m", "far-field mesh size")
     acceleration: str = "none"
-    gap: float = 20e-6                # electrode distance (m)
+    gap: float = registry.option(20e-6, "m", "electrode gap")
     rotation: tuple | None = None     # 3×3 rotation of the cell about its centre (rows)
-    electrode_size: float = 50e-6     # electrode side (m)
+    electrode_size: float = registry.option(50e-6, "m", "electrode size")
     tolerance: float = 1e-3           # δ of §4.3
     max_iterations: int = 10          # fixed-point iterations before a step is split
     max_splits: int = 4               # splits of one scheduled step
@@ -644,17 +644,14 @@ def _write_vtk(out: Path, problem: ElectroDeformation, state: State, index: int)
 
 
 @dataclasses.dataclass
-class Result:
+class Result(registry.Reported):
     """A finished (or, attached to a failed step's error as ``solution``, partial) run: `data`
     (every reported number, :meth:`to_dict`) and the coupled `problem` (:class:`ElectroDeformation`,
     on its last mesh)."""
 
+    EXPERIMENT = "electrodeform"
     data: dict
     problem: ElectroDeformation
-
-    def to_dict(self) -> dict:
-        """Every reported number (SI, JSON-ready): the JSON of ``rbc-ngs electrodeform --json``."""
-        return self.data
 
 
 def checkpoint_inputs(settings: Settings) -> dict:
@@ -670,9 +667,28 @@ def checkpoint_inputs(settings: Settings) -> dict:
     return flat
 
 
-def simulate(settings: Settings, out=None, *, progress: bool = False, resume: bool = False,
-             overwrite: bool = False) -> Result:
+def schedule(settings: Settings, stops=None) -> np.ndarray:
+    """The potentials of the scheduled steps: the quadratic schedule of §5.3
+    (:func:`rbc_ngs.coupling.voltage_schedule`) and the `stops` (V, the potentials at which the
+    caller wants states: a fit's measured ones) up to ``voltage_max``, in increasing order."""
+    voltages = coupling.voltage_schedule(settings.voltage_max, settings.steps)
+    if stops is None:
+        return voltages
+    stops = np.asarray(stops, dtype=float).ravel()
+    if not np.all(np.isfinite(stops)) or np.any(stops < 0) or \
+            np.any(stops > settings.voltage_max * (1 + 1e-12)):
+        raise ValueError(f"stops must be potentials in [0, voltage_max = {settings.voltage_max:g}]"
+                         f" V, got {stops.tolist()!r}")
+    return np.union1d(voltages, stops[stops > 0])
+
+
+def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress: bool = False,
+             resume: bool = False, overwrite: bool = False) -> Result:
     """Run the experiment; with `out`, checkpoint every converged step to ``out/state.json``.
+
+    The scheduled potentials are :func:`schedule` (`stops`: potentials, V, at which states are
+    wanted besides the quadratic schedule); `on_step(record)` is called with the record of every
+    converged step (a dict of :data:`CSV_COLUMNS`, SI), the split ones included.
 
     A folder `out` holding the outputs of an earlier run is refused (ValueError) unless `resume`
     (continue from its checkpoint: the same inputs, except that :data:`SOLVER_CONTROLS` may
@@ -694,7 +710,10 @@ def simulate(settings: Settings, out=None, *, progress: bool = False, resume: bo
     from ..mechanics.newton import ConvergenceError
 
     wall = time.perf_counter()
+    voltages = schedule(settings, stops)
     inputs = checkpoint_inputs(settings)
+    if stops is not None:  # a resumed run must have the same schedule
+        inputs["stops_V"] = voltages.tolist()
     out = None if out is None else Path(out)
     checkpoint = _prepare(out, inputs, resume, overwrite)
     if out is not None:
@@ -719,11 +738,10 @@ def simulate(settings: Settings, out=None, *, progress: bool = False, resume: bo
     def wall_times() -> dict:
         return dict(problem.timings, total=before + time.perf_counter() - wall)
 
-    schedule = coupling.voltage_schedule(settings.voltage_max, settings.steps)
     done = sum(s["scheduled"] for s in steps)
-    bar = tqdm(total=len(schedule), initial=done, desc="potential steps", disable=not progress)
+    bar = tqdm(total=len(voltages), initial=done, desc="potential steps", disable=not progress)
 
-    def on_step(new: State, scheduled: bool):
+    def converged(new: State, scheduled: bool):
         record = new.record
         record["scheduled"] = scheduled
         if out is not None:
@@ -733,6 +751,8 @@ def simulate(settings: Settings, out=None, *, progress: bool = False, resume: bo
             written.update(_checkpoint(out, inputs, steps, new, problem, wall_times()))
         if scheduled:
             bar.update()
+        if on_step is not None:
+            on_step(record)
 
     attempt = {}  # the potential step being solved
 
@@ -758,11 +778,11 @@ def simulate(settings: Settings, out=None, *, progress: bool = False, resume: bo
     failures = (coupling.FixedPointError, coupling.MeshQualityError, ConvergenceError)
     try:
         with bar:
-            coupling.continuation(step, state, schedule[done:], max_splits=settings.max_splits,
-                                  on_step=on_step, failures=failures)
+            coupling.continuation(step, state, voltages[done:], max_splits=settings.max_splits,
+                                  on_step=converged, failures=failures)
     except failures as exc:
         partial = finish()
-        error = _failed(exc, settings, attempt, schedule, steps, out)
+        error = _failed(exc, settings, attempt, voltages, steps, out)
         error.solution = partial
         raise error from exc
     except KeyboardInterrupt as exc:
@@ -771,7 +791,7 @@ def simulate(settings: Settings, out=None, *, progress: bool = False, resume: bo
         if not steps:
             exc.add_note("interrupted before the first step converged")
         else:
-            exc.add_note(f"interrupted after step {k} of {len(schedule)} (Ψ = "
+            exc.add_note(f"interrupted after step {k} of {len(voltages)} (Ψ = "
                          f"{steps[-1]['voltage_V']:.4g} V); "
                          + ("continue with --resume" if out is not None
                             else "nothing was saved (no --out)"))

@@ -38,7 +38,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .. import checks
+from .. import checks, registry
 from ..params import ElectricalParameters, electrical_at
 
 PAPER_SEMI_AXES = (7.05e-6, 2.32e-6, 1.22e-6)
@@ -69,13 +69,13 @@ class Settings:
     between the two); with `remesh`, the moved mesh is then remeshed as the coupled experiment
     does (:func:`rbc_ngs.coupling.remesh`). The errors are against Appendix B for `semi_axes`."""
 
-    semi_axes: tuple = PAPER_SEMI_AXES    # m, AX along the field x
-    field: float = PAPER_FIELD            # E∞, V/m
-    frequency: float | None = None        # Hz, alias of electrical.frequency
+    semi_axes: tuple = registry.option(PAPER_SEMI_AXES, "m", "semi-axes")  # AX along the field x
+    field: float = registry.option(PAPER_FIELD, "V/m", "E∞")
+    frequency: float | None = registry.option(None, "Hz", "frequency")  # alias of electrical.frequency
     resolution: str = "coarse"
     order: int | None = None
-    membrane_h: float | None = None       # m
-    far_h: float | None = None            # m
+    membrane_h: float | None = registry.option(None, "m", "membrane mesh size")
+    far_h: float | None = registry.option(None, "m", "far-field mesh size")
     curvature_safety: float | None = None
     grading: float = 0.3
     box_factor: float = 80.0
@@ -83,7 +83,7 @@ class Settings:
     symmetric: bool = True
     solver: str = "auto"
     refinements: int = 0
-    moved_from: tuple | None = None       # m
+    moved_from: tuple | None = registry.option(None, "m", "meshed semi-axes")
     remesh: bool = False
     export_traction: str | None = None
     export_loads: str | None = None
@@ -132,20 +132,17 @@ class Settings:
 
 
 @dataclasses.dataclass
-class Result:
+class Result(registry.Reported):
     """A finished benchmark: `data` (every reported number, :meth:`to_dict`) and the live objects
     (`domain`, `solution`, `fields`: :class:`~rbc_ngs.electric.MembraneFields`, `exact`:
     :class:`~rbc_ngs.electric.CoatedEllipsoid`) for plots and further evaluation."""
 
+    EXPERIMENT = "ellipsoid"
     data: dict
     domain: object
     solution: object
     fields: object
     exact: object
-
-    def to_dict(self) -> dict:
-        """Every reported number (SI, JSON-ready): the JSON of ``rbc-ngs ellipsoid --json``."""
-        return self.data
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -254,11 +251,16 @@ def _relative_l2(weights, numerical, exact) -> float | None:
     return float(np.sqrt(weights @ diff / norm)) if norm > 0 else None
 
 
-def simulate(settings: Settings, out=None, *, progress: bool = False) -> Result:
+def simulate(settings: Settings, *, stops=None, on_step=None, out=None,
+             progress: bool = False) -> Result:
     """Run the benchmark; with `out`, write ``ellipsoid_membrane.vtp`` there (vertex values of
     [Ψ], the fields on both sides and the numerical and analytic tractions), and the CSV
-    ``settings.export_traction`` if set. (No progress bar: a single linear solve.)"""
+    ``settings.export_traction`` if set. (No progress bar: a single linear solve.) The benchmark
+    has no load path: `stops` must be None, and `on_step` is never called."""
     from ngsolve import TaskManager
+
+    if stops is not None:
+        raise ValueError("stops: the ellipsoid benchmark has no load path (one linear solve)")
 
     from .. import config
     from ..electric.analytic import CoatedEllipsoid

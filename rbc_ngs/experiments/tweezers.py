@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .. import checks
+from .. import checks, registry
 from ..coupling import consistent_nodal_loads
 from ..geometry import LENGTH_UNIT, CellShape, MembraneSurface, cell_surface, diameters
 from ..mechanics.model import ShellModel
@@ -68,12 +68,13 @@ MILLS2004 = "mills2004_optical_tweezers.csv"
 class Settings:
     """Inputs of the experiment (SI), validated on construction. `maxh` None: from `resolution`."""
 
-    force_max: float = 200e-12        # F_max on each bead, N
+    force_max: float = registry.option(200e-12, "N", "F_max")  # on each bead
     steps: int = 16                   # uniform load steps
-    contact_diameter: float = 1.1e-6  # D, m
+    contact_diameter: float = registry.option(1.1e-6, "m", "contact diameter")
     resolution: str = "medium"
-    maxh: float | None = None         # membrane mesh size, m
+    maxh: float | None = registry.option(None, "m", "membrane mesh size")
     symmetry: str = "eighth"
+    residual_tol: float = 1e-8        # Newton's relative residual tolerance (NewtonOptions)
     membrane: MembraneParameters = MembraneParameters()
     cell: CellShape = CellShape()
 
@@ -96,23 +97,22 @@ class Settings:
             put("maxh", checks.real("maxh", self.maxh, 0.0, diameter, low_open=True,
                                     high_open=True))
         checks.choice("symmetry", self.symmetry, SYMMETRIES)
+        put("residual_tol", checks.real("residual_tol", self.residual_tol, 0.0, 1.0,
+                                        low_open=True, high_open=True))
 
 
 @dataclasses.dataclass
-class Result:
+class Result(registry.Reported):
     """A finished (or, attached to a ConvergenceError, partial) run: `data` (every reported
     number, :meth:`to_dict`), the mesh, the model, the load path and the constraints u = T ũ
     (rigid beads, symmetry) under which it was solved."""
 
+    EXPERIMENT = "tweezers"
     data: dict
     surface: MembraneSurface
     model: ShellModel
     path: LoadPath
     constraints: LinearConstraints
-
-    def to_dict(self) -> dict:
-        """Every reported number (SI, JSON-ready): the JSON of ``rbc-ngs tweezers --json``."""
-        return self.data
 
 
 def contact_nodes(vertices: np.ndarray, centre, diameter: float) -> np.ndarray:
@@ -255,8 +255,8 @@ def load_factors(steps: int, force_max: float, forces=None) -> np.ndarray:
     return np.union1d(np.linspace(0.0, 1.0, steps + 1), measured[(measured > 0) & (measured < 1)])
 
 
-def simulate(settings: Settings, out=None, *, progress: bool = False,
-             surface: MembraneSurface | None = None, forces=None) -> Result:
+def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress: bool = False,
+             surface: MembraneSurface | None = None) -> Result:
     """Stretch the cell by two rigid beads with forces F = F_max k/steps, k = 0..steps (§5.2).
 
     The membrane mesh has the size `maxh` (from `resolution` unless given): the mirrored eighth
@@ -266,7 +266,9 @@ def simulate(settings: Settings, out=None, *, progress: bool = False,
     :func:`write_outputs` there (also of the converged steps when a step fails). Raises
     :class:`~rbc_ngs.mechanics.newton.ConvergenceError` if a load step cannot be completed; the
     error's ``solution`` (a :class:`Result`) holds the converged steps. The load path also stops at
-    the `forces` (N) of a measurement (default: those of Mills 2004).
+    the `stops` (N, the forces of a measurement; default: those of Mills 2004). `on_step(record)`
+    is called with the record of every converged load step (a dict of ``force_N``, the diameters,
+    …: an entry of ``Result.to_dict()["steps"]``).
     """
     from .. import config
 
@@ -302,7 +304,7 @@ def simulate(settings: Settings, out=None, *, progress: bool = False,
     echo = dict(config.echo(s), mesh=mesh)
     timings = {"mesh": t_mesh, "model_setup": t_model}
     t0 = time.perf_counter()
-    factors = load_factors(s.steps, s.force_max, forces)
+    factors = load_factors(s.steps, s.force_max, stops)
     bar = tqdm(total=factors.size - 1, disable=not progress, desc="load steps", leave=False)
 
     def report(state):
@@ -310,11 +312,14 @@ def simulate(settings: Settings, out=None, *, progress: bool = False,
             bar.set_postfix(force=f"{state.load_factor * s.force_max:.3g} N",
                             newton=state.newton_iterations, substeps=state.substeps)
             bar.update()
+        if on_step is not None:
+            on_step(step_record(s.force_max, model, X, state))
 
     try:
         with bar:
             path = solve_load_steps(model, lambda lam: lam * pattern, factors, constraints,
-                                    options=NewtonOptions(), on_step=report)
+                                    options=NewtonOptions(residual_tol=s.residual_tol),
+                                    on_step=report)
     except ConvergenceError as exc:  # hand the converged steps back with the error
         timings["solve"] = time.perf_counter() - t0
         exc.solution = Result(_result(s, echo, X, model, constraints, beads, supports, exc.path,
@@ -330,6 +335,17 @@ def simulate(settings: Settings, out=None, *, progress: bool = False,
     return result
 
 
+def step_record(force_max: float, model: ShellModel, X, state) -> dict:
+    """The reported numbers of one converged state (an Equilibrium of the load path): the force
+    on each bead, the diameters (Fig. 5: the stretch along x, the symmetry axis z), the area and
+    volume changes."""
+    axial, transverse, polar = diameters(X + state.u, (1, 0, 0), (0, 0, 1))
+    return {"force_N": state.load_factor * force_max, "axial_m": axial,
+            "transverse_m": transverse, "polar_m": polar,
+            "area_change": model.area(state.u) / model.reference_area - 1.0,
+            "volume_change": model.volume(state.u) / model.reference_volume - 1.0}
+
+
 def _result(settings: Settings, echo: dict, X, model, constraints, beads, supports, path: LoadPath,
             timings) -> dict:
     """The JSON result of :func:`simulate` from its load path (reference vertices `X`): `steps`
@@ -338,13 +354,9 @@ def _result(settings: Settings, echo: dict, X, model, constraints, beads, suppor
     force_max, steps = settings.force_max, settings.steps
     rows, states, pending = [], [], np.zeros(2, int)
     for state in path.steps:
-        axial, transverse, polar = diameters(X + state.u, (1, 0, 0), (0, 0, 1))  # stretch along x
         pending += (state.newton_iterations, state.substeps)
-        row = {"force_N": state.load_factor * force_max, "axial_m": axial,
-               "transverse_m": transverse, "polar_m": polar,
-               "area_change": model.area(state.u) / model.reference_area - 1.0,
-               "volume_change": model.volume(state.u) / model.reference_volume - 1.0,
-               "newton_iterations": int(pending[0]), "substeps": int(pending[1])}
+        row = dict(step_record(force_max, model, X, state), newton_iterations=int(pending[0]),
+                   substeps=int(pending[1]))
         states.append(row)
         if abs(state.load_factor * steps - round(state.load_factor * steps)) < 1e-9:  # uniform step
             rows.append(row)
@@ -404,6 +416,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--symmetry", choices=SYMMETRIES, default=d.symmetry,
                         help="eighth: mirrored one-eighth mesh, symmetric displacements (the paper's "
                              "model); none: netgen full-cell mesh, four pole supports")
+    parser.add_argument("--residual-tol", type=float, default=d.residual_tol,
+                        help="Newton's relative residual tolerance of each load step")
 
 
 def summary(result: dict) -> str:
