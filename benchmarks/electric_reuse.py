@@ -2,7 +2,7 @@
 
 1. The whole experiment (`rbc-ngs electrodeform`, 8 quadratic steps to 2.5 V, Aitken) is run
    by the code of ``--compare`` (``before``, from ``git archive``, in a subprocess) and by this
-   code (``after``, ``electrodeform.ELECTRIC_SOLVER``), which records the geometry (the mesh
+   code (``after``, ``electrodeform_step.ELECTRIC_SOLVER``), which records the geometry (the mesh
    deformation) and the potentials of every electric solve.
 2. Replay: the recorded solves are repeated, in order, with each configuration of
    :class:`rbc_ngs.electric.PotentialSolver` in :data:`CONFIGURATIONS`, the configurations taking
@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 import rbc_ngs.electric as electric
-from rbc_ngs.experiments import electrodeform
+from rbc_ngs.experiments import electrodeform_step
 from rbc_ngs.experiments.electrodeform import RESOLUTIONS, Settings, simulate
 from rbc_ngs.geometry import membrane_surface
 
@@ -225,7 +225,7 @@ def tables(resolution: str, totals: dict, traction: dict, runs: dict) -> str:
               f"| {traction['before_report'] / n:.3f} | |",
               f"| after: one `membrane_sample` | {traction['after_loads'] / n:.3f} "
               f"| {traction['after_report'] / n:.3f} | {traction['difference']:.1e} |"]
-    options = ", ".join(f"{key}={value!r}" for key, value in electrodeform.ELECTRIC_SOLVER.items())
+    options = ", ".join(f"{key}={value!r}" for key, value in electrodeform_step.ELECTRIC_SOLVER.items())
     lines += ["", f"Coupled runs: `before` the code of {runs['commit']}, `after` this code "
               f"({options}):", "",
               "| run | electric solves | electric (s) | transfer + post (s) | total (s) "
@@ -252,7 +252,7 @@ HEADER = """\
 coupled run replayed with each configuration of `PotentialSolver`, taking turns solve by solve
 (compare the ratios within a table). Every configuration of the replay stops CG at 1e-10 × the
 preconditioned residual norm of a zero start (the criterion of the cold solves before); the
-experiment itself stops at 1e-8 (`electrodeform.ELECTRIC_SOLVER`), hence the end point's
+experiment itself stops at 1e-8 (`electrodeform_step.ELECTRIC_SOLVER`), hence the end point's
 difference of up to 1e-6 from the code before. Measured on the idle 2-core machine, where the
 experiment's choice, the warm start with the kept vertex-patch preconditioner in the
 TaskManager, is the fastest; on cores shared with other work (an earlier version of this file)

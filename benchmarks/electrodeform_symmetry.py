@@ -18,7 +18,8 @@ import dataclasses
 import numpy as np
 
 from rbc_ngs import coupling
-from rbc_ngs.experiments.electrodeform import ElectroDeformation, Settings, State
+from rbc_ngs.experiments.electrodeform import Settings
+from rbc_ngs.experiments.electrodeform_step import ElectroDeformation, State
 from rbc_ngs.geometry import RBC_RADIUS
 
 

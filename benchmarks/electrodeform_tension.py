@@ -73,7 +73,7 @@ def analyse(folder: Path) -> dict:
 
     from rbc_ngs import io
     from rbc_ngs.coupling import MembraneTension
-    from rbc_ngs.experiments.electrodeform import minimal_constraints
+    from rbc_ngs.experiments.electrodeform_step import minimal_constraints
     from rbc_ngs.mechanics import ShellModel
     from rbc_ngs.mechanics.constitutive import small_strain_moduli
     from rbc_ngs.params import ElectricalParameters, MembraneParameters

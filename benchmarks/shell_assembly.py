@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from rbc_ngs import MembraneParameters
-from rbc_ngs.experiments.electrodeform import minimal_constraints
+from rbc_ngs.experiments.electrodeform_step import minimal_constraints
 from rbc_ngs.geometry import icosphere_cell as rbc_mesh
 from rbc_ngs.mechanics import ShellModel
 from rbc_ngs.mechanics import shell

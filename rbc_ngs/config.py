@@ -119,37 +119,47 @@ def normalise(config: Mapping, experiment_name: str | None = None, *, check: boo
     if not isinstance(config, Mapping):
         raise ValueError(f"a configuration must be a mapping of keys to values, got {config!r}")
     out: dict = {}
-
-    def put(section, key, value, spelling):
-        if section not in SECTIONS:
-            raise ValueError(f"unknown section {section!r} (in {spelling!r}); accepted sections: "
-                             f"{', '.join(SECTIONS)}")
-        if key not in section_keys(section):
-            raise ValueError(f"unknown key {section}.{key}; accepted: "
-                             + ", ".join(f"{section}.{k}" for k in section_keys(section)))
-        table = out.setdefault(section, {})
-        if key in table:
-            raise ValueError(f"{section}.{key} is given twice")
-        table[key] = value
-
     for key, value in config.items():
         if not isinstance(key, str):
             raise ValueError(f"configuration keys must be strings, got {key!r}")
         if "." in key:
             section, _, name = key.partition(".")
-            put(section, name, value, key)
+            _put(out, section, name, value, key)
         elif key in SECTIONS:
             if not isinstance(value, Mapping):
                 raise ValueError(f"{key} must be a table of {', '.join(section_keys(key))}, "
                                  f"got {value!r}")
             out.setdefault(key, {})
             for name, v in value.items():
-                put(key, name, v, f"{key}.{name}")
+                _put(out, key, name, v, f"{key}.{name}")
         else:
             if key in out:
                 raise ValueError(f"{key} is given twice")
             out[key] = value
     sections = SECTIONS if experiment_name is None else experiment_sections(experiment_name)
+    _resolve_aliases(out, sections)
+    if experiment_name is not None and check:
+        _check_keys(out, experiment_name, sections)
+    return out
+
+
+def _put(out: dict, section: str, key: str, value, spelling: str) -> None:
+    """``out[section][key] = value``, the section and key checked (`spelling`: as given)."""
+    if section not in SECTIONS:
+        raise ValueError(f"unknown section {section!r} (in {spelling!r}); accepted sections: "
+                         f"{', '.join(SECTIONS)}")
+    if key not in section_keys(section):
+        raise ValueError(f"unknown key {section}.{key}; accepted: "
+                         + ", ".join(f"{section}.{k}" for k in section_keys(section)))
+    table = out.setdefault(section, {})
+    if key in table:
+        raise ValueError(f"{section}.{key} is given twice")
+    table[key] = value
+
+
+def _resolve_aliases(out: dict, sections) -> None:
+    """Each alias of :data:`ALIASES` in `out` moved to its section key (if that section is one of
+    `sections`); both given and different: ValueError."""
     for alias, (section, name) in ALIASES.items():
         if alias in out and section in sections:
             value = out.pop(alias)
@@ -159,19 +169,21 @@ def normalise(config: Mapping, experiment_name: str | None = None, *, check: boo
                                  f"differ ({alias} is an alias of {section}.{name}): give one of "
                                  "them")
             table[name] = value
-    if experiment_name is not None and check:
-        options = option_keys(experiment_name)
-        for key in out:
-            if key in SECTIONS and key not in sections:
-                raise ValueError(f"section [{key}] is not used by {experiment_name}; its sections: "
-                                 f"{', '.join(sections) or 'none'}")
-            if key in RUN_KEYS:
-                raise ValueError(f"{key} is an option of the run, not of the settings: pass it to "
-                                 "run() or simulate() (a config file of the CLI accepts it)")
-            if key not in SECTIONS and key not in options:
-                raise ValueError(f"unknown key {key} for {experiment_name}; accepted: "
-                                 f"{', '.join(options)}; sections: {', '.join(sections)}")
-    return out
+
+
+def _check_keys(out: dict, experiment_name: str, sections) -> None:
+    """The top-level keys and sections of `out` are those of the experiment."""
+    options = option_keys(experiment_name)
+    for key in out:
+        if key in SECTIONS and key not in sections:
+            raise ValueError(f"section [{key}] is not used by {experiment_name}; its sections: "
+                             f"{', '.join(sections) or 'none'}")
+        if key in RUN_KEYS:
+            raise ValueError(f"{key} is an option of the run, not of the settings: pass it to "
+                             "run() or simulate() (a config file of the CLI accepts it)")
+        if key not in SECTIONS and key not in options:
+            raise ValueError(f"unknown key {key} for {experiment_name}; accepted: "
+                             f"{', '.join(options)}; sections: {', '.join(sections)}")
 
 
 def _in_section(section: str, exc: ValueError) -> ValueError:

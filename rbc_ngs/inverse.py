@@ -356,11 +356,9 @@ def _quantile(dof: int | None) -> float:
 def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profile: bool = True,
         max_nfev: int = 40) -> dict:
     """Weighted least squares of `forward` (callable ϑ, jacobian -> (prediction, J)) against
-    `measurement` for `parameters`; returns the result dictionary of :mod:`rbc_ngs.inverse`."""
-    from scipy.optimize import least_squares
-
-    from .mechanics.constitutive import small_strain_moduli
-
+    `measurement` for `parameters`; returns the result dictionary of :mod:`rbc_ngs.inverse`:
+    the optimiser (:func:`_optimise`), the linearised statistics (:func:`_statistics`) and the
+    report (:func:`_report`)."""
     t0 = time.perf_counter()
     obs, w = measurement.observations, measurement.weights
     cache = {}
@@ -372,33 +370,67 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
             cache[key] = forward(np.asarray(x, dtype=float), jac)
         return cache[key]
 
+    sol, bounds = _optimise(evaluate, parameters, obs, w, max_nfev)
+    pred, J = evaluate(sol.x, True)
+    r = (pred - obs) * w
+    stats = _statistics(parameters, sol.x, r, J * w[:, None], measurement.sigma is not None)
+    result = _report(forward, measurement, parameters, sol, stats, pred, r)
+    if profile and len(parameters) == 1:
+        grid = sol.x[0] + np.linspace(-3.0, 3.0, PROFILE_POINTS) * stats["se_fitted"][0]
+        grid = np.clip(grid, *(b[0] for b in bounds))
+        chi2 = [float(np.sum(((forward(np.array([g]), False)[0] - obs) * w) ** 2)) for g in grid]
+        result["misfit_profile"] = {"parameter": parameters[0].name,
+                                    "values": [parameters[0].from_fitted(g) for g in grid],
+                                    "chi2": chi2}
+    result["forward_solves"] = forward.solves
+    result["wall_time_s"] = time.perf_counter() - t0
+    return result
+
+
+def _optimise(evaluate, parameters, obs, w, max_nfev):
+    """``scipy.optimize.least_squares`` (trust-region reflective, bounds) of the weighted
+    residuals in the fitted variables; returns (its solution, (lower, upper) bounds)."""
+    from scipy.optimize import least_squares
+
     x0 = np.array([p.to_fitted(p.start) for p in parameters])
     lb = np.array([p.to_fitted(p.lower) if p.log else p.lower for p in parameters])
     ub = np.array([p.to_fitted(p.upper) if p.log else p.upper for p in parameters])
     sol = least_squares(lambda x: (evaluate(x, True)[0] - obs) * w,
                         x0, jac=lambda x: evaluate(x, True)[1] * w[:, None], bounds=(lb, ub),
                         method="trf", ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=max_nfev)
-    pred, J = evaluate(sol.x, True)
-    r = (pred - obs) * w
-    Jw = J * w[:, None]
-    n, k = r.size, len(parameters)
-    dof = n - k
-    s2 = 1.0 if measurement.sigma is not None else float(r @ r) / max(dof, 1)
+    return sol, (lb, ub)
+
+
+def _statistics(parameters, x, r, Jw, sigma_given: bool) -> dict:
+    """Gauss–Newton uncertainty at the optimum `x` (module docstring): covariance, standard errors
+    in the fitted and the physical variables, 95 % intervals, correlations."""
+    dof = r.size - len(parameters)
+    s2 = 1.0 if sigma_given else float(r @ r) / max(dof, 1)
     cov = s2 * np.linalg.pinv(Jw.T @ Jw)
     se_fitted = np.sqrt(np.diag(cov))
-    z = _quantile(None if measurement.sigma is not None else max(dof, 1))
-    est = {p.name: p.from_fitted(x) for p, x in zip(parameters, sol.x)}
-    se = {p.name: (est[p.name] * s if p.log else s) for p, s in zip(parameters, se_fitted)}
-    ci = {p.name: sorted([p.from_fitted(x - z * s), p.from_fitted(x + z * s)])
-          for p, x, s in zip(parameters, sol.x, se_fitted)}
-    corr = cov / np.outer(se_fitted, se_fitted)
+    z = _quantile(None if sigma_given else max(dof, 1))
+    est = {p.name: p.from_fitted(v) for p, v in zip(parameters, x)}
+    return {"dof": dof, "se_fitted": se_fitted, "estimates": est,
+            "standard_errors": {p.name: (est[p.name] * s if p.log else s)
+                                for p, s in zip(parameters, se_fitted)},
+            "intervals": {p.name: sorted([p.from_fitted(v - z * s), p.from_fitted(v + z * s)])
+                          for p, v, s in zip(parameters, x, se_fitted)},
+            "correlation": cov / np.outer(se_fitted, se_fitted)}
+
+
+def _report(forward, measurement: Measurement, parameters, sol, stats: dict, pred, r) -> dict:
+    """The result dictionary of a fit (module docstring), without the misfit profile."""
+    from .mechanics.constitutive import small_strain_moduli
+
+    est, corr, w = stats["estimates"], stats["correlation"], measurement.weights
     membrane, electrical = apply_parameters(parameters, list(est.values()), forward.membrane,
                                             forward.electrical)
     moduli = small_strain_moduli(membrane)
     result = {
         "experiment": measurement.experiment,
         "parameters": [dataclasses.asdict(p) for p in parameters],
-        "estimates": est, "standard_errors": se, "confidence_intervals_95": ci,
+        "estimates": est, "standard_errors": stats["standard_errors"],
+        "confidence_intervals_95": stats["intervals"],
         "correlation": {p.name: {q.name: float(corr[i, j]) for j, q in enumerate(parameters)}
                         for i, p in enumerate(parameters)},
         "correlation_variables": ["log " + p.name if p.log else p.name for p in parameters],
@@ -406,27 +438,19 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
                                                             "young_modulus", "poisson_ratio")},
         "membrane": dataclasses.asdict(membrane),
         "residual_norm": float(np.linalg.norm(r)),
-        "chi2": float(r @ r), "degrees_of_freedom": dof,
+        "chi2": float(r @ r), "degrees_of_freedom": stats["dof"],
         "sigma_from": "data" if measurement.sigma is not None else "residual variance",
         "converged": bool(sol.status > 0), "message": sol.message,
         "iterations": int(sol.nfev), "optimality": float(sol.optimality),
         "jacobian": forward.jacobian,
         "data": {"load": measurement.load, "reference": measurement.reference,
-                 "observations": obs, "sigma": 1.0 / w if measurement.sigma is not None else None,
+                 "observations": measurement.observations,
+                 "sigma": 1.0 / w if measurement.sigma is not None else None,
                  "names": list(measurement.diameters)},
         "prediction": pred, "residuals": r,
     }
     if measurement.experiment == "electrodeform":
         result["electrical"] = dataclasses.asdict(electrical)
-    if profile and k == 1:
-        grid = sol.x[0] + np.linspace(-3.0, 3.0, PROFILE_POINTS) * se_fitted[0]
-        grid = np.clip(grid, lb[0], ub[0])
-        chi2 = [float(np.sum(((forward(np.array([g]), False)[0] - obs) * w) ** 2)) for g in grid]
-        result["misfit_profile"] = {"parameter": parameters[0].name,
-                                    "values": [parameters[0].from_fitted(g) for g in grid],
-                                    "chi2": chi2}
-    result["forward_solves"] = forward.solves
-    result["wall_time_s"] = time.perf_counter() - t0
     return result
 
 
@@ -466,6 +490,12 @@ class ElectrodeformForward:
         return dict(self.base, membrane=dataclasses.asdict(membrane),
                     electrical=dataclasses.asdict(electrical))
 
+    def runs(self, fitted) -> list[tuple[dict, np.ndarray]]:
+        """(configuration, stops) of the coupled run of each measured frequency at `fitted`: to
+        that frequency's largest measured voltage, stopping at each measured one."""
+        return [(dict(self._config(fitted, f), voltage_max=float(self._stops(k).max())),
+                 self._stops(k)) for k, f in enumerate(self.frequencies)]
+
     def _stops(self, k: int) -> np.ndarray:
         """The measured voltages at the `k`-th frequency."""
         return self.measurement.load[self.rows[k]]
@@ -488,11 +518,7 @@ class ElectrodeformForward:
         if jacobian:
             points += [points[0] + self.step * np.eye(len(points[0]))[j]
                        for j in range(len(points[0]))]
-        configs, stops = [], []
-        for p in points:
-            for k, f in enumerate(self.frequencies):
-                configs.append(dict(self._config(p, f), voltage_max=float(self._stops(k).max())))
-                stops.append(self._stops(k))
+        configs, stops = zip(*(run for p in points for run in self.runs(p)))
         if self.client is not None:  # the study engine's task: one thread per worker
             from .study import run_point
 

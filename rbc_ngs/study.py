@@ -70,6 +70,7 @@ rbc_ngs importable; OUT is written by the submitting process only.
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import itertools
 import json
@@ -306,63 +307,77 @@ def run(study, client=None, *, out=None, workers: int | None = None, threads_per
     number of failed points), ``skipped`` (points resumed from `out`) and ``wall_time_s`` (of this
     call up to the Dataset, before the outputs are written).
     """
-    from distributed import Client, as_completed
     from tqdm.auto import tqdm
-
-    from .io import write_json
 
     start = time.perf_counter()
     study = load(study)
     points = expand(study)
-    runner = runner or run_config
-    records = [None] * len(points)
-    if out is not None:
-        out = Path(out)
-        (out / "points").mkdir(parents=True, exist_ok=True)
-        for i, point in enumerate(points):
-            records[i] = _read_record(out / "points" / f"{point['hash']}.json", point,
-                                      study["experiment"])
+    out = None if out is None else Path(out)
+    records = _stored_records(study, points, out)
     todo = [i for i, r in enumerate(records) if r is None]
     skipped = len(points) - len(todo)
-    owned = []  # what this call starts, it closes
-    if todo and client is None:
-        if scheduler is not None:
-            client = Client(scheduler)
-        else:
-            cluster = _cluster(workers or os.cpu_count() or 1, threads_per_worker)
-            owned.append(cluster)
-            client = Client(cluster)
-        owned.insert(0, client)
-    try:
-        futures = {client.submit(run_point, study["experiment"], points[i]["config"],
-                                 runner=runner, threads=threads_per_worker, reuse=reuse_meshes,
-                                 key=f"point-{points[i]['hash']}", pure=False): i
-                   for i in todo} if todo else {}
+    with contextlib.ExitStack() as owned:  # what this call starts, it closes
+        if todo and client is None:
+            client = owned.enter_context(_client(scheduler, workers, threads_per_worker))
         with tqdm(total=len(points), initial=skipped, desc="study points", unit="point",
                   disable=not progress) as bar:
-            for future in as_completed(futures) if futures else ():
-                i = futures[future]
-                try:
-                    outcome = future.result()
-                except Exception as exc:  # the task itself was lost (e.g. its worker died)
-                    outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
-                               "seconds": math.nan, "result": None}
-                record = {"experiment": study["experiment"], "identity": points[i]["hash"],
-                          "version": __version__, "coords": points[i]["coords"],
-                          "config": points[i]["config"], **outcome}
-                if out is not None:
-                    write_json(out / "points" / f"{points[i]['hash']}.json", record)
-                records[i] = record
-                bar.update()
-                future.release()
-    finally:
-        for resource in owned:
-            resource.close()
+            _collect(client, study, points, todo, records, out, bar,
+                     runner=runner or run_config, threads=threads_per_worker,
+                     reuse=reuse_meshes)
     dataset = assemble(study, points, records)
     dataset.attrs.update(skipped=skipped, wall_time_s=time.perf_counter() - start)
     if out is not None:
         write_outputs(dataset, out)
     return dataset
+
+
+def _stored_records(study: dict, points: list, out: Path | None) -> list:
+    """The finished record of each point found in `out` (None where it must run)."""
+    if out is None:
+        return [None] * len(points)
+    (out / "points").mkdir(parents=True, exist_ok=True)
+    return [_read_record(out / "points" / f"{p['hash']}.json", p, study["experiment"])
+            for p in points]
+
+
+@contextlib.contextmanager
+def _client(scheduler, workers, threads_per_worker):
+    """A client of the scheduler at `scheduler`, else of a LocalCluster started (and closed) here."""
+    from distributed import Client
+
+    if scheduler is not None:
+        with Client(scheduler) as client:
+            yield client
+        return
+    with _cluster(workers or os.cpu_count() or 1, threads_per_worker) as cluster, \
+            Client(cluster) as client:
+        yield client
+
+
+def _collect(client, study, points, todo, records, out, bar, **options) -> None:
+    """Run the points `todo` as tasks on `client`; each finished point's record (a lost task is a
+    failed point) is written to `out` as it completes and put into `records`."""
+    from distributed import as_completed
+
+    from .io import write_json
+
+    futures = {client.submit(run_point, study["experiment"], points[i]["config"], **options,
+                             key=f"point-{points[i]['hash']}", pure=False): i for i in todo}
+    for future in as_completed(futures) if futures else ():
+        i = futures[future]
+        try:
+            outcome = future.result()
+        except Exception as exc:  # the task itself was lost (e.g. its worker died)
+            outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                       "seconds": math.nan, "result": None}
+        record = {"experiment": study["experiment"], "identity": points[i]["hash"],
+                  "version": __version__, "coords": points[i]["coords"],
+                  "config": points[i]["config"], **outcome}
+        if out is not None:
+            write_json(out / "points" / f"{points[i]['hash']}.json", record)
+        records[i] = record
+        bar.update()
+        future.release()
 
 
 # ---------------------------------------------------------------------------------------------

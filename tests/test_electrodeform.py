@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rbc_ngs import cli, coupling
-from rbc_ngs.experiments import electrodeform
+from rbc_ngs.experiments import electrodeform, electrodeform_files, electrodeform_step
 from rbc_ngs.experiments.electrodeform import Settings, simulate
 
 
@@ -120,16 +120,16 @@ def test_small_voltages_converge_and_deform_as_the_square_of_the_voltage():
 
 
 def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, monkeypatch):
-    original = electrodeform._checkpoint
+    original = electrodeform_files.write_checkpoint
 
     def crash_after_first(*args):
         original(*args)
         raise KeyboardInterrupt  # the run dies right after writing its first step
 
-    monkeypatch.setattr(electrodeform, "_checkpoint", crash_after_first)
+    monkeypatch.setattr(electrodeform_files, "write_checkpoint", crash_after_first)
     with pytest.raises(KeyboardInterrupt):
         run(Settings(**TINY), out=tmp_path)
-    monkeypatch.setattr(electrodeform, "_checkpoint", original)
+    monkeypatch.setattr(electrodeform_files, "write_checkpoint", original)
     assert len(json.loads((tmp_path / "state.json").read_text())["steps"]) == 1
     resumed = run(Settings(**TINY), out=tmp_path, resume=True)
     assert _same(_table(resumed["steps"]), _table(tiny[0]["steps"]))
@@ -143,14 +143,14 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
     # netgen's volume mesh of a mirror-symmetric surface is decided by round-off ties, so a
     # crashed run's remesh and the uninterrupted one's differ (the steps then agree to the
     # discretisation, 5e-5 relative, not to round-off)
-    monkeypatch.setattr(electrodeform, "REMESH_QUALITY", 1.0)
+    monkeypatch.setattr(electrodeform_step, "REMESH_QUALITY", 1.0)
     netgen = dict(TINY, chamber_mesh="netgen", steps=3)
     uninterrupted = run(Settings(**netgen))
     assert uninterrupted["counts"]["remeshes"] == 2
     # the same mechanics on another electric mesh: same physics up to the electric discretisation
     assert uninterrupted["steps"][-1]["axial_m"] == pytest.approx(tiny[0]["steps"][-1]["axial_m"],
                                                                   rel=1e-2)
-    original = electrodeform._checkpoint
+    original = electrodeform_files.write_checkpoint
     checkpoints = []
 
     def crash_after_second(*args):
@@ -159,10 +159,10 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return checkpoints[-1]
 
-    monkeypatch.setattr(electrodeform, "_checkpoint", crash_after_second)
+    monkeypatch.setattr(electrodeform_files, "write_checkpoint", crash_after_second)
     with pytest.raises(KeyboardInterrupt):
         run(Settings(**netgen), out=tmp_path)
-    monkeypatch.setattr(electrodeform, "_checkpoint", original)
+    monkeypatch.setattr(electrodeform_files, "write_checkpoint", original)
     assert (tmp_path / "electric_mesh_001.vol").exists()
     resumed = run(Settings(**netgen), out=tmp_path, resume=True)
     assert _same(_table(resumed["steps"]), _table(uninterrupted["steps"]))
@@ -171,9 +171,9 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
 def test_degraded_mesh_inside_a_step_is_remeshed_not_split():
     # a mesh motion that fails inside a step (here: any motion, threshold ~1) must lead to a
     # remesh at the converged state and the step solved on the new mesh, not to a split step
-    problem = electrodeform.ElectroDeformation(Settings(**TINY))
+    problem = electrodeform_step.ElectroDeformation(Settings(**TINY))
     zero = np.zeros_like(problem.surface.vertices)
-    first = problem.step(electrodeform.State(0.0, zero, zero), 0.5)
+    first = problem.step(electrodeform_step.State(0.0, zero, zero), 0.5)
     assert problem.counts["remeshes"] == 0
     problem._prepare_mesh(first.u)  # as the next step starts: the motion's base is first.u
     problem.motion.min_quality = 1.0 - 1e-13
@@ -197,11 +197,11 @@ def test_a_failed_remesh_after_a_converged_step_keeps_the_step(monkeypatch):
     def no_mesh(*args, **kwargs):
         raise coupling.MeshQualityError("remeshing made an inverted curved element")
 
-    monkeypatch.setattr(electrodeform, "REMESH_QUALITY", 1.0)
+    monkeypatch.setattr(electrodeform_step, "REMESH_QUALITY", 1.0)
     monkeypatch.setattr(coupling, "remesh", no_mesh)
-    problem = electrodeform.ElectroDeformation(Settings(**TINY))
+    problem = electrodeform_step.ElectroDeformation(Settings(**TINY))
     zero = np.zeros_like(problem.surface.vertices)
-    first = problem.step(electrodeform.State(0.0, zero, zero), 0.5)
+    first = problem.step(electrodeform_step.State(0.0, zero, zero), 0.5)
     second = problem.step(first, 1.0)
     assert problem.counts["remeshes"] == 0
     assert np.array_equal(problem.motion.state()["displacement"], first.u)  # rebased there
@@ -217,8 +217,8 @@ def test_mirrored_chamber_gives_a_mirror_symmetric_cell(tiny):
     # the default chamber mesh is mirror-symmetric: so is the deformation, to solver tolerance
     result, _ = tiny
     assert result["mesh"]["chamber"] == "mirrored"
-    problem = electrodeform.ElectroDeformation(Settings(**TINY))
-    state = problem.step(electrodeform.State(0.0, *(np.zeros_like(problem.surface.vertices),) * 2),
+    problem = electrodeform_step.ElectroDeformation(Settings(**TINY))
+    state = problem.step(electrodeform_step.State(0.0, *(np.zeros_like(problem.surface.vertices),) * 2),
                          1.0)
     x, u = problem.surface.vertices, state.u
     for signs in (np.array([-1, 1, 1]), np.array([1, -1, 1]), np.array([1, 1, -1])):
@@ -404,7 +404,7 @@ def test_failed_run_keeps_its_steps_and_resumes_with_other_solver_controls(tiny,
     assert "(to Ψ = 0.25 V)" in line and str(tmp_path) in line and "--resume" in line
     assert ".path" not in line and f"fixed point not converged in {allowed} iterations" in line
     table = np.loadtxt(tmp_path / "electrodeform.csv", delimiter=",", skiprows=1, ndmin=2)
-    assert table.shape == (1, len(electrodeform.CSV_COLUMNS)) and table[0, 0] == 0.25
+    assert table.shape == (1, len(electrodeform_files.CSV_COLUMNS)) and table[0, 0] == 0.25
     assert 'file="membrane_000.vtp"' in (tmp_path / "electrodeform.pvd").read_text()
     assert (tmp_path / "fig10.png").stat().st_size > 0
     failed = json.loads((tmp_path / "state.json").read_text())

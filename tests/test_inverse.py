@@ -197,9 +197,10 @@ def test_cli_fit_bad_input(tmp_path, capsys):
     assert "bounds" in capsys.readouterr().err
 
 
-def test_electrodeform_forward_configs_and_interpolation():
-    """The electrodeform forward runs are valid configurations carrying the fitted values, and its
-    prediction interpolates the step table linearly in Ψ² (exact at the steps)."""
+def test_electrodeform_forward_runs_stop_at_the_measured_voltages():
+    """The electrodeform forward runs are valid configurations carrying the fitted values, one per
+    frequency up to its own largest measured voltage and stopping at each measured one; the
+    prediction is the step table at the measured voltages (no interpolation)."""
     from rbc_ngs import config
 
     data = inverse.Measurement("electrodeform", np.array([1.0, 2.0, 1.5]),
@@ -209,11 +210,14 @@ def test_electrodeform_forward_configs_and_interpolation():
     pars = inverse.make_parameters("electrodeform", ["membrane_capacitance", "shear_modulus"], P, E)
     forward = inverse.ElectrodeformForward(data, pars, P, E, {"resolution": "coarse"})
     assert list(forward.frequencies) == [1e5, 1e6]
-    settings = config.make_settings("electrodeform",
-                                    forward._config(np.log([2e-2, 3e-6]), 1e6))
-    assert settings.electrical.membrane_capacitance == pytest.approx(2e-2)
-    assert settings.electrical.frequency == 1e6 and settings.voltage_max == 2.0
-    assert small_strain_moduli(settings.membrane)["shear_modulus"] == pytest.approx(3e-6)
-    table = {"reference_diameters_m": [8e-6, 8e-6, 2e-6],
-             "steps": [{"voltage_V": v, "axial_m": 8e-6 + 1e-7 * v**2} for v in (1.0, 2.0)]}
-    assert forward._predict([table, table]) == pytest.approx(1e-7 * np.array([1.0, 4.0, 2.25]))
+    runs = forward.runs(np.log([2e-2, 3e-6]))
+    assert [list(stops) for _, stops in runs] == [[1.0, 2.0], [1.5]]
+    settings = [config.make_settings("electrodeform", c) for c, _ in runs]
+    assert settings[1].electrical.membrane_capacitance == pytest.approx(2e-2)
+    assert [s.electrical.frequency for s in settings] == [1e5, 1e6]
+    assert [s.voltage_max for s in settings] == [2.0, 1.5]
+    assert small_strain_moduli(settings[0].membrane)["shear_modulus"] == pytest.approx(3e-6)
+    tables = [{"reference_diameters_m": [8e-6, 8e-6, 2e-6],
+               "steps": [{"voltage_V": v, "axial_m": 8e-6 + 1e-7 * v**2} for v in stops]}
+              for _, stops in runs]
+    assert forward._predict(tables) == pytest.approx(1e-7 * np.array([1.0, 4.0, 2.25]))

@@ -216,7 +216,7 @@ def test_sparse_ldlt_reduces_on_a_fixed_pattern_and_solves_the_rank_one_term():
     """reduce(K, T) equals the product T^T K T and keeps the entries that cancel to zero (a tied
     pair with coefficients ±1 under a K whose four entries cancel); the solves of A + c h h^T by
     factorisation and by CG with it meet the residual contract against the dense matrix."""
-    from rbc_ngs.experiments.electrodeform import minimal_constraints
+    from rbc_ngs.experiments.electrodeform_step import minimal_constraints
     from rbc_ngs.mechanics.model import SparseLDLT
 
     X, f = icosphere_cell(2)

@@ -1,0 +1,329 @@
+"""The coupled physics of one potential step of the electro-deformation (paper §4.3, Fig. 4).
+
+:class:`ElectroDeformation` holds the chamber mesh, its electric solver, the shell model and the
+mesh motion of one experiment (:class:`rbc_ngs.experiments.electrodeform.Settings`), and solves a
+potential step from a converged :class:`State` by the fixed point of Fig. 4: electric problem (16)
+on the current geometry → Maxwell tractions (7)₂, (10) → consistent nodal loads (42) → Newton
+equilibrium (40) → new geometry. The run loop, the checkpoints and the outputs are in
+:mod:`rbc_ngs.experiments.electrodeform` and :mod:`rbc_ngs.experiments.electrodeform_files`: a
+coupled Newton solve, or a time step, replaces this module's :meth:`ElectroDeformation.step`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import coupling
+from ..geometry import diameters
+
+# the next step is predicted by the polynomial in Ψ² through this many + 1 converged states; on the
+# medium path, linear beat quadratic from the fourth step on (prediction errors 2.0-7.0e-2 against
+# 2.6-9.7e-2 of the coordinates: the steps grow faster than the path stays polynomial)
+PREDICTOR_DEGREE = 1
+REMESH_QUALITY = 0.3  # remesh before a step whose start's mesh quality fell below this
+# the electric solver of the fixed point (benchmarks/RESULTS_electric_reuse.md measured the
+# choice); in NGSolve's TaskManager on all the threads ngsolve.SetNumThreads allows (a study's
+# worker: its share of the cores), which on the idle 2 cores halves each solve; CG to 1e-8 of
+# the cold start's preconditioned residual, five orders below the fixed point's δ = 1e-3 (at
+# paper the end point moves by 2.6e-7 relative from 1e-10; a warm solve needs 10 CG iterations
+# instead of 15, a cold one 21 instead of 28)
+ELECTRIC_SOLVER = dict(solver="cg", preconditioner="two_level_patches", refresh_iterations=40,
+                       parallel=True, tol=1e-8)
+
+
+@dataclasses.dataclass
+class State:
+    """A converged equilibrium: potential (V), displacement and nodal load (n, 3) (m, N; the
+    electric load under which it balances the shell: Maxwell, plus the tension's at u), the
+    step's reported numbers (:meth:`ElectroDeformation.record`) and the (potential, displacement)
+    of the converged states before it (the last PREDICTOR_DEGREE, oldest first), from which the next
+    step is predicted."""
+
+    voltage: float
+    u: np.ndarray
+    load: np.ndarray
+    record: dict | None = None
+    history: tuple = ()
+
+
+def minimal_constraints(vertices, field_axis: int = 0):
+    """Six constraints removing the rigid-body motions without stressing the cell.
+
+    With a± the vertices extreme along the field axis f and b the one extreme along the next axis
+    g (h the third): u_g(a±) = u_h(a±) = 0, u_h(b) = 0 and u_f(a+) = −u_f(a−). For the symmetric
+    deformation of the unrotated cell these hold exactly, so the cell stays centred; any six
+    independent constraints are minimal (they only take up the load's net force and moment).
+    """
+    from ..mechanics.newton import LinearConstraints
+
+    x = np.asarray(vertices)
+    f = field_axis
+    g, h = (f + 1) % 3, (f + 2) % 3
+    ap, am, b = int(np.argmax(x[:, f])), int(np.argmin(x[:, f])), int(np.argmax(x[:, g]))
+    fixed = [3 * ap + g, 3 * ap + h, 3 * am + g, 3 * am + h, 3 * b + h]
+    tied = [(np.array([3 * ap + f, 3 * am + f]), np.array([1.0, -1.0]))]
+    return LinearConstraints.from_dofs(3 * len(x), fixed=fixed, tied=tied)
+
+
+class ElectroDeformation:
+    """The coupled problem of §5.3 on one chamber mesh (Fig. 4); SI in and out.
+
+    Attributes: `domain` (:class:`rbc_ngs.geometry.ElectricDomain`), `potential` (its
+    :class:`rbc_ngs.electric.PotentialSolver`), `surface` (the shared
+    membrane triangulation), `model` (:class:`rbc_ngs.mechanics.model.ShellModel`), `motion`
+    (:class:`rbc_ngs.coupling.MeshMotion`), `timings` (accumulated wall times, s) and `counts`.
+    """
+
+    def __init__(self, settings: Settings):
+        from ..electric import PotentialSolver
+        from ..geometry import (chamber_domain, membrane_curvature, membrane_surface,
+                                mirrored_chamber_domain)
+        from ..mechanics import ShellModel
+
+        start = time.perf_counter()
+        self.settings = settings
+        self.electrical = settings.electrical
+        mesh = settings.mesh
+        if settings.chamber == "mirrored":  # a mirror-symmetric mesh (see RESULTS_electrodeform)
+            self.domain = mirrored_chamber_domain(cell=settings.cell,
+                                                  electrode_size=settings.electrode_size,
+                                                  gap=settings.gap, **mesh)
+        else:
+            self.domain = chamber_domain(cell=settings.cell, electrode_size=settings.electrode_size,
+                                         gap=settings.gap, rotation=settings.rotation,
+                                         split_axis=0, **mesh)
+        self.potential = PotentialSolver(self.domain, self.electrical, **ELECTRIC_SOLVER)
+        rotation = np.eye(3) if settings.rotation is None else np.asarray(settings.rotation, float)
+        self.polar_axis = rotation[:, 2]  # the cell's symmetry axis
+        self.surface = membrane_surface(self.domain.mesh)   # the shell's reference
+        self.membrane = self.surface                        # its vertices in the current mesh
+        self.model = ShellModel(self.surface.vertices, self.surface.triangles,
+                                settings.membrane)
+        # the membrane's order-p geometry, carried onto remeshed (straight) meshes
+        self.curvature = membrane_curvature(self.domain.mesh, self.surface.vertex_numbers,
+                                            self.domain.order)
+        self.motion = coupling.MeshMotion(self.domain.mesh, self.surface.vertex_numbers,
+                                          curvature=self.domain.curvature)
+        self.remeshed = None  # last remesh: {"displacement": u, "file": its .vol once saved}
+        self.constraints = minimal_constraints(self.surface.vertices, self.domain.field_axis)
+        self.timings = {"mesh": time.perf_counter() - start, "electric": 0.0, "mechanics": 0.0,
+                        "motion": 0.0, "transfer": 0.0, "post": 0.0}
+        self.counts = {"electric_solves": 0, "mechanical_solves": 0, "mesh_updates": 0,
+                       "remeshes": 0}
+        self.last = {}  # fields of the last electric solve (at the membrane vertices)
+        # membrane quadrature of the loads and of the half-cell resultant (the same rule, so that
+        # the nodal loads of a half sum to the reported force to round-off): 2p + 2 as in §5.1
+        self.load_order = 2 * self.domain.order + 2
+
+    def loads(self, u, voltage: float):
+        """Nodal loads (42) ∫ f_Γ λ_i dA (N, (n, 3)) of the Maxwell tractions on the curved
+        membrane of the electric mesh, geometry Γ(u), at potential Ψ, and the membrane stress
+        ⟨t_Γ⟩ of eq. (5) per shell triangle (N/m; None without ``electrostatic_tension``)."""
+        from ngsolve import TaskManager
+
+        from ..electric import MembraneFields, element_means, membrane_sample
+
+        t0 = time.perf_counter()
+        quality = self.motion.apply(u)["quality"]
+        t1 = time.perf_counter()
+        potentials = {"electrode_1": -0.5 * voltage, "electrode_2": 0.5 * voltage}
+        if self.last and potentials != self.last["potentials"]:
+            # a new potential step starts from a fresh solver, as one resumed from a checkpoint
+            # does (so that a resumed run reproduces the uninterrupted one)
+            self.potential.reset()
+        solution = self.potential.solve(potentials)
+        t2 = time.perf_counter()
+        fields = MembraneFields(solution)
+        # the traction evaluated once: these loads and the reported half-cell force
+        with TaskManager():
+            traction = membrane_sample(fields.traction_values, self.domain.mesh, self.load_order)
+        load = traction.nodal_loads(self.membrane)
+        tension = None
+        if self.settings.electrostatic_tension:
+            tension = element_means(fields.electrostatic_tension(), self.domain.mesh,
+                                    self.load_order)
+        self.last = {"fields": fields, "sample": traction, "potentials": potentials,
+                     "ndof": solution.ndof, "quality": quality}
+        t3 = time.perf_counter()
+        self.timings["motion"] += t1 - t0
+        self.timings["electric"] += t2 - t1
+        self.timings["transfer"] += t3 - t2
+        self.counts["mesh_updates"] += 1
+        self.counts["electric_solves"] += 1
+        return load, tension
+
+    def equilibrium(self, load, u_start, load_start, tension=None):
+        """Equilibrium (40) under the dead load `load` (+ the membrane stress `tension` frozen,
+        :class:`~rbc_ngs.coupling.MembraneTension`: its work on the area change is part of the
+        potential energy, so Newton sees its stiffness) from the state (u_start, load_start),
+        load_start the total electric load there (Maxwell + tension). Newton along
+        D + λ (load − D), λ: 0 → 1, where D is load_start in this model (D = load_start − q_t,
+        q_t the tension's loads at u_start). Returns (u, Newton iterations, the total electric
+        load at u)."""
+        from ..mechanics.newton import NewtonOptions, solve_load_steps
+
+        model = self.model if tension is None else \
+            coupling.MembraneTension(self.model, self.surface.triangles, tension)
+        start = load_start if tension is None else load_start - model.loads(u_start)
+        t0 = time.perf_counter()
+        path = solve_load_steps(model, lambda lam: start + lam * (load - start),
+                                [0.0, 1.0], self.constraints, u0=u_start,
+                                options=NewtonOptions())
+        self.timings["mechanics"] += time.perf_counter() - t0
+        self.counts["mechanical_solves"] += 1
+        u = path.steps[-1].u
+        total = load if tension is None else load + model.loads(u)
+        return u, path.steps[-1].newton_iterations, total
+
+    def step(self, state: State, voltage: float, bar=None) -> State:
+        """One potential step by the fixed point of Fig. 4, from the converged `state`.
+
+        The fixed-point map is u ↦ equilibrium under the loads of Γ(u); each Newton solve starts
+        from the previous one's equilibrium (the accelerated iterates only define geometries). The
+        first geometry is the prediction from the last converged states
+        (:func:`coupling.extrapolate`, PREDICTOR_DEGREE); if the iteration from it degrades the
+        electric mesh, it is restarted from the converged state itself, and if that degrades it
+        too, the electric volume is remeshed at the converged state and the step retried (a split
+        follows only if the fresh mesh fails as well). All evaluations of the map count as
+        fixed-point iterations."""
+        self._prepare_mesh(state.u)
+        mech = {"u": state.u, "load": state.load, "newton": 0, "iteration": 0}
+        # a step starts with the solver state a resumed run starts with (nothing kept)
+        self.model.forget_factorisation()
+
+        def G(u):
+            load, mech["tension"] = self.loads(u, voltage)
+            mech["maxwell"] = load
+            mech["u"], its, mech["load"] = self.equilibrium(load, mech["u"], mech["load"],
+                                                            mech["tension"])
+            mech["newton"] += its
+            mech["iteration"] += 1
+            if bar is not None:
+                bar.set_postfix(voltage=f"{voltage:.3g} V", iteration=mech["iteration"])
+            return mech["u"]
+
+        s = self.settings
+        known = [*state.history, (state.voltage, state.u)]
+        starts = [state.u] if len(known) == 1 else [coupling.extrapolate(voltage, known), state.u]
+
+        def solve():
+            for k, start in enumerate(starts):
+                try:
+                    return coupling.fixed_point(G, start, self.surface.vertices,
+                                                tol=s.tolerance, max_iterations=s.max_iterations,
+                                                acceleration=s.acceleration)
+                except coupling.MeshQualityError:
+                    if k == len(starts) - 1:
+                        raise
+
+        try:
+            result = solve()
+        except coupling.MeshQualityError:
+            # the mesh motion cannot reach this step's geometries from the converged one (left
+            # in it): remesh there and retry, unless the mesh is already fresh (then: split)
+            if self.motion.quality() > 1.0 - 1e-12:
+                raise
+            self.remesh(state.u)
+            result = solve()
+        new = State(float(voltage), result.solution, mech["load"],
+                    history=tuple(known[-PREDICTOR_DEGREE:]))
+        self._report_fields()
+        new.record = self.record(new, result.changes, mech["iteration"], mech["newton"])
+        return new
+
+    def _prepare_mesh(self, u) -> None:
+        """Make the converged configuration `u` the base of the mesh motion of the step that starts
+        from it, remeshed if the moved mesh is degraded (quality below REMESH_QUALITY; if no valid
+        new mesh can be made, the moved one, valid, goes on). Done when a step starts, not when
+        the one before it ends, so that the last step of a run prepares nothing; a resumed run
+        (whose checkpoint holds the base before `u`) does the same here as the uninterrupted one."""
+        if np.array_equal(self.motion.base_displacement, u):  # first step, split, fresh mesh
+            return
+        t0 = time.perf_counter()
+        if self.motion.apply(u)["quality"] < REMESH_QUALITY:
+            try:
+                self.remesh(u)
+            except coupling.MeshQualityError:
+                self.motion.rebase()
+        else:
+            self.motion.rebase()
+        self.timings["motion"] += time.perf_counter() - t0
+
+    def _report_fields(self) -> None:
+        """Half-cell resultant of the last electric solve: reported per converged step, not
+        needed by the iteration."""
+        t0 = time.perf_counter()
+        sample = self.last["sample"]
+        self.last["half_force"] = sample.half_cell_force(self.domain)
+        self.last["applied_half_force"] = sample.nodal_loads(
+            self.membrane, self.domain.positive_faces).sum(axis=0)[self.domain.field_axis]
+        self.timings["post"] += time.perf_counter() - t0
+
+    def vertex_fields(self) -> tuple[np.ndarray, np.ndarray]:
+        """Traction f_Γ (N/m², (n, 3)) and transmembrane potential [Ψ] (V, complex (n,)) at the
+        membrane vertices, of the last electric solve on its geometry (until the next step
+        starts and moves the mesh): for the outputs of a converged step."""
+        from ngsolve import TaskManager
+
+        from ..electric import vertex_values
+
+        t0 = time.perf_counter()
+        fields, mesh = self.last["fields"], self.domain.mesh
+        with TaskManager():
+            values = (vertex_values(fields.traction(), mesh, self.membrane),
+                      vertex_values(fields.jump, mesh, self.membrane))
+        self.timings["post"] += time.perf_counter() - t0
+        return values
+
+    def remesh(self, u) -> None:
+        """Re-mesh the electric volume from the current deformed surfaces (:func:`coupling.remesh`);
+        the membrane triangulation and its order-p geometry are unchanged."""
+        domain = coupling.remesh(self.domain, self.motion, maxh=self.settings.mesh["far_h"])
+        self._use_mesh(domain, u)
+        self.counts["remeshes"] += 1
+
+    def _use_mesh(self, domain, u) -> None:
+        from ..electric import PotentialSolver
+        from ..geometry import membrane_surface
+
+        membrane = membrane_surface(domain.mesh)
+        if not (np.array_equal(membrane.triangles, self.surface.triangles)
+                and np.allclose(membrane.vertices, self.surface.vertices + u, rtol=0, atol=1e-12)):
+            raise RuntimeError("remeshing changed the membrane triangulation")
+        self.domain, self.membrane = domain, membrane
+        self.potential = PotentialSolver(domain, self.electrical, **ELECTRIC_SOLVER)
+        self.motion = coupling.MeshMotion(domain.mesh, membrane.vertex_numbers, displacement=u,
+                                          curvature=domain.curvature)
+        self.remeshed = {"displacement": np.array(u), "file": None}
+
+    def load_mesh(self, path, u) -> None:
+        """Continue on a remeshed electric mesh saved as netgen ``.vol`` (resume)."""
+        from ngsolve import Mesh
+
+        from ..geometry import curve_membrane, membrane_surface
+
+        mesh = Mesh(str(path))
+        curvature = curve_membrane(mesh, membrane_surface(mesh).vertex_numbers, self.curvature)
+        self._use_mesh(dataclasses.replace(self.domain, mesh=mesh, curvature=curvature), u)
+        self.remeshed["file"] = Path(path).name
+
+    def record(self, state: State, changes: list, iterations: int, newton_iterations: int) -> dict:
+        """The reported numbers of a converged step (Fig. 10 and the acceptance quantities)."""
+        x = self.surface.vertices + state.u
+        axial, transverse, polar = diameters(x, np.eye(3)[self.domain.field_axis],
+                                             self.polar_axis)
+        half = self.last["half_force"]
+        polar_extent = x @ self.polar_axis  # min and max: the mid-plane symmetry
+        return {"voltage_V": state.voltage, "half_force_N": float(np.linalg.norm(half)),
+                "polar_extent_m": (float(polar_extent.min()), float(polar_extent.max())),
+                "half_force_vector_N": half,
+                "applied_half_force_N": float(self.last["applied_half_force"]),
+                "axial_m": axial, "transverse_m": transverse,
+                "polar_m": polar, "fixed_point_iterations": iterations,
+                "relative_changes": changes, "newton_iterations": newton_iterations,
+                "electric_ndof": self.last["ndof"], "mesh_quality": self.last["quality"],
+                "area_change": self.model.area(state.u) / self.model.reference_area - 1.0,
+                "volume_change": self.model.volume(state.u) / self.model.reference_volume - 1.0}
