@@ -9,6 +9,8 @@ $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --upgrade pip
 	$(BIN)/pip install -e '.[test,docs]'
+	@echo "compiling the shell kernels once (numba caches them; about 30 s)"
+	$(BIN)/python -c "from rbc_ngs.mechanics.model import compile_kernels as c; print(f'shell kernels ready ({c():.1f} s)')"
 	touch $(STAMP)
 
 # the main job: electro-deformation (paper §5.3) on the packaged default configuration

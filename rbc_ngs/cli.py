@@ -185,7 +185,12 @@ def main(argv: list[str] | None = None) -> int:
     print(module.summary(result))
     if run["json"]:
         from .io import write_json
-        write_json(run["json"], result)
+        try:
+            write_json(run["json"], result)
+        except OSError as exc:  # e.g. a full disk, a folder removed during the run
+            print(f"rbc-ngs: failed: cannot write --json {run['json']}: {exc.strerror or exc} "
+                  "(the run's other outputs are kept)", file=sys.stderr)
+            return 1
     return 0
 
 

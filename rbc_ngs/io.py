@@ -68,6 +68,24 @@ def check_output_folder(path, name: str) -> Path:
     return path
 
 
+def replace_earlier_outputs(out: Path, pattern, overwrite: bool, *, first: str = "",
+                            resume_hint: bool = False) -> None:
+    """Before a run writes to the folder `out`: the files in it whose names match `pattern` (the
+    outputs of an earlier run) are removed if `overwrite`, and refused (ValueError listing a few,
+    `first` named first) otherwise — so that no stale file of another run stays beside the new
+    ones. `resume_hint`: the refusal also offers ``--resume``."""
+    earlier = sorted(p for p in out.iterdir() if pattern.match(p.name) and p.is_file()) \
+        if out.is_dir() else []
+    if earlier and not overwrite:
+        names = sorted((p.name for p in earlier), key=lambda name: name != first)
+        listed = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+        raise ValueError(f"--out: {out} holds the outputs of an earlier run ({listed}): "
+                         + ("continue it with --resume, " if resume_hint else "")
+                         + "replace it with --overwrite, or choose another --out")
+    for path in earlier:
+        path.unlink()
+
+
 def check_output_file(path, name: str) -> Path:
     """`path` as a file that can be written, checked before any computation: not a folder, in an
     existing writable folder, not a read-only file. ValueError naming `name` otherwise."""

@@ -2,6 +2,7 @@
 Settings, exit statuses, help texts."""
 import dataclasses
 import os
+from pathlib import Path
 import tempfile
 
 import pytest
@@ -243,6 +244,35 @@ def test_solver_failure_is_one_line_and_exit_1(command, error, tmp_path, monkeyp
     out, err = capsys.readouterr()
     assert err.splitlines() == [f"rbc-ngs: failed: {error}"] and out == ""
     assert not report.exists()
+
+
+def test_a_json_that_cannot_be_written_is_one_line_and_exit_1(tmp_path, monkeypatch, capsys):
+    """A --json file that cannot be written after the run (a full disk here) is one line, exit 1;
+    the summary was printed and the run's other outputs are kept."""
+    from rbc_ngs import io
+
+    class Done:
+        def to_dict(self):
+            return {"answer": 42}
+
+    def simulate(settings, **options):
+        (Path(options["out"]) / "kept.csv").write_text("1\n")
+        return Done()
+
+    def full_disk(path, data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(ellipsoid, "simulate", simulate)
+    monkeypatch.setattr(ellipsoid, "summary", lambda result: "summary")
+    monkeypatch.setattr(io, "write_json", full_disk)
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["ellipsoid", "--out", str(out), "--json", str(tmp_path / "r.json")]) == 1
+    printed, err = capsys.readouterr()
+    assert printed == "summary\n" and err.splitlines() == [
+        f"rbc-ngs: failed: cannot write --json {tmp_path / 'r.json'}: No space left on device "
+        "(the run's other outputs are kept)"]
+    assert (out / "kept.csv").exists()
 
 
 def test_other_runtime_errors_are_not_hidden(monkeypatch):

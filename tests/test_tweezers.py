@@ -259,3 +259,43 @@ def test_residual_tol_reaches_newton_and_is_checked(monkeypatch):
     assert used == [{"residual_tol": 1e-10}] and r["inputs"]["residual_tol"] == 1e-10
     with pytest.raises(ValueError, match="residual_tol"):
         tweezers.Settings(residual_tol=0.0)
+
+
+def test_out_with_earlier_outputs_is_refused_unless_overwrite(tmp_path, capsys):
+    """A folder holding an earlier run's files is refused (exit 2, before any computation);
+    --overwrite removes them, so that no stale tweezers_NNN.vtp of a longer run stays."""
+    from rbc_ngs import cli
+
+    stale = tmp_path / "tweezers_007.vtp"
+    stale.write_text("an earlier, longer run")
+    (tmp_path / "notes.txt").write_text("not an output")
+    flags = ["tweezers", "--resolution", "coarse", "--steps", "1", "--force-max", "2e-11",
+             "--out", str(tmp_path), "--no-progress"]
+    assert cli.main(flags) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "tweezers_007.vtp" in err and "--overwrite" in err
+    assert cli.main(flags + ["--overwrite"]) == 0
+    assert not stale.exists() and (tmp_path / "notes.txt").exists()
+    names = sorted(p.name for p in tmp_path.glob("tweezers_*.vtp"))  # this run's states only
+    assert len(names) >= 2 and names == [f"tweezers_{k:03d}.vtp" for k in range(len(names))]
+    assert all(name in (tmp_path / "tweezers.pvd").read_text() for name in names)
+
+
+def test_interrupt_writes_the_converged_steps(tmp_path):
+    """An interrupt during the third load step: the two converged states are written to --out
+    and the note says how far the run got (the CLI prints it and exits with status 130)."""
+    seen = []
+
+    def interrupt(record):
+        seen.append(record)
+        if len(seen) == 3:  # the start and two load steps have converged
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt) as info:
+        tweezers.simulate(tweezers.Settings(force_max=40e-12, steps=4, resolution="coarse"),
+                          stops=[], out=tmp_path, on_step=interrupt)
+    assert info.value.__notes__[-1] == (f"interrupted after F = 2e-11 N of 4e-11 N; the converged "
+                                        f"steps are in {tmp_path}")
+    assert len(list(tmp_path.glob("tweezers_*.vtp"))) == 3
+    table = np.loadtxt(tmp_path / "tweezers_diameters.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert table.shape[0] == 3 and table[-1, 0] == pytest.approx(2e-11)

@@ -182,18 +182,7 @@ class PotentialSolver:
         from ngsolve import (H1, BilinearForm, Compress, GridFunction, LinearForm, ParameterC,
                              ds, dx, grad)
 
-        if solver not in ("auto", "direct", "cg"):
-            raise ValueError(f"solver must be 'auto', 'direct' or 'cg', got {solver!r}")
-        if not (isinstance(tol, numbers.Real) and 0 < tol < 1):
-            raise ValueError(f"tol must lie in (0, 1), got {tol!r}")
-        if not (isinstance(maxiter, numbers.Integral) and maxiter >= 1):
-            raise ValueError(f"maxiter must be an integer ≥ 1, got {maxiter!r}")
-        if preconditioner not in self.PRECONDITIONERS:
-            raise ValueError(f"preconditioner must be one of {', '.join(self.PRECONDITIONERS)}, "
-                             f"got {preconditioner!r}")
-        if not (isinstance(refresh_iterations, numbers.Integral) and refresh_iterations >= 0):
-            raise ValueError(f"refresh_iterations must be an integer ≥ 0, "
-                             f"got {refresh_iterations!r}")
+        self._check_options(solver, tol, maxiter, preconditioner, refresh_iterations)
         self.domain, self.params = domain, params
         self.tol, self.maxiter, self.warm_start = tol, maxiter, bool(warm_start)
         self.parallel = bool(parallel)
@@ -244,6 +233,22 @@ class PotentialSolver:
         self._patches = None                   # the vertex patches, once needed
         self.stats = {"solves": 0, "cg_iterations": 0, "preconditioner_builds": 0,
                       "assemble": 0.0, "preconditioner": 0.0, "cg": 0.0}
+
+    @classmethod
+    def _check_options(cls, solver, tol, maxiter, preconditioner, refresh_iterations) -> None:
+        """ValueError naming a solver option outside its accepted values."""
+        if solver not in ("auto", "direct", "cg"):
+            raise ValueError(f"solver must be 'auto', 'direct' or 'cg', got {solver!r}")
+        if not (isinstance(tol, numbers.Real) and 0 < tol < 1):
+            raise ValueError(f"tol must lie in (0, 1), got {tol!r}")
+        if not (isinstance(maxiter, numbers.Integral) and maxiter >= 1):
+            raise ValueError(f"maxiter must be an integer ≥ 1, got {maxiter!r}")
+        if preconditioner not in cls.PRECONDITIONERS:
+            raise ValueError(f"preconditioner must be one of {', '.join(cls.PRECONDITIONERS)}, "
+                             f"got {preconditioner!r}")
+        if not (isinstance(refresh_iterations, numbers.Integral) and refresh_iterations >= 0):
+            raise ValueError(f"refresh_iterations must be an integer ≥ 0, "
+                             f"got {refresh_iterations!r}")
 
     def reset(self) -> None:
         """Forget the last solution and the preconditioner: the next solve is that of a new

@@ -54,7 +54,7 @@ def prepare_folder(out: Path | None, inputs: dict, resume: bool, overwrite: bool
     """Check the run's folder before any computation. A new run refuses a folder holding the
     outputs of an earlier one unless `overwrite` (they are removed, and only they); `resume`
     needs the folder's checkpoint: returns it as :func:`read_checkpoint` does (None otherwise)."""
-    from ..io import check_output_folder
+    from ..io import check_output_folder, replace_earlier_outputs
 
     if resume and overwrite:
         raise ValueError("--resume and --overwrite exclude each other: continue the run in "
@@ -73,15 +73,7 @@ def prepare_folder(out: Path | None, inputs: dict, resume: bool, overwrite: bool
             raise ValueError(f"--resume: {out} holds no checkpoint ({CHECKPOINT}): there is no run "
                              "to continue (start one without --resume)")
         return read_checkpoint(out, inputs)
-    earlier = sorted(p for p in out.iterdir() if OUTPUT_FILES.match(p.name) and p.is_file()) \
-        if out.is_dir() else []
-    if earlier and not overwrite:
-        names = sorted((p.name for p in earlier), key=lambda name: name != CHECKPOINT)
-        listed = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
-        raise ValueError(f"--out: {out} holds the outputs of an earlier run ({listed}): continue "
-                         "it with --resume, replace it with --overwrite, or choose another --out")
-    for path in earlier:
-        path.unlink()
+    replace_earlier_outputs(out, OUTPUT_FILES, overwrite, first=CHECKPOINT, resume_hint=True)
     return None
 
 

@@ -42,6 +42,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import re
 import time
 from importlib import resources
 from pathlib import Path
@@ -61,6 +62,8 @@ from ..params import MembraneParameters
 # (mirrored eighth: 180 / 505 / 1,635 per eighth, the paper had 524) or 1,468 / 4,140 / 13,174 (netgen)
 RESOLUTIONS = {"coarse": 0.45e-6, "medium": 0.27e-6, "fine": 0.15e-6}
 SYMMETRIES = ("eighth", "none")
+# every file a run writes to its folder (`overwrite` removes these and nothing else)
+OUTPUT_FILES = re.compile(r"(tweezers_\d{3,}\.vtp|tweezers\.pvd|tweezers_diameters\.(csv|png))\Z")
 MILLS2004 = "mills2004_optical_tweezers.csv"
 
 
@@ -256,7 +259,7 @@ def load_factors(steps: int, force_max: float, forces=None) -> np.ndarray:
 
 
 def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress: bool = False,
-             surface: MembraneSurface | None = None) -> Result:
+             overwrite: bool = False, surface: MembraneSurface | None = None) -> Result:
     """Stretch the cell by two rigid beads with forces F = F_max k/steps, k = 0..steps (§5.2).
 
     The membrane mesh has the size `maxh` (from `resolution` unless given): the mirrored eighth
@@ -268,38 +271,27 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     error's ``solution`` (a :class:`Result`) holds the converged steps. The load path also stops at
     the `stops` (N, the forces of a measurement; default: those of Mills 2004). `on_step(record)`
     is called with the record of every converged load step (a dict of ``force_N``, the diameters,
-    …: an entry of ``Result.to_dict()["steps"]``).
+    …: an entry of ``Result.to_dict()["steps"]``). A folder `out` holding the outputs of an
+    earlier run (:data:`OUTPUT_FILES`) is refused (ValueError, before any computation) unless
+    `overwrite` (they are removed first). On an interrupt (KeyboardInterrupt, its note saying how
+    far the run got) the converged steps are written to `out` as well.
     """
     from .. import config
+    from ..io import check_output_folder, replace_earlier_outputs
 
-    s, cell = settings, settings.cell
-    maxh = RESOLUTIONS[s.resolution] if s.maxh is None else s.maxh
+    s = settings
+    if out is not None:
+        replace_earlier_outputs(check_output_folder(out, "--out"), OUTPUT_FILES, overwrite)
+    elif overwrite:
+        raise ValueError("--overwrite needs --out (the folder of the run)")
     t0 = time.perf_counter()
-    if surface is None:
-        surface = (eighth_cell_surface(maxh, cell) if s.symmetry == "eighth"
-                   else cell_surface(cell, maxh=maxh))
-        mesh = {"maxh_m": maxh, "surface": "netgen, " + (
-            "mirrored eighth" if s.symmetry == "eighth" else "full cell")}
-    else:
-        mesh = {"maxh_m": None, "surface": "given"}
+    surface, mesh = _surface(s, surface)
     t_mesh = time.perf_counter() - t0
     X, tri = surface.vertices, surface.triangles
     t0 = time.perf_counter()
     model = ShellModel(X, tri, s.membrane)
     t_model = time.perf_counter() - t0
-
-    rim = cell.half_extents[0]
-    beads = tuple(contact_nodes(X, [sign * rim, 0.0, 0.0], s.contact_diameter) for sign in (1, -1))
-    if s.symmetry == "eighth":
-        constraints, supports = symmetric_constraints(X, beads)
-    else:
-        constraints, supports = tweezers_constraints(X, beads, cell.pole_height)
-    # lumped nodal areas (a third of each triangle at the node) = nodal loads (42) of a unit traction
-    areas = consistent_nodal_loads(X, tri, np.ones_like(X))[:, 0]
-    pattern = np.zeros_like(X)
-    for sign, nodes in zip((1.0, -1.0), beads):
-        a = areas[nodes]
-        pattern[nodes, 0] = sign * s.force_max * a / a.sum()
+    beads, constraints, supports, pattern = _loading(s, X, tri)
 
     echo = dict(config.echo(s), mesh=mesh)
     timings = {"mesh": t_mesh, "model_setup": t_model}
@@ -320,12 +312,17 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
             path = solve_load_steps(model, lambda lam: lam * pattern, factors, constraints,
                                     options=NewtonOptions(residual_tol=s.residual_tol),
                                     on_step=report)
-    except ConvergenceError as exc:  # hand the converged steps back with the error
+    except (ConvergenceError, KeyboardInterrupt) as exc:  # hand the converged steps back
         timings["solve"] = time.perf_counter() - t0
         exc.solution = Result(_result(s, echo, X, model, constraints, beads, supports, exc.path,
                                       timings), surface, model, exc.path, constraints)
         if out is not None:
             write_outputs(exc.solution, out)
+        if isinstance(exc, KeyboardInterrupt):
+            done = exc.path.steps[-1].load_factor * s.force_max
+            exc.add_note(f"interrupted after F = {done:.4g} N of {s.force_max:.4g} N; "
+                         + (f"the converged steps are in {out}" if out is not None
+                            else "nothing was saved (no --out)"))
         raise
     timings["solve"] = time.perf_counter() - t0
     result = Result(_result(s, echo, X, model, constraints, beads, supports, path, timings),
@@ -333,6 +330,35 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     if out is not None:
         write_outputs(result, out)
     return result
+
+
+def _surface(s: Settings, surface: MembraneSurface | None):
+    """The membrane mesh of the run (`surface` if given) and its description for the JSON."""
+    if surface is not None:
+        return surface, {"maxh_m": None, "surface": "given"}
+    maxh = RESOLUTIONS[s.resolution] if s.maxh is None else s.maxh
+    surface = (eighth_cell_surface(maxh, s.cell) if s.symmetry == "eighth"
+               else cell_surface(s.cell, maxh=maxh))
+    return surface, {"maxh_m": maxh, "surface": "netgen, " + (
+        "mirrored eighth" if s.symmetry == "eighth" else "full cell")}
+
+
+def _loading(s: Settings, X, tri):
+    """(bead contact nodes, constraints u = T ũ, support dofs, nodal load pattern at F_max): the
+    beads at the rim ±x, the force of each spread over its contact nodes by their lumped areas."""
+    rim = s.cell.half_extents[0]
+    beads = tuple(contact_nodes(X, [sign * rim, 0.0, 0.0], s.contact_diameter) for sign in (1, -1))
+    if s.symmetry == "eighth":
+        constraints, supports = symmetric_constraints(X, beads)
+    else:
+        constraints, supports = tweezers_constraints(X, beads, s.cell.pole_height)
+    # lumped nodal areas (a third of each triangle at the node) = nodal loads (42) of a unit traction
+    areas = consistent_nodal_loads(X, tri, np.ones_like(X))[:, 0]
+    pattern = np.zeros_like(X)
+    for sign, nodes in zip((1.0, -1.0), beads):
+        a = areas[nodes]
+        pattern[nodes, 0] = sign * s.force_max * a / a.sum()
+    return beads, constraints, supports, pattern
 
 
 def step_record(force_max: float, model: ShellModel, X, state) -> dict:
@@ -418,6 +444,8 @@ def add_arguments(parser) -> None:
                              "model); none: netgen full-cell mesh, four pole supports")
     parser.add_argument("--residual-tol", type=float, default=d.residual_tol,
                         help="Newton's relative residual tolerance of each load step")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the outputs of an earlier run in --out (removes them first)")
 
 
 def summary(result: dict) -> str:

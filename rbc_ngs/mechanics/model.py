@@ -182,6 +182,22 @@ class SparseLDLT:
         # a canonical CSR matrix lists its entries in the NGSolve matrix's order (row, column)
         self._matrix.AsVector().FV().NumPy()[:] = A.data
 
+    def _inverse_of(self, b):
+        """A⁻¹ b by the factorisation (its triangular solves on both cores)."""
+        from ngsolve import TaskManager
+
+        rhs, x = self._matrix.CreateColVector(), self._matrix.CreateColVector()
+        rhs.FV().NumPy()[:] = b
+        with TaskManager():
+            x.data = self._inverse * rhs
+        return x.FV().NumPy().copy()
+
+    def _apply(self, b):
+        """The factorised matrix's inverse, its rank-one term by Sherman–Morrison."""
+        y = self._inverse_of(b)
+        h0, c0, z0 = self._rank_one
+        return y - (c0 * (h0 @ y) / (1.0 + c0 * (h0 @ z0))) * z0
+
     def __call__(self, A, h=None, c: float = 0.0):
         """solve(b) -> (A + c h h^T)^-1 b for the symmetric CSR matrix `A` (h None: A^-1 b)."""
         import scipy.sparse.linalg as spla
@@ -201,17 +217,7 @@ class SparseLDLT:
         def matvec(y):
             return A @ y + c * h * (h @ y)
 
-        def inverse(b):  # A^-1 b by the factorisation (its triangular solves on both cores)
-            rhs, x = self._matrix.CreateColVector(), self._matrix.CreateColVector()
-            rhs.FV().NumPy()[:] = b
-            with TaskManager():
-                x.data = self._inverse * rhs
-            return x.FV().NumPy().copy()
-
-        def apply(b):  # the factorised matrix's inverse, its rank-one term by Sherman-Morrison
-            y = inverse(b)
-            h0, c0, z0 = self._rank_one
-            return y - (c0 * (h0 @ y) / (1.0 + c0 * (h0 @ z0))) * z0
+        apply = self._apply
 
         def converged(b, y):
             return np.linalg.norm(b - matvec(y)) <= self.tol * np.linalg.norm(b)
@@ -235,7 +241,7 @@ class SparseLDLT:
                 self._refill(A)
                 with TaskManager():
                     self._inverse = self._matrix.Inverse(inverse="sparsecholesky")
-                self._rank_one = (h, c, inverse(h))
+                self._rank_one = (h, c, self._inverse_of(h))
                 self.counts["factorisations"] += 1
                 state["factorised"] = True
             # a zero pivot gives non-finite values: the residual check below reports it
@@ -589,3 +595,21 @@ class ShellModel:
     def element_curvature(self, u):
         """Total curvature J (1/m) per element (eq. 57; J = -2/R on an outward sphere)."""
         return self._run(self._positions(u), 0)[1] / LENGTH
+
+
+def compile_kernels() -> float:
+    """Compile (or load from numba's on-disk cache) every shell kernel by evaluating the energy,
+    the internal force and the tangent of a small sphere; returns the seconds it took. The first
+    call after an installation compiles (about 30 s on these 2 cores); ``make`` does it once at
+    install time so that no run pays for it."""
+    import time
+
+    from ..geometry import icosphere
+    from ..params import MembraneParameters
+
+    start = time.perf_counter()
+    vertices, triangles = icosphere(1, radius=4e-6)
+    model = ShellModel(vertices, triangles, MembraneParameters())
+    u = 1e-9 * vertices / 4e-6
+    model.energy(u), model.internal_force(u), model.tangent(u)
+    return time.perf_counter() - start

@@ -361,6 +361,42 @@ class _Solver:
                            iterations, substeps, rejected, tuple(history))
 
 
+def _load_step(solver: _Solver, external_force, path: LoadPath, u, lam0, lam1, size,
+               last_increment):
+    """One load step λ0 → λ1 by adaptive sub-steps of initial length `size` (module docstring),
+    each started from the secant predictor of `last_increment` (Δλ, Δu); appends the converged
+    :class:`Equilibrium` to `path` and returns (u, the next sub-step length, last increment), or
+    raises :class:`ConvergenceError` after ``max_cuts`` halvings."""
+    options = solver.opt
+    lam, iterations, substeps, cuts = lam0, 0, 0, 0
+    while lam < lam1:
+        target = lam1 if lam + size >= lam1 - 1e-12 * (lam1 - lam0) else lam + size
+        f_ext = external_force(target)
+        guess = u + (target - lam) / last_increment[0] * last_increment[1]  # secant predictor
+        try:
+            u_new, its, history = solver.newton(u, f_ext, guess)
+        except _SubstepFailed as exc:
+            solver.stats.rejected_substeps += 1
+            iterations += exc.iterations
+            cuts += 1
+            if cuts > options.max_cuts:
+                raise ConvergenceError(
+                    f"load step {lam0:g} -> {lam1:g} failed at load factor {target:g} after "
+                    f"{options.max_cuts} sub-step halvings: {exc}; the last converged state is "
+                    f"at load factor {path.steps[-1].load_factor:g}",
+                    path, float(target)) from None
+            size = 0.5 * (target - lam)
+            continue
+        last_increment = (target - lam, u_new - u)
+        u, lam = u_new, target
+        iterations += its
+        substeps += 1
+        if its <= options.easy_iterations:
+            size *= options.growth
+    path.steps.append(solver.equilibrium(lam1, u, f_ext, iterations, substeps, cuts, history))
+    return u, size, last_increment
+
+
 def solve_load_steps(model, load: Callable[[float], np.ndarray], load_factors: Sequence[float],
                      constraints: LinearConstraints, *, u0: np.ndarray | None = None,
                      options: NewtonOptions = NewtonOptions(),
@@ -377,7 +413,8 @@ def solve_load_steps(model, load: Callable[[float], np.ndarray], load_factors: S
     Each further factor is a load step, solved by adaptive sub-steps; `on_step` is called with each
     converged :class:`Equilibrium` (the caller's hook for progress reports). Raises
     :class:`ConvergenceError` (carrying the converged path) when a step fails after
-    ``options.max_cuts`` halvings, and :class:`ValueError` on bad input.
+    ``options.max_cuts`` halvings, and :class:`ValueError` on bad input; an interrupt
+    (KeyboardInterrupt) carries the converged path as ``.path``.
     """
     factors = np.asarray(load_factors, dtype=float)
     if factors.ndim != 1 or factors.size < 2 or not np.all(np.isfinite(factors)):
@@ -395,39 +432,17 @@ def solve_load_steps(model, load: Callable[[float], np.ndarray], load_factors: S
     u = constraints.expand(constraints.reduce(constraints.u_fixed if u0 is None else u0))
     f_ext = external_force(factors[0])
     path = LoadPath([solver.equilibrium(factors[0], u, f_ext, 0, 0, 0, ())], solver.stats)
-    if on_step is not None:
-        on_step(path.steps[0])
-
     size = factors[1] - factors[0]
     last_increment = (1.0, np.zeros_like(u))  # (Δλ, Δu) of the last accepted sub-step
-    for lam0, lam1 in zip(factors[:-1], factors[1:]):
-        lam, iterations, substeps, cuts = lam0, 0, 0, 0
-        size = min(size, lam1 - lam0)
-        while lam < lam1:
-            target = lam1 if lam + size >= lam1 - 1e-12 * (lam1 - lam0) else lam + size
-            f_ext = external_force(target)
-            guess = u + (target - lam) / last_increment[0] * last_increment[1]  # secant predictor
-            try:
-                u_new, its, history = solver.newton(u, f_ext, guess)
-            except _SubstepFailed as exc:
-                solver.stats.rejected_substeps += 1
-                iterations += exc.iterations
-                cuts += 1
-                if cuts > options.max_cuts:
-                    raise ConvergenceError(
-                        f"load step {lam0:g} -> {lam1:g} failed at load factor {target:g} after "
-                        f"{options.max_cuts} sub-step halvings: {exc}; the last converged state is "
-                        f"at load factor {path.steps[-1].load_factor:g}",
-                        path, float(target)) from None
-                size = 0.5 * (target - lam)
-                continue
-            last_increment = (target - lam, u_new - u)
-            u, lam = u_new, target
-            iterations += its
-            substeps += 1
-            if its <= options.easy_iterations:
-                size *= options.growth
-        path.steps.append(solver.equilibrium(lam1, u, f_ext, iterations, substeps, cuts, history))
+    try:
         if on_step is not None:
-            on_step(path.steps[-1])
+            on_step(path.steps[0])
+        for lam0, lam1 in zip(factors[:-1], factors[1:]):
+            u, size, last_increment = _load_step(solver, external_force, path, u, lam0, lam1,
+                                                 min(size, lam1 - lam0), last_increment)
+            if on_step is not None:
+                on_step(path.steps[-1])
+    except KeyboardInterrupt as exc:  # the caller may keep what converged
+        exc.path = path
+        raise
     return path
