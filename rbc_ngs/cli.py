@@ -47,13 +47,17 @@ RUN_PATHS = ("out", "json")  # run keys that name files
 
 
 def _solver_failures() -> tuple:
-    """The errors of a solver that fails on valid input (reported in one line, exit status 1)."""
+    """The errors of a solver that fails on valid input (reported in one line, exit status 1):
+    ours (RuntimeErrors) and netgen's/NGSolve's own (NgException, not a RuntimeError)."""
+    from netgen.meshing import NgException
+
     from .coupling import FixedPointError, MeshQualityError
     from .electric.solver import LinearSolverError
     from .geometry import MeshingError
     from .mechanics.newton import ConvergenceError
 
-    return ConvergenceError, FixedPointError, MeshQualityError, LinearSolverError, MeshingError
+    return (ConvergenceError, FixedPointError, MeshQualityError, LinearSolverError, MeshingError,
+            NgException)
 
 
 class _ArgumentParser(argparse.ArgumentParser):
@@ -214,11 +218,12 @@ def main(argv: list[str] | None = None) -> int:
         notes = getattr(exc, "__notes__", None)
         print(f"rbc-ngs: {notes[-1] if notes else 'interrupted'}", file=sys.stderr)
         return 130
-    except RuntimeError as exc:  # all solver failures are RuntimeErrors; other ones are bugs
+    except Exception as exc:  # solver failures (_solver_failures); other ones are bugs
         if not isinstance(exc, _solver_failures()):
             raise
-        message = " ".join(str(exc).splitlines())
-        print(f"rbc-ngs: failed: {message}", file=sys.stderr)
+        message = " ".join(line.strip() for line in str(exc).splitlines())
+        origin = "" if isinstance(exc, RuntimeError) else f"{type(exc).__name__}: "
+        print(f"rbc-ngs: failed: {origin}{message}", file=sys.stderr)
         return 1
     print(module.summary(result))
     if run["json"]:

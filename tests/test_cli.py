@@ -245,6 +245,22 @@ def test_solver_failure_is_one_line_and_exit_1(command, error, tmp_path, monkeyp
     assert not report.exists()
 
 
+def test_ngsolve_exception_is_one_line_and_exit_1(tmp_path, monkeypatch, capsys):
+    # netgen's NgException is not a RuntimeError; its message has several lines
+    from netgen.meshing import NgException
+
+    def simulate(settings, **options):
+        raise NgException("Local Heap overflow\n\tName: CF evaluate\n\tSize: 1000")
+
+    monkeypatch.setattr(ellipsoid, "simulate", simulate)
+    report = tmp_path / "result.json"
+    assert main(["ellipsoid", "--json", str(report)]) == 1
+    out, err = capsys.readouterr()
+    assert err.splitlines() == ["rbc-ngs: failed: NgException: Local Heap overflow Name: CF "
+                                "evaluate Size: 1000"] and out == ""
+    assert not report.exists()
+
+
 def test_other_runtime_errors_are_not_hidden(monkeypatch):
     def simulate(settings, **options):
         raise RuntimeError("a bug")

@@ -247,6 +247,36 @@ def test_point_location_follows_a_mesh_deformation(coarse):
         mesh.UnsetDeformation()
 
 
+def test_evaluate_complex_fields_on_a_deformed_order_3_mesh_at_many_points():
+    # NGSolve evaluates a complex CF point by point on a 1000-byte heap, which the element map of
+    # a mesh deformed at order 3 (a remeshed membrane) overflowed at one point; `evaluate` must
+    # give the values at any number of points (here ~5000 points of 8 values: 40 times the
+    # bytes of NGSolve's 1000-byte heap, and more than its 50 kB heap of a real evaluation)
+    from netgen.csg import unit_cube
+    from ngsolve import (CF, H1, TET, VOL, GridFunction, Grad, IntegrationRule, Mesh, VectorH1,
+                         x, y, z)
+
+    mesh = Mesh(unit_cube.GenerateMesh(maxh=0.3))
+    deformation = GridFunction(VectorH1(mesh, order=3))
+    deformation.Set(CF((0.01 * y * y * z, 0.01 * x * x, 0.02 * x * y * z)))
+    mesh.SetDeformation(deformation)
+    try:
+        u = GridFunction(H1(mesh, order=3, complex=True))
+        u.Set(2 * x + 1j * (y - z))       # linear in the deformed coordinates: exact in H1(3)
+        mips = mesh.MapToAllElements(IntegrationRule(TET, 6), VOL)
+        assert len(mips) > 4000
+        values = evaluate(CF((u, Grad(u))), mips)
+        xyz = evaluate(CF((x, y, z)), mips)
+        assert values.shape == (len(mips), 4) and np.iscomplexobj(values)
+        one = np.ones(len(mips))
+        expected = np.column_stack([2 * xyz[:, 0] + 1j * (xyz[:, 1] - xyz[:, 2]), 2 * one,
+                                    1j * one, -1j * one])
+        assert np.abs(values - expected).max() < 1e-9
+        assert evaluate(u, mips[:1]).shape == (1,)          # a scalar: shape (n,)
+    finally:
+        mesh.UnsetDeformation()
+
+
 def test_cg_matches_direct_and_preconditioner_scales():
     params = ElectricalParameters(electrode_capacitance=math.inf)
     domain = ellipsoid_domain(AXES, symmetric=True, order=2, membrane_h=0.5e-6)

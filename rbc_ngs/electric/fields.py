@@ -194,8 +194,24 @@ def volume_quadrature(mesh, order: int = 8):
 
 
 def evaluate(cf, mips) -> np.ndarray:
-    """Values of a CoefficientFunction at mapped points: shape (n,) or (n, cf.dim)."""
-    values = np.asarray(cf(mips))
+    """Values of a CoefficientFunction at mapped points: shape (n,) or (n, cf.dim), any n.
+
+    A complex `cf` is evaluated as the real pair (Re cf, Im cf) and recombined: NGSolve evaluates a
+    complex CoefficientFunction at an array of points one point at a time on a fixed heap of
+    1000 bytes, which the element map of a mesh deformed at order ≥ 3 (a remeshed membrane) overflows
+    already at one point ("Local Heap overflow, CF evaluate"), whatever the number of points.
+    A real one it evaluates vectorised, element group by element group (≤ 16 points of one
+    element), on one heap per thread that is reset after each group, so the heap does not grow
+    with the number of points.
+    """
+    from ngsolve import CF
+
+    if cf.is_complex:
+        n = cf.dim
+        pair = np.asarray(CF((cf.real, cf.imag))(mips))
+        values = pair[:, :n] + 1j * pair[:, n:]
+    else:
+        values = np.asarray(cf(mips))
     return values[:, 0] if values.ndim == 2 and values.shape[1] == 1 else values
 
 
@@ -291,7 +307,7 @@ def vertex_values(cf, mesh, surface: MembraneSurface | None = None) -> np.ndarra
     surface = membrane_surface(mesh) if surface is None else surface
     elements = membrane_elements(mesh.ngmesh)[0]
     corners, xyz = _corner_points(mesh, elements)
-    values = np.asarray(cf(corners)).reshape(len(elements) * 3, -1)
+    values = np.asarray(evaluate(cf, corners)).reshape(len(elements) * 3, -1)
     nodes = np.asarray(mesh.ngmesh.Elements2D().NumPy()["nodes"])[elements, :3] - 1
     area = 0.5 * np.linalg.norm(np.cross(xyz[:, 1] - xyz[:, 0], xyz[:, 2] - xyz[:, 0]), axis=1)
     row = np.full(mesh.nv, -1)
