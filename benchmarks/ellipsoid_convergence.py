@@ -12,7 +12,8 @@ over the whole domain (the paper's metric, dominated by the far field), over the
 Prints a Markdown table (also written to benchmarks/RESULTS_ellipsoid.md) and saves a log-log
 plot to results/ellipsoid_convergence.png.
 Usage: python benchmarks/ellipsoid_convergence.py [--quick]  (--quick: the rows up to ~70k dofs)
-``--moved``: only the table of moved and remeshed meshes (appended to RESULTS_ellipsoid.md).
+``--moved``: only the table of direct, moved and moved + remeshed meshes at coarse and medium, the
+traction errors and their ratios to the direct mesh (replaces that section of RESULTS_ellipsoid.md).
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rbc_ngs.experiments.ellipsoid import RESOLUTIONS, Settings, simulate
+from rbc_ngs.experiments.ellipsoid import PAPER_SEMI_AXES, RESOLUTIONS, Settings, simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 # the paper's COMSOL meshes (§5.1), quadratic Lagrange elements: nodal points = dofs
@@ -169,73 +170,116 @@ def plot(rows, path: Path) -> None:
     fig.savefig(path, dpi=120, bbox_inches="tight")
 
 
-# the coupled experiment's mesh motion checked against Appendix B: the target is the paper's
-# ellipsoid, meshed directly or meshed with other semi-axes (10-20 % off) and moved onto it
-MOVED_FROM = [(6.0e-6, 2.55e-6, 1.35e-6), (8.0e-6, 2.1e-6, 1.05e-6)]
+# the coupled experiment's mesh motion checked against Appendix B: each target ellipsoid meshed
+# directly, and meshed with other semi-axes (10-20 % off) and moved onto it (then remeshed). The
+# first pair is issue 17's; the others were fixed before any of them was measured (held out).
+MOVED_CASES = [  # (target semi-axes, meshed semi-axes), m
+    ((5.0e-6, 3.0e-6, 2.0e-6), (4.4e-6, 3.3e-6, 2.3e-6)),
+    ((6.0e-6, 2.5e-6, 1.5e-6), (5.4e-6, 2.8e-6, 1.7e-6)),
+    ((4.0e-6, 3.5e-6, 2.5e-6), (4.6e-6, 3.2e-6, 2.2e-6)),
+    (PAPER_SEMI_AXES, (6.0e-6, 2.55e-6, 1.35e-6)),
+    (PAPER_SEMI_AXES, (8.0e-6, 2.1e-6, 1.05e-6)),
+]
+MOVED_BASE = dict(field=1e5, frequency=2e6, bc="exact")
 MOVED_SECTION = "## Moved and remeshed meshes (mesh motion of the coupling)"
 
 
-def _straight_remesh():
-    """A context in which remeshes are left straight (the behaviour of b63133d), for comparison."""
+def _not_projected():
+    """A context in which the moved membrane is not projected onto the target (the behaviour
+    before `rbc_ngs.coupling.project_membrane`), for comparison."""
     import contextlib
 
-    import rbc_ngs.geometry as geometry
+    import rbc_ngs.coupling as coupling
 
     @contextlib.contextmanager
-    def straight():
-        original = geometry.curve_membrane
-
-        def zero(mesh, vertex_numbers, curvature, **kwargs):
-            gf = original(mesh, vertex_numbers, curvature, **kwargs)
-            gf.vec[:] = 0.0
-            return gf
-
-        geometry.curve_membrane = zero
+    def plain():
+        original = coupling.project_membrane
+        coupling.project_membrane = lambda *args, **kwargs: None
         try:
             yield
         finally:
-            geometry.curve_membrane = original
-    return straight()
+            coupling.project_membrane = original
+    return plain()
 
 
-def moved_table() -> str:
-    """Traction, jump and force errors of the directly meshed target against the moved and the
-    remeshed mesh (coarse preset, the paper's face conditions, one-eighth model)."""
+def _um(axes) -> str:
+    return " × ".join(f"{a * 1e6:g}" for a in axes)
+
+
+def moved_rows(resolutions=("coarse", "medium")) -> list:
+    """One row per (resolution, target, mesh): the errors of the directly meshed target, of the
+    moved and of the moved + remeshed mesh (membrane projected onto the target), and of the moved
+    and remeshed mesh without the projection."""
     import contextlib
 
-    head = ("| mesh | meshed semi-axes (µm) | quality | ndof | error f_Γ (36) | ratio to direct | "
-            "error [Ψ] | error Ψ | force error |")
+    rows = []
+    for resolution in resolutions:
+        directs = {}
+        for target, meshed in MOVED_CASES:
+            base = dict(MOVED_BASE, semi_axes=target, resolution=resolution)
+            if target not in directs:
+                directs[target] = simulate(Settings(**base)).to_dict()
+                rows.append(dict(resolution=resolution, target=target, mesh="direct",
+                                 meshed=target, r=directs[target], direct=directs[target]))
+            for label, remesh, context in (
+                    ("moved", False, contextlib.nullcontext),
+                    ("moved + remeshed", True, contextlib.nullcontext),
+                    ("moved, not projected", False, _not_projected),
+                    ("moved + remeshed, not projected", True, _not_projected)):
+                with context():
+                    r = simulate(Settings(**base, moved_from=meshed, remesh=remesh)).to_dict()
+                rows.append(dict(resolution=resolution, target=target, mesh=label, meshed=meshed,
+                                 r=r, direct=directs[target]))
+            print(f"  {resolution} {_um(target)} from {_um(meshed)} done", file=sys.stderr,
+                  flush=True)
+    return rows
+
+
+def moved_table(rows) -> str:
+    head = ("| resolution | target (µm) | mesh | meshed semi-axes (µm) | quality | ndof | "
+            "error f_Γ (36) | ratio to direct | error [Ψ] | error Ψ near | force error |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
-    cases = [("direct", None, False, contextlib.nullcontext)]
-    for axes in MOVED_FROM:
-        cases += [("moved", axes, False, contextlib.nullcontext),
-                  ("moved + remeshed (curved)", axes, True, contextlib.nullcontext),
-                  ("moved + remeshed straight (b63133d)", axes, True, _straight_remesh)]
-    direct = None
-    for label, axes, remesh, context in cases:
-        with context():
-            r = simulate(Settings(moved_from=axes, remesh=remesh)).to_dict()
-        direct = direct or r["error_traction_l2"]
-        meshed = r["inputs"]["semi_axes_m"] if axes is None else axes
+    for row in rows:
+        r, direct = row["r"], row["direct"]
         quality = "—" if r["mesh_quality"] is None else f"{r['mesh_quality']:.3f}"
-        lines.append(f"| {label} | {' × '.join(f'{a * 1e6:g}' for a in meshed)} | {quality} | "
-                     f"{r['ndof']:,} | {r['error_traction_l2']:.3e} | "
-                     f"{r['error_traction_l2'] / direct:.2f} | {r['error_jump_l2']:.3e} | "
-                     f"{r['error_potential_l2']:.3e} | {r['half_force_relative_error']:+.2e} |")
-        print(lines[-1], file=sys.stderr, flush=True)
+        lines.append(
+            f"| {row['resolution']} | {_um(row['target'])} | {row['mesh']} | {_um(row['meshed'])} "
+            f"| {quality} | {r['ndof']:,} | {r['error_traction_l2']:.3e} | "
+            f"{r['error_traction_l2'] / direct['error_traction_l2']:.2f} | "
+            f"{r['error_jump_l2']:.3e} | {r['error_potential_near_l2']:.3e} | "
+            f"{r['half_force_relative_error']:+.2e} |")
     return "\n".join(lines)
 
 
+def moved_summary(rows) -> str:
+    """The largest ratio to the direct mesh, per resolution and kind of mesh."""
+    out = []
+    for resolution in dict.fromkeys(row["resolution"] for row in rows):
+        for mesh in ("moved", "moved + remeshed", "moved, not projected",
+                     "moved + remeshed, not projected"):
+            ratios = [row["r"]["error_traction_l2"] / row["direct"]["error_traction_l2"]
+                      for row in rows if row["resolution"] == resolution and row["mesh"] == mesh]
+            out.append(f"- {resolution}, {mesh}: traction error {min(ratios):.2f}–"
+                       f"{max(ratios):.2f} × that of the direct mesh")
+    return "\n".join(out)
+
+
 def main_moved() -> None:
+    rows = moved_rows()
     text = (MOVED_SECTION + "\n\nGenerated by `python benchmarks/ellipsoid_convergence.py "
-            "--moved`. Target: the paper's ellipsoid 7.05 × 2.32 × 1.22 µm, coarse preset (p = 2, "
-            "membrane_h 0.5 µm), the paper's face conditions. A moved mesh is the ellipsoid of "
-            "the listed semi-axes meshed and moved by `rbc_ngs.coupling.MeshMotion` (one "
-            "increment, symmetry planes slipping) so that its membrane vertices lie on the "
-            "target; its membrane is the meshed ellipsoid's curved geometry plus the P1 "
-            "interpolant of the vertex displacements. Remeshed: `rbc_ngs.coupling.remesh` of the "
-            "moved mesh, its membrane kept at order p (curved) or, as before, straight.\n\n"
-            + moved_table() + "\n")
+            "--moved`. E∞ = 1e5 V/m, 2 MHz, exact potential on the outer faces (the "
+            "discretisation error alone), one-eighth model, the coarse (p = 2) and medium (p = 3) "
+            "presets. For each target ellipsoid: the direct mesh (the target meshed and curved "
+            "by netgen); a moved mesh, the ellipsoid of the listed semi-axes meshed and moved by "
+            "`rbc_ngs.coupling.MeshMotion` (one increment, symmetry planes slipping) so that its "
+            "membrane vertices lie on the target (x → diag(target/meshed) x), then its curved "
+            "membrane projected onto the target (`rbc_ngs.coupling.project_membrane`, the radial "
+            "projection, interpolated at order p); moved + remeshed: `rbc_ngs.coupling.remesh` "
+            "of that mesh (same surface triangles, new volume). The rows 'not projected' are the "
+            "moved membrane as before: the meshed ellipsoid's curved geometry plus the P1 "
+            "interpolant of the vertex displacements. The first target is issue 17's case; the "
+            "others are held out (chosen before measuring).\n\n"
+            + moved_table(rows) + "\n\n" + moved_summary(rows) + "\n")
     print(text)
     path = ROOT / "benchmarks" / "RESULTS_ellipsoid.md"
     old = path.read_text()

@@ -282,6 +282,47 @@ class MeshMotion:
         self._assemble()
 
 
+def project_membrane(domain, motion: MeshMotion, projection, *, bcname: str = "membrane"):
+    """Re-curve the moved membrane onto a known surface: after ``motion.apply``, the membrane of
+    ``domain.mesh`` becomes the order-p interpolant (p = ``domain.order``) of its image under
+    `projection`, its vertices staying where the motion put them.
+
+    `projection` is a 3-vector CoefficientFunction of the current coordinates ``(x, y, z)`` (mesh
+    units) onto the target surface (e.g. the radial projection onto an ellipsoid; it must keep a
+    symmetry plane's points in the plane). The moved membrane is the reference membrane's curved
+    geometry plus the P1 interpolant of the vertex displacements: its bumps over the flat
+    triangles are those of the reference shape, carried along unrotated and unstretched — an O(h²)
+    error of position where the target's curvature differs from the reference's (see the module
+    docstring). Projected, the bumps are the target's, with the interpolation error O(h^(p+1)) of a
+    directly meshed and curved target.
+
+    The correction (projection − position on the membrane, order p, its vertex values set to 0:
+    the shell's vertices are kept exactly) is added to the motion's deformation in a VectorH1 space
+    of order p, which is set on the mesh and returned (mesh units); off the membrane it is 0, the
+    adjacent elements following through the shape functions' extension as with ``Curve``.
+    :func:`remesh` of the re-curved mesh carries the projected membrane over. The next
+    ``motion.apply`` (or ``rebase``) returns the mesh to the motion's own deformation.
+    """
+    from ngsolve import CF, GridFunction, VectorH1, x, y, z
+
+    mesh, p = domain.mesh, int(domain.order)
+    space = VectorH1(mesh, order=p)
+    total, correction = GridFunction(space), GridFunction(space)
+    own = motion.deformation.vec.FV().NumPy().reshape(3, -1)
+    combined = total.vec.FV().NumPy().reshape(3, -1)
+    if own.shape == combined.shape:     # the motion's deformation has order p (a curvature)
+        combined[:] = own
+    else:                               # order 1: its vertex values (the first nv dofs)
+        combined[:, :mesh.nv] = own[:, :mesh.nv]
+    mesh.SetDeformation(total)          # the moved mesh, now in the space of order p
+    correction.Set(projection - CF((x, y, z)), definedon=mesh.Boundaries(bcname))
+    values = correction.vec.FV().NumPy().reshape(3, -1)
+    values[:, :mesh.nv] = 0.0
+    combined += values
+    mesh.SetDeformation(total)
+    return total
+
+
 def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     """A new electric domain meshed from the currently deformed surface mesh of `domain`.
 

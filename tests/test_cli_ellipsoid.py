@@ -115,3 +115,17 @@ def test_moved_and_remeshed_meshes_are_as_accurate_as_a_direct_mesh(tmp_path, ca
         assert abs(r["half_force_relative_error"]) < 5e-3
     assert main(["ellipsoid", "--remesh"]) == 2  # a remesh needs a moved mesh
     assert "moved_from" in capsys.readouterr().err
+
+
+def test_moved_meshes_are_within_1_5_times_the_direct_error_on_a_held_out_shape():
+    """Issue 17, point 2: an ellipsoid not used to develop the projection of the moved membrane
+    (benchmarks/RESULTS_ellipsoid.md), meshed with semi-axes 15 % / 9 % / 12 % off and moved onto
+    it (and remeshed), coarse: traction error within 1.5 × that of the directly meshed target."""
+    from rbc_ngs.experiments.ellipsoid import Settings, simulate
+
+    base = dict(semi_axes=(4.0e-6, 3.5e-6, 2.5e-6), field=1e5, frequency=2e6, bc="exact")
+    meshed = (4.6e-6, 3.2e-6, 2.2e-6)
+    direct = simulate(Settings(**base)).to_dict()["error_traction_l2"]
+    for remesh in (False, True):
+        r = simulate(Settings(**base, moved_from=meshed, remesh=remesh)).to_dict()
+        assert r["error_traction_l2"] <= 1.5 * direct, remesh

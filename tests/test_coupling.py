@@ -518,3 +518,37 @@ def test_extrapolate_is_exact_for_a_polynomial_path_in_the_load(degree):
     np.testing.assert_allclose(extrapolate(0.5, states), path(0.5), rtol=1e-12)
     # ... and it is the last one that counts: a single load parameter is a constant prediction
     np.testing.assert_array_equal(extrapolate(3.0, [(-0.5, a[0]), (0.5, 2 * a[0])]), 2 * a[0])
+
+
+def test_projected_membrane_lies_on_the_target_as_closely_as_a_direct_mesh():
+    # an ellipsoid meshed with other semi-axes and moved onto the target: the moved membrane
+    # carries the meshed ellipsoid's bumps (an O(h²) error of position); projected onto the
+    # target it is as close to it as the target meshed and curved directly, its vertices unmoved
+    from rbc_ngs.coupling import project_membrane
+    from ngsolve import CF, x, y, z
+
+    from rbc_ngs.electric.fields import membrane_quadrature, vertex_values
+    from rbc_ngs.experiments.ellipsoid import ellipsoid_projection
+    from rbc_ngs.geometry import ellipsoid_domain
+
+    target, meshed = np.array([5.0e-6, 3.0e-6, 2.0e-6]), np.array([4.4e-6, 3.3e-6, 2.3e-6])
+
+    def distance(mesh):  # |x|_target − 1 at the quadrature points (L2 mean, max)
+        _, points, weights = membrane_quadrature(mesh, 6)
+        level = np.sqrt(((points / target) ** 2).sum(axis=1)) - 1.0
+        return np.sqrt(weights @ level**2 / weights.sum()), np.abs(level).max()
+
+    direct = distance(ellipsoid_domain(tuple(target), symmetric=True, order=2).mesh)
+    domain = ellipsoid_domain(tuple(meshed), symmetric=True, order=2)
+    surface = membrane_surface(domain.mesh)
+    motion = MeshMotion(domain.mesh, surface.vertex_numbers)
+    motion.apply(surface.vertices * (target / meshed - 1.0))
+    moved, position = distance(domain.mesh), CF((x, y, z)) * domain.unit
+    deformation = project_membrane(domain, motion, ellipsoid_projection(target, domain.unit))
+    projected = distance(domain.mesh)
+    assert deformation.space.globalorder == 2
+    assert np.allclose(vertex_values(position, domain.mesh, surface),
+                       surface.vertices * target / meshed, rtol=0, atol=1e-18)
+    assert projected[0] < moved[0] / 4 and projected[1] < moved[1] / 2
+    assert projected[0] < 1.5 * direct[0] and projected[1] < 1.5 * direct[1]
+    motion.apply(np.zeros_like(surface.vertices))  # the mesh back as meshed (the mesh is reused)

@@ -228,11 +228,22 @@ def appendix_b_admittance(exact, coordinates):
     return exact.params.membrane_admittance / exact.mean_support * support
 
 
+def ellipsoid_projection(semi_axes, unit: float):
+    """The radial projection x → x / sqrt(Σ x_i²/a_i²) onto the ellipsoid of `semi_axes` (m), a
+    3-vector CoefficientFunction of the mesh coordinates (mesh units, `unit` m each); it keeps the
+    coordinate planes, the symmetry planes of the one-eighth model."""
+    from ngsolve import CF, sqrt, x, y, z
+
+    a = np.asarray(semi_axes, dtype=float) / unit
+    return CF((x, y, z)) / sqrt((x / a[0]) ** 2 + (y / a[1]) ** 2 + (z / a[2]) ** 2)
+
+
 def _moved(domain, meshed, target, remesh: bool, far_h, grading: float):
     """`domain` (the ellipsoid `meshed`) moved by the coupling's mesh motion onto the ellipsoid
-    `target` (membrane vertex x → diag(target/meshed) x), remeshed if `remesh` (far field
-    `far_h`, m, default a tenth of the largest box half length, as meshed). Returns
-    (domain, quality of the moved mesh)."""
+    `target` (membrane vertex x → diag(target/meshed) x), its curved membrane then projected onto
+    the target (:func:`rbc_ngs.coupling.project_membrane`: the shape is known here), remeshed if
+    `remesh` (far field `far_h`, m, default a tenth of the largest box half length, as meshed).
+    Returns (domain, quality of the moved mesh)."""
     from .. import coupling
     from ..geometry import membrane_surface
 
@@ -240,6 +251,7 @@ def _moved(domain, meshed, target, remesh: bool, far_h, grading: float):
     motion = coupling.MeshMotion(domain.mesh, surface.vertex_numbers, unit=domain.unit)
     stretch = np.asarray(target, dtype=float) / np.asarray(meshed, dtype=float) - 1.0
     quality = motion.apply(surface.vertices * stretch)["quality"]
+    coupling.project_membrane(domain, motion, ellipsoid_projection(target, domain.unit))
     if remesh:
         far_h = float(np.max(domain.half_lengths)) / 10.0 if far_h is None else far_h
         domain = coupling.remesh(domain, motion, maxh=far_h, grading=grading)
