@@ -20,9 +20,12 @@ Bad input (:class:`ValueError`, naming the config key) is one line on stderr wit
 so are output paths that cannot be written (``--out`` a file, under a file, or in a read-only or
 forbidden folder; ``--json`` a folder, or in a missing, read-only or forbidden folder), checked
 before any computation, and an unusable checkpoint on ``--resume``. A solver failing on valid
-input (Newton, fixed point, mesh quality, CG) is one line ``rbc-ngs: failed: ...`` with exit
-status 1; an interrupt (Ctrl-C, SIGINT) one line ``rbc-ngs: interrupted ...`` (electrodeform:
-after which step, and whether ``--resume`` can continue) with exit status 130. ``rbc-ngs`` alone
+input (Newton, fixed point, mesh quality, CG, netgen meshing, or an NGSolve/netgen
+``NgException``) is one line ``rbc-ngs: failed: ...`` with exit status 1, as is a ``--json``
+that cannot be written after the run (the run's other outputs are kept); an interrupt (Ctrl-C,
+SIGINT) one line ``rbc-ngs: interrupted ...`` (electrodeform: after which step, and whether
+``--resume`` can continue; tweezers: how far it got, its converged steps written) with exit
+status 130. ``rbc-ngs`` alone
 prints this usage and the sub-commands on stderr and exits with status 2 (a usage error).
 """
 from __future__ import annotations
@@ -41,13 +44,17 @@ COMMANDS = {name: (e.module_name, e.help) for name, e in registry.EXPERIMENTS.it
 
 
 def _solver_failures() -> tuple:
-    """The errors of a solver that fails on valid input (reported in one line, exit status 1)."""
+    """The errors of a solver that fails on valid input (reported in one line, exit status 1):
+    ours (RuntimeErrors) and netgen's/NGSolve's own (NgException, not a RuntimeError)."""
+    from netgen.meshing import NgException
+
     from .coupling import FixedPointError, MeshQualityError
     from .electric.solver import LinearSolverError
     from .geometry import MeshingError
     from .mechanics.newton import ConvergenceError
 
-    return ConvergenceError, FixedPointError, MeshQualityError, LinearSolverError, MeshingError
+    return (ConvergenceError, FixedPointError, MeshQualityError, LinearSolverError, MeshingError,
+            NgException)
 
 
 class _ArgumentParser(argparse.ArgumentParser):
@@ -176,11 +183,12 @@ def main(argv: list[str] | None = None) -> int:
         notes = getattr(exc, "__notes__", None)
         print(f"rbc-ngs: {notes[-1] if notes else 'interrupted'}", file=sys.stderr)
         return 130
-    except RuntimeError as exc:  # all solver failures are RuntimeErrors; other ones are bugs
+    except Exception as exc:  # solver failures (_solver_failures); other ones are bugs
         if not isinstance(exc, _solver_failures()):
             raise
-        message = " ".join(str(exc).splitlines())
-        print(f"rbc-ngs: failed: {message}", file=sys.stderr)
+        message = " ".join(line.strip() for line in str(exc).splitlines())
+        origin = "" if isinstance(exc, RuntimeError) else f"{type(exc).__name__}: "
+        print(f"rbc-ngs: failed: {origin}{message}", file=sys.stderr)
         return 1
     print(module.summary(result))
     if run["json"]:

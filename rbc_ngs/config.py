@@ -42,7 +42,8 @@ from .params import ElectricalParameters, MembraneParameters
 SECTIONS = ("electrical", "membrane", "cell")
 RUN_KEYS = ("out", "json", "progress", "resume", "overwrite")  # of a run, not of its Settings (CLI config only)
 RUN_PATHS = ("out", "json")  # run keys that name files (relative to a config file)
-ALIASES = {"frequency": ("electrical", "frequency")}  # top-level key → the section key it means
+#: Top-level keys that mean a section key: alias → (section, key).
+ALIASES = {"frequency": ("electrical", "frequency")}
 SECTION_CLASSES = {"electrical": ElectricalParameters, "membrane": MembraneParameters,
                    "cell": CellShape}
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")

@@ -109,6 +109,7 @@ _DIAMETERS = (_out("axial_m", "m", "axial diameter"),
               _out("transverse_m", "m", "transverse diameter"),
               _out("polar_m", "m", "polar diameter"))
 
+#: The registered experiments: name → :class:`Experiment`.
 EXPERIMENTS = {e.name: e for e in (
     Experiment(
         "ellipsoid", "rbc_ngs.experiments.ellipsoid",
@@ -140,6 +141,7 @@ EXPERIMENTS = {e.name: e for e in (
          "axial_stretch", "deformation_index")),
 )}
 
+#: Unit and label of the sections' fields and of the load-step keys: key → :class:`Quantity`.
 QUANTITIES = {key: Quantity(unit, label) for key, (unit, label) in {
     "force_N": ("N", "force on each bead"),  # the load-step key of tweezers
     # [electrical]

@@ -304,8 +304,11 @@ def run(study, client=None, *, out=None, workers: int | None = None, threads_per
     `progress`: a progress bar with ETA on stderr. `reuse_meshes`: False meshes every point anew
     (for measuring). `runner(experiment, config) -> result dict` replaces :func:`run_config`
     (tests; it must be importable on the workers). The Dataset's ``attrs`` hold ``failed`` (the
-    number of failed points), ``skipped`` (points resumed from `out`) and ``wall_time_s`` (of this
-    call up to the Dataset, before the outputs are written).
+    number of failed points), ``skipped`` (points resumed from `out`), ``wall_time_s`` (of this
+    call up to the Dataset, before the outputs are written) and where the seconds went:
+    ``prepare_s`` (reading the study and the records, the points' identities),
+    ``cluster_start_s``, ``points_s``, ``cluster_close_s``, ``assemble_s`` and, with `out`,
+    ``writing_s`` (study.nc, study.csv, figures).
     """
     from tqdm.auto import tqdm
 
@@ -316,18 +319,29 @@ def run(study, client=None, *, out=None, workers: int | None = None, threads_per
     records = _stored_records(study, points, out)
     todo = [i for i, r in enumerate(records) if r is None]
     skipped = len(points) - len(todo)
+    phases = {"prepare_s": time.perf_counter() - start}  # where the seconds go
     with contextlib.ExitStack() as owned:  # what this call starts, it closes
+        t0 = time.perf_counter()
         if todo and client is None:
             client = owned.enter_context(_client(scheduler, workers, threads_per_worker))
+        phases["cluster_start_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
         with tqdm(total=len(points), initial=skipped, desc="study points", unit="point",
                   disable=not progress) as bar:
             _collect(client, study, points, todo, records, out, bar,
                      runner=runner or run_config, threads=threads_per_worker,
                      reuse=reuse_meshes)
+        phases["points_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+    phases["cluster_close_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
     dataset = assemble(study, points, records)
-    dataset.attrs.update(skipped=skipped, wall_time_s=time.perf_counter() - start)
+    phases["assemble_s"] = time.perf_counter() - t0
+    dataset.attrs.update(skipped=skipped, wall_time_s=time.perf_counter() - start, **phases)
     if out is not None:
+        t0 = time.perf_counter()
         write_outputs(dataset, out)
+        dataset.attrs["writing_s"] = time.perf_counter() - t0
     return dataset
 
 
@@ -565,7 +579,11 @@ def summary(dataset, out) -> str:
     lines = [f"study ({dataset.attrs['experiment']}): {status.size} points, "
              f"{int((status == 'ok').sum())} ok, {dataset.attrs['failed']} failed, "
              f"{dataset.attrs['skipped']} resumed; {dataset.attrs['wall_time_s']:.1f} s; "
-             f"results in {Path(out) / 'study.nc'}, {Path(out) / 'study.csv'}"]
+             f"results in {Path(out) / 'study.nc'}, {Path(out) / 'study.csv'}",
+             "  seconds: " + ", ".join(
+                 f"{name[:-2].replace('_', ' ')} {dataset.attrs[name]:.1f}" for name in
+                 ("prepare_s", "cluster_start_s", "points_s", "cluster_close_s", "assemble_s",
+                  "writing_s") if name in dataset.attrs)]
     if dataset.attrs["absent_outputs"]:
         lines.append(f"  not in any result: {dataset.attrs['absent_outputs']}")
     errors = dataset["error"].values.ravel()

@@ -18,12 +18,13 @@ from .electrodeform_step import ElectroDeformation, State
 
 
 CHECKPOINT = "state.json"
-# options that change how, not what, is computed: a resumed run may change them (e.g. more splits
-# to get through the step at which it failed)
+#: Options that change how, not what, is computed: a resumed run may change them (e.g. more
+#: splits to get through the step at which it failed).
 SOLVER_CONTROLS = ("acceleration", "max_iterations", "max_splits")
-# every file a run writes to its folder (`overwrite` removes these and nothing else)
+#: Every file a run writes to its folder (`overwrite` removes these and nothing else).
 OUTPUT_FILES = re.compile(r"(state\.json(\.tmp)?|electrodeform\.(csv|pvd)|fig10\.png"
                           r"|membrane_\d{3,}\.vtp|electric_mesh_\d{3,}\.vol)\Z")
+#: The columns of ``electrodeform.csv``: the numbers of a step record.
 CSV_COLUMNS = ("voltage_V", "half_force_N", "applied_half_force_N", "axial_m", "transverse_m",
                "polar_m", "fixed_point_iterations", "newton_iterations", "electric_ndof",
                "area_change", "volume_change")

@@ -77,7 +77,7 @@ class ElectroDeformation:
     (:class:`rbc_ngs.coupling.MeshMotion`), `timings` (accumulated wall times, s) and `counts`.
     """
 
-    def __init__(self, settings: Settings):
+    def __init__(self, settings):
         from ..electric import PotentialSolver
         from ..geometry import (chamber_domain, membrane_curvature, membrane_surface,
                                 mirrored_chamber_domain)

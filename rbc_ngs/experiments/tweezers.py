@@ -62,7 +62,7 @@ from ..params import MembraneParameters
 # (mirrored eighth: 180 / 505 / 1,635 per eighth, the paper had 524) or 1,468 / 4,140 / 13,174 (netgen)
 RESOLUTIONS = {"coarse": 0.45e-6, "medium": 0.27e-6, "fine": 0.15e-6}
 SYMMETRIES = ("eighth", "none")
-# every file a run writes to its folder (`overwrite` removes these and nothing else)
+#: Every file a run writes to its folder (`overwrite` removes these and nothing else).
 OUTPUT_FILES = re.compile(r"(tweezers_\d{3,}\.vtp|tweezers\.pvd|tweezers_diameters\.(csv|png))\Z")
 MILLS2004 = "mills2004_optical_tweezers.csv"
 
