@@ -9,14 +9,18 @@ the configuration path both versions have (``rbc_ngs.config.run``, ``rbc_ngs.stu
 - electrodeform at ``coarse``, 2 steps to 1 V;
 - a study of the ellipsoid at ``coarse`` over two frequencies and two medium conductivities,
 
-and compares every number the two JSON results have in common (wall times and the counts of
-work that depend on them left out), printing the largest relative difference per case and the
-keys that only one version reports. Usage::
+and compares every number the two JSON results have in common (wall times left out, and the
+out-of-balance reactions, which are round-off by construction), printing the largest relative
+difference per case and the keys that only one version reports. A component of a vector is
+compared relative to the vector's largest component (the zero components of a symmetric problem
+are round-off). This code is run twice: the difference between its own two runs (the threaded
+factorisations and solves do not sum in a fixed order) is the round-off floor the difference to
+REV is held against. Usage::
 
-    python benchmarks/outputs_unchanged.py REV [--tol 1e-12]
+    python benchmarks/outputs_unchanged.py REV [--factor 10]
 
-Exit status 1 if a common number differs by more than `tol` (relative to the larger of the two
-magnitudes, or absolutely below 1e-30).
+Exit status 1 if, in a case, the largest difference to REV exceeds `factor` × max(the repeat's
+largest difference, 1e-14).
 """
 from __future__ import annotations
 
@@ -62,9 +66,9 @@ out["study"] = {name: ds[name].values.tolist() for name in ds.data_vars
 json.dump(plain(out), open(sys.argv[1], "w"))
 """
 
-# numbers that measure the machine, not the model
+# numbers that measure the machine, not the model, or round-off by construction
 SKIP = ("wall_times_s", "seconds", "time", "per_assembly", "per_linear_solve",
-        "coupling_overhead", "resumed")
+        "coupling_overhead", "resumed", "max_reaction")
 
 
 def run(code_root: Path, path: Path) -> dict:
@@ -73,27 +77,34 @@ def run(code_root: Path, path: Path) -> dict:
     return json.loads(path.read_text())
 
 
-def leaves(obj, prefix=""):
-    """(dotted path, value) of every number in nested dicts and lists."""
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def leaves(obj, prefix="", scale=0.0):
+    """(dotted path, (value, scale)) of every number in nested dicts and lists; the scale of a
+    vector's component is the vector's largest magnitude."""
     if isinstance(obj, dict):
         for k, v in obj.items():
             if not any(s in k for s in SKIP):
                 yield from leaves(v, f"{prefix}{k}.")
     elif isinstance(obj, list):
+        numbers = [abs(float(v)) for v in obj if _number(v) and math.isfinite(float(v))]
+        vector_scale = max(numbers, default=0.0) if len(numbers) == len(obj) else 0.0
         for i, v in enumerate(obj):
-            yield from leaves(v, f"{prefix}{i}.")
-    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
-        yield prefix.rstrip("."), float(obj)
+            yield from leaves(v, f"{prefix}{i}.", vector_scale)
+    elif _number(obj):
+        yield prefix.rstrip("."), (float(obj), scale)
 
 
 def compare(old: dict, new: dict) -> tuple[float, str, list, list]:
     a, b = dict(leaves(old)), dict(leaves(new))
     worst, where = 0.0, ""
     for key in a.keys() & b.keys():
-        x, y = a[key], b[key]
+        (x, sx), (y, sy) = a[key], b[key]
         if math.isnan(x) and math.isnan(y):
             continue
-        scale = max(abs(x), abs(y))
+        scale = max(abs(x), abs(y), sx, sy)
         d = 0.0 if x == y else (abs(x - y) / scale if scale > 1e-30 else abs(x - y))
         if d > worst:
             worst, where = d, key
@@ -103,7 +114,7 @@ def compare(old: dict, new: dict) -> tuple[float, str, list, list]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("rev", help="the earlier commit")
-    parser.add_argument("--tol", type=float, default=1e-12)
+    parser.add_argument("--factor", type=float, default=10.0)
     args = parser.parse_args()
     status = 0
     with tempfile.TemporaryDirectory() as tmp:
@@ -116,13 +127,16 @@ def main() -> int:
             subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT,
                            check=True, capture_output=True)
         new = run(ROOT, Path(tmp) / "after.json")
-    print(f"| case | largest relative difference | at | only before | only after |")
-    print("|---|---|---|---|---|")
+        again = run(ROOT, Path(tmp) / "again.json")
+    print(f"| case | largest relative difference to {args.rev} | at | this code run twice | "
+          "at | only before | only after |")
+    print("|---|---|---|---|---|---|---|")
     for case in old:
         worst, where, only_old, only_new = compare(old[case], new[case])
-        status |= worst > args.tol
-        print(f"| {case} | {worst:.2e} | {where or '-'} | {', '.join(only_old[:6]) or '-'} | "
-              f"{', '.join(only_new[:6]) or '-'} |")
+        floor, at, _, _ = compare(new[case], again[case])
+        status |= worst > args.factor * max(floor, 1e-14)
+        print(f"| {case} | {worst:.2e} | {where or '-'} | {floor:.2e} | {at or '-'} | "
+              f"{', '.join(only_old[:6]) or '-'} | {', '.join(only_new[:6]) or '-'} |")
     return int(status)
 
 

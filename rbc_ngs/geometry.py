@@ -238,6 +238,22 @@ def _outer_box(half_lengths, symmetric: bool, field_axis: int):
     return box
 
 
+def _check_domain_options(half_lengths, field_axis, order, membrane_h, far_h, refinements,
+                          split_axis) -> float:
+    """ValueError naming an option of :func:`electric_domain` outside its accepted values;
+    returns the far-field size (default: a tenth of the largest half length)."""
+    if field_axis not in (0, 1, 2):
+        raise ValueError(f"field_axis must be 0, 1 or 2, got {field_axis!r}")
+    if int(order) != order or order < 1:
+        raise ValueError(f"order must be an integer ≥ 1, got {order!r}")
+    _positive("membrane_h", membrane_h)
+    if int(refinements) != refinements or refinements < 0:
+        raise ValueError(f"refinements must be an integer ≥ 0, got {refinements!r}")
+    if split_axis not in (None, 0, 1, 2):
+        raise ValueError(f"split_axis must be None, 0, 1 or 2, got {split_axis!r}")
+    return float(np.max(half_lengths)) / 10.0 if far_h is None else float(_positive("far_h", far_h))
+
+
 def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool = False,
                     order: int = 2, membrane_h: float = 0.5e-6, far_h: float | None = None,
                     grading: float = 0.3, curvaturesafety: float = 2.0,
@@ -260,16 +276,8 @@ def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool 
     from ngsolve import Mesh
 
     half_lengths = _positive("half_lengths", half_lengths)
-    if field_axis not in (0, 1, 2):
-        raise ValueError(f"field_axis must be 0, 1 or 2, got {field_axis!r}")
-    if int(order) != order or order < 1:
-        raise ValueError(f"order must be an integer ≥ 1, got {order!r}")
-    _positive("membrane_h", membrane_h)
-    far_h = float(np.max(half_lengths)) / 10.0 if far_h is None else float(_positive("far_h", far_h))
-    if int(refinements) != refinements or refinements < 0:
-        raise ValueError(f"refinements must be an integer ≥ 0, got {refinements!r}")
-    if split_axis not in (None, 0, 1, 2):
-        raise ValueError(f"split_axis must be None, 0, 1 or 2, got {split_axis!r}")
+    far_h = _check_domain_options(half_lengths, field_axis, order, membrane_h, far_h, refinements,
+                                  split_axis)
     description = (f"the {'one-eighth' if symmetric else 'full'} domain of {shape} in a box of "
                    f"half lengths {', '.join(f'{v:.3g}' for v in half_lengths)} m, "
                    f"membrane_h={membrane_h:.3g} m")
@@ -667,6 +675,55 @@ def curve_membrane(mesh, vertex_numbers, curvature: MembraneCurvature, *, source
     return gf
 
 
+def _mirrored_domain(materials, field_axis: int, d: int, s) -> int:
+    """The domain number in the mirrored mesh of octant domain `d` reflected by the signs `s`:
+    1 cell (x_f > 0), 2 cell (x_f < 0), 3 medium (0: none)."""
+    return 0 if d == 0 else 3 if materials[d] != "cell" else 1 if s[field_axis] > 0 else 2
+
+
+def _mirror_faces(new, ngmesh, signs, ids, merged, materials, field_axis: int) -> None:
+    """Add the octant's surface elements, reflected by each of `signs`, to the netgen mesh `new`
+    (``ids[merged[k, i]]``: the point of octant point i in copy k): the cut planes are interior except
+    the one through the cell normal to the field (kept once, as ``cell_interior``), electrode 2
+    reflected is electrode 1, and a reflection that reverses orientation permutes the vertices
+    so that a membrane triangle's first edge is the mirror image of the original's."""
+    import netgen.meshing as nm
+
+    faces = {}
+
+    def face(name, domin, domout):
+        if (name, domin, domout) not in faces:
+            faces[name, domin, domout] = len(faces) + 1
+            new.Add(nm.FaceDescriptor(surfnr=len(faces), domin=domin, domout=domout,
+                                      bc=len(faces)))
+            new.SetBCName(len(faces) - 1, name)
+        return faces[name, domin, domout]
+
+    elements = ngmesh.Elements2D().NumPy()
+    triangles = np.asarray(elements["nodes"])[:, :3] - 1
+    split = f"symmetry_{'xyz'[field_axis]}"
+    for k, s in enumerate(signs):
+        odd = np.prod(s) < 0
+        for index, tri in zip(np.asarray(elements["index"]), triangles):
+            fd = ngmesh.FaceDescriptor(int(index))
+            name = fd.bcname
+            domin = _mirrored_domain(materials, field_axis, fd.domin, s)
+            domout = _mirrored_domain(materials, field_axis, fd.domout, s)
+            if name.startswith("symmetry_"):
+                # a cut plane is interior to the mirrored mesh; only the one through the cell
+                # normal to the field is kept (once), as the cut between the two half cells
+                if name != split or s[field_axis] < 0 or 3 in (domin, domout):
+                    continue
+                name, domin, domout = "cell_interior", domin or 2, domout or 2
+            elif name == "electrode_2" and s[field_axis] < 0:
+                name = "electrode_1"
+            # membrane_surface reverses the triangles whose domout is the cell: the permutation
+            # keeps its first edge the mirror image of the original's
+            if odd:
+                tri = tri[[2, 1, 0]] if materials[fd.domout] == "cell" else tri[[1, 0, 2]]
+            new.Add(nm.Element2D(face(name, domin, domout), [ids[merged[k, i]] for i in tri]))
+
+
 def mirrored_chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6,
                             field_axis: int = 0, order: int = 2, **kwargs) -> ElectricDomain:
     """The chamber of :func:`chamber_domain` (unrotated cell) with a mirror-symmetric mesh.
@@ -703,50 +760,18 @@ def mirrored_chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6
     merged = merged.ravel().reshape(len(signs), len(points))   # copy k, octant point i → new
     origin = first % len(points)                                  # new point → octant point
 
-    def domain(d, s):  # new domain numbers: 1 cell (x_f > 0), 2 cell (x_f < 0), 3 medium
-        return 0 if d == 0 else 3 if materials[d] != "cell" else 1 if s[field_axis] > 0 else 2
-
     new = nm.Mesh(dim=3)
     ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in copies[first]]
     for k, name in enumerate(("cell", "cell", "medium")):
         new.SetMaterial(k + 1, name)
-    faces = {}
-
-    def face(name, domin, domout):
-        if (name, domin, domout) not in faces:
-            faces[name, domin, domout] = len(faces) + 1
-            new.Add(nm.FaceDescriptor(surfnr=len(faces), domin=domin, domout=domout,
-                                      bc=len(faces)))
-            new.SetBCName(len(faces) - 1, name)
-        return faces[name, domin, domout]
-
-    elements = ngmesh.Elements2D().NumPy()
-    triangles = np.asarray(elements["nodes"])[:, :3] - 1
-    split = f"symmetry_{'xyz'[field_axis]}"
-    for k, s in enumerate(signs):
-        odd = np.prod(s) < 0
-        for index, tri in zip(np.asarray(elements["index"]), triangles):
-            fd = ngmesh.FaceDescriptor(int(index))
-            name, domin, domout = fd.bcname, domain(fd.domin, s), domain(fd.domout, s)
-            if name.startswith("symmetry_"):
-                # a cut plane is interior to the mirrored mesh; only the one through the cell
-                # normal to the field is kept (once), as the cut between the two half cells
-                if name != split or s[field_axis] < 0 or 3 in (domin, domout):
-                    continue
-                name, domin, domout = "cell_interior", domin or 2, domout or 2
-            elif name == "electrode_2" and s[field_axis] < 0:
-                name = "electrode_1"
-            # membrane_surface reverses the triangles whose domout is the cell: the permutation
-            # keeps its first edge the mirror image of the original's
-            if odd:
-                tri = tri[[2, 1, 0]] if materials[fd.domout] == "cell" else tri[[1, 0, 2]]
-            new.Add(nm.Element2D(face(name, domin, domout), [ids[merged[k, i]] for i in tri]))
+    _mirror_faces(new, ngmesh, signs, ids, merged, materials, field_axis)
     volume = ngmesh.Elements3D().NumPy()
     for k, s in enumerate(signs):
         odd = np.prod(s) < 0
         for index, tet in zip(np.asarray(volume["index"]), np.asarray(volume["nodes"])[:, :4] - 1):
             tet = tet[[1, 0, 2, 3]] if odd else tet
-            new.Add(nm.Element3D(domain(int(index), s), [ids[merged[k, i]] for i in tet]))
+            new.Add(nm.Element3D(_mirrored_domain(materials, field_axis, int(index), s),
+                                 [ids[merged[k, i]] for i in tet]))
     mesh = Mesh(new)
     source = membrane_surface(octant.mesh)
     local = np.full(len(points), -1)

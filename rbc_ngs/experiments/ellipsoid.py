@@ -253,6 +253,63 @@ def _moved(domain, meshed, target, remesh: bool, far_h, grading: float):
     return domain, quality
 
 
+def _domain(s: Settings):
+    """The electric domain of the benchmark and the quality of its moved mesh (None unless
+    `moved_from`): the ellipsoid of `semi_axes` meshed directly, or that of `moved_from` moved
+    onto it (and remeshed with `remesh`)."""
+    from ..geometry import ellipsoid_domain
+
+    mesh_sizes = s.mesh
+    meshed = s.semi_axes if s.moved_from is None else s.moved_from
+    # (netgen meshes on its own threads; a TaskManager around it only adds contention)
+    domain = ellipsoid_domain(meshed, box_factor=s.box_factor, field_axis=0,
+                              symmetric=s.symmetric, order=mesh_sizes["order"],
+                              membrane_h=mesh_sizes["membrane_h"], far_h=mesh_sizes["far_h"],
+                              grading=s.grading, curvaturesafety=mesh_sizes["curvature_safety"],
+                              split_axis=None if s.symmetric else 0, refinements=s.refinements)
+    if s.moved_from is None:
+        return domain, None
+    return _moved(domain, meshed, s.semi_axes, s.remesh, mesh_sizes["far_h"], s.grading)
+
+
+def _errors(exact, domain, solution, fields, order: int) -> dict:
+    """Relative L2 errors against Appendix B — the potential (over the box and within 2 × the
+    semi-axes), the traction f_Γ with E_n from eq. (36) and from −∇Ψ·n, the jump [Ψ] — on the
+    membrane quadrature of degree 2p + 2 (as the loads use) and the volume one of degree 2p, and
+    the half-cell force ``half_force_N`` (eq. 7₂, 10) on the same membrane rule."""
+    from ngsolve import TaskManager
+
+    from ..electric.fields import (MembraneFields, evaluate, half_cell_force,
+                                   membrane_quadrature, volume_quadrature)
+
+    quad = 2 * order + 2
+    direct = MembraneFields(solution, direct=True)
+    with TaskManager():
+        mips, points, weights = membrane_quadrature(domain.mesh, quad)
+        on_gamma = points / np.sqrt((points**2 / exact.semi_axes**2).sum(axis=1))[:, None]
+        traction_exact = exact.traction(on_gamma)
+        errors = {
+            "error_traction_l2": _relative_l2(weights, evaluate(fields.traction(), mips),
+                                              traction_exact),
+            "error_traction_l2_direct_En": _relative_l2(weights, evaluate(direct.traction(), mips),
+                                                        traction_exact),
+            "error_jump_l2": _relative_l2(weights, evaluate(fields.jump, mips),
+                                          exact.jump(on_gamma))}
+        vmips, vpoints, vweights = volume_quadrature(domain.mesh, 2 * order)
+        # the analytic branch (A.24) follows the element's region, not the point's position
+        # relative to the exact ellipsoid (the curved mesh differs from it by O(h^(p+1)))
+        in_cell = evaluate(domain.mesh.MaterialCF({"cell": 1.0}, default=0.0), vmips) > 0.5
+        psi_exact = np.where(in_cell, exact.potential(vpoints, side="cell"),
+                             exact.potential(vpoints, side="medium"))
+        psi = evaluate(solution.potential(), vmips)
+        near = ((vpoints / (2.0 * exact.semi_axes)) ** 2).sum(axis=1) < 1.0
+        errors.update(error_potential_l2=_relative_l2(vweights, psi, psi_exact),
+                      error_potential_near_l2=_relative_l2(vweights[near], psi[near],
+                                                           psi_exact[near]),
+                      half_force_N=half_cell_force(fields.traction(), domain, quad))
+    return errors
+
+
 def _relative_l2(weights, numerical, exact) -> float | None:
     """Relative L² error; None (undefined) when the exact field vanishes (zero applied field)."""
     diff = np.abs(numerical - exact) ** 2
@@ -269,17 +326,13 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None,
     [Ψ], the fields on both sides and the numerical and analytic tractions), and the CSV
     ``settings.export_traction`` if set. (No progress bar: a single linear solve.) The benchmark
     has no load path: `stops` must be None, and `on_step` is never called."""
-    from ngsolve import TaskManager
-
     if stops is not None:
         raise ValueError("stops: the ellipsoid benchmark has no load path (one linear solve)")
 
     from .. import config
     from ..electric.analytic import CoatedEllipsoid
-    from ..electric.fields import (MembraneFields, evaluate, half_cell_force,
-                                   membrane_quadrature, volume_quadrature)
+    from ..electric.fields import MembraneFields
     from ..electric.solver import si_coordinates, solve_potential
-    from ..geometry import ellipsoid_domain
     from ..io import check_output_file
 
     s, mesh_sizes = settings, settings.mesh
@@ -288,17 +341,7 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None,
     order, params, field = mesh_sizes["order"], s.electrical, s.field
     exact = CoatedEllipsoid(s.semi_axes, field, params, field_axis=0)
     t0 = time.perf_counter()
-    # (netgen meshes on its own threads; a TaskManager around it only adds contention)
-    meshed = s.semi_axes if s.moved_from is None else s.moved_from
-    domain = ellipsoid_domain(meshed, box_factor=s.box_factor, field_axis=0,
-                              symmetric=s.symmetric, order=order,
-                              membrane_h=mesh_sizes["membrane_h"], far_h=mesh_sizes["far_h"],
-                              grading=s.grading, curvaturesafety=mesh_sizes["curvature_safety"],
-                              split_axis=None if s.symmetric else 0, refinements=s.refinements)
-    quality = None
-    if s.moved_from is not None:
-        domain, quality = _moved(domain, meshed, s.semi_axes, s.remesh, mesh_sizes["far_h"],
-                                 s.grading)
+    domain, quality = _domain(s)
     t_mesh = time.perf_counter() - t0
     X = si_coordinates(domain)
     h = domain.half_lengths[0]
@@ -309,35 +352,16 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None,
         solver=s.solver)
 
     t0 = time.perf_counter()
-    quad = 2 * order + 2
     fields = MembraneFields(solution)
-    direct = MembraneFields(solution, direct=True)
-    with TaskManager():
-        mips, points, weights = membrane_quadrature(domain.mesh, quad)
-        on_gamma = points / np.sqrt((points**2 / exact.semi_axes**2).sum(axis=1))[:, None]
-        traction_exact = exact.traction(on_gamma)
-        error_traction = _relative_l2(weights, evaluate(fields.traction(), mips), traction_exact)
-        error_direct = _relative_l2(weights, evaluate(direct.traction(), mips), traction_exact)
-        error_jump = _relative_l2(weights, evaluate(fields.jump, mips), exact.jump(on_gamma))
-        vmips, vpoints, vweights = volume_quadrature(domain.mesh, 2 * order)
-        # the analytic branch (A.24) follows the element's region, not the point's position
-        # relative to the exact ellipsoid (the curved mesh differs from it by O(h^(p+1)))
-        in_cell = evaluate(domain.mesh.MaterialCF({"cell": 1.0}, default=0.0), vmips) > 0.5
-        psi_exact = np.where(in_cell, exact.potential(vpoints, side="cell"),
-                             exact.potential(vpoints, side="medium"))
-        psi = evaluate(solution.potential(), vmips)
-        error_potential = _relative_l2(vweights, psi, psi_exact)
-        near = ((vpoints / (2.0 * exact.semi_axes)) ** 2).sum(axis=1) < 1.0
-        error_near = _relative_l2(vweights[near], psi[near], psi_exact[near])
-        force = half_cell_force(fields.traction(), domain, quad)
+    errors = _errors(exact, domain, solution, fields, order)
     analytic_force = exact.half_force()
+    force = errors.pop("half_force_N")
     t_post = time.perf_counter() - t0
 
     data = {
         **config.echo(s),
-        "mesh": {"order": int(order), "membrane_h_m": float(mesh_sizes["membrane_h"]),
-                 "far_h_m": None if mesh_sizes["far_h"] is None else float(mesh_sizes["far_h"]),
-                 "curvature_safety": float(mesh_sizes["curvature_safety"])},
+        "mesh": {"order": int(order), "membrane_h_m": mesh_sizes["membrane_h"],
+                 "far_h_m": mesh_sizes["far_h"], "curvature_safety": mesh_sizes["curvature_safety"]},
         "membrane_admittance": "Y0 p(x)/<p> (eq. A.18)",
         "ndof": int(solution.ndof),
         "n_elements": int(domain.mesh.ne),
@@ -345,11 +369,7 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None,
         "solver": solution.solver,
         "iterations": int(solution.iterations),
         "wall_times_s": {"mesh": t_mesh, **solution.timings, "post": t_post},
-        "error_potential_l2": error_potential,
-        "error_potential_near_l2": error_near,
-        "error_traction_l2": error_traction,
-        "error_traction_l2_direct_En": error_direct,
-        "error_jump_l2": error_jump,
+        **errors,
         "half_force_N": force,
         "analytic_half_force_N": analytic_force,
         "half_force_relative_error": (float(force[0] / analytic_force[0] - 1.0)

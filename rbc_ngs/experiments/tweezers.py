@@ -297,6 +297,25 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     timings = {"mesh": t_mesh, "model_setup": t_model}
     t0 = time.perf_counter()
     factors = load_factors(s.steps, s.force_max, stops)
+    try:
+        path = _solve(s, model, X, constraints, pattern, factors, on_step, progress)
+    except (ConvergenceError, KeyboardInterrupt) as exc:  # hand the converged steps back
+        timings["solve"] = time.perf_counter() - t0
+        exc.solution = Result(_result(s, echo, X, model, constraints, beads, supports, exc.path,
+                                      timings), surface, model, exc.path, constraints)
+        _keep(exc, s, out)
+        raise
+    timings["solve"] = time.perf_counter() - t0
+    result = Result(_result(s, echo, X, model, constraints, beads, supports, path, timings),
+                    surface, model, path, constraints)
+    if out is not None:
+        write_outputs(result, out)
+    return result
+
+
+def _solve(s: Settings, model, X, constraints, pattern, factors, on_step, progress) -> LoadPath:
+    """The load path through the load factors `factors` of the nodal load pattern (eq. 40),
+    with a progress bar and `on_step` called with each converged step's record."""
     bar = tqdm(total=factors.size - 1, disable=not progress, desc="load steps", leave=False)
 
     def report(state):
@@ -307,29 +326,22 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
         if on_step is not None:
             on_step(step_record(s.force_max, model, X, state))
 
-    try:
-        with bar:
-            path = solve_load_steps(model, lambda lam: lam * pattern, factors, constraints,
-                                    options=NewtonOptions(residual_tol=s.residual_tol),
-                                    on_step=report)
-    except (ConvergenceError, KeyboardInterrupt) as exc:  # hand the converged steps back
-        timings["solve"] = time.perf_counter() - t0
-        exc.solution = Result(_result(s, echo, X, model, constraints, beads, supports, exc.path,
-                                      timings), surface, model, exc.path, constraints)
-        if out is not None:
-            write_outputs(exc.solution, out)
-        if isinstance(exc, KeyboardInterrupt):
-            done = exc.path.steps[-1].load_factor * s.force_max
-            exc.add_note(f"interrupted after F = {done:.4g} N of {s.force_max:.4g} N; "
-                         + (f"the converged steps are in {out}" if out is not None
-                            else "nothing was saved (no --out)"))
-        raise
-    timings["solve"] = time.perf_counter() - t0
-    result = Result(_result(s, echo, X, model, constraints, beads, supports, path, timings),
-                    surface, model, path, constraints)
+    with bar:
+        return solve_load_steps(model, lambda lam: lam * pattern, factors, constraints,
+                                options=NewtonOptions(residual_tol=s.residual_tol),
+                                on_step=report)
+
+
+def _keep(exc, s: Settings, out) -> None:
+    """The converged steps of a failed or interrupted run (``exc.solution``) written to `out`; an
+    interrupt's note says how far the run got."""
     if out is not None:
-        write_outputs(result, out)
-    return result
+        write_outputs(exc.solution, out)
+    if isinstance(exc, KeyboardInterrupt):
+        done = exc.path.steps[-1].load_factor * s.force_max
+        exc.add_note(f"interrupted after F = {done:.4g} N of {s.force_max:.4g} N; "
+                     + (f"the converged steps are in {out}" if out is not None
+                        else "nothing was saved (no --out)"))
 
 
 def _surface(s: Settings, surface: MembraneSurface | None):
