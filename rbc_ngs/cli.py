@@ -2,13 +2,15 @@
 
 A command that is not an experiment (``fit``, :mod:`rbc_ngs.inverse`) provides ``add_arguments``,
 ``run(args) -> dict`` and ``summary``. Each experiment of :data:`rbc_ngs.registry.EXPERIMENTS`
-(the ``COMMANDS`` here) provides ``add_arguments(parser)`` (its option flags, destination = the option key), ``Settings``,
-``simulate(settings, out=None, *, progress=False, ...) -> Result`` and ``summary(result) -> str``
-(a short human table of ``Result.to_dict()``). The CLI adds the common options:
+(the ``COMMANDS`` here) provides ``add_arguments(parser)`` (its option flags, destination = the
+option key), ``Settings``, ``simulate(settings, *, stops=None, on_step=None, out=None,
+progress=False, ...) -> Result`` and ``summary(result) -> str`` (a short human table of
+``Result.to_dict()``). The CLI adds the common options:
 
 - ``--config FILE.toml``: top-level keys are the experiment's option keys (the flag's destination:
   ``membrane_h = 0.5e-6`` for ``--membrane-h``, ``symmetric = false`` for ``--full``), the run keys
-  ``out``, ``json``, ``progress`` (and ``resume``, ``overwrite`` for electrodeform), and the sections
+  ``out``, ``json``, ``progress`` (and ``overwrite`` for electrodeform and tweezers, ``resume`` for
+  electrodeform), and the sections
   ``[electrical]``, ``[membrane]``, ``[cell]`` (:mod:`rbc_ngs.config`). File names in it are
   relative to the config file.
 - ``--set KEY=VALUE`` / ``--set SECTION.KEY=VALUE`` (repeatable; the value is read as TOML, a bare
@@ -111,26 +113,25 @@ def full_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _configuration(command: str, parser, args) -> tuple[dict, dict]:
-    """(settings config, run options) of the parsed `args`: config file < flags < --set
-    (:func:`rbc_ngs.config.layered`)."""
+def _configuration(command: str, parser, args) -> tuple:
+    """(Settings, run options) of the parsed `args`: config file < flags < --set
+    (:func:`rbc_ngs.config.resolve`); the run options are the flags that are not options of the
+    experiment (``out``, ``json``, ``progress``, ``resume``, ``overwrite``)."""
     given = dict(vars(args))
     given.pop("command")
     path, assignments = given.pop("config", None), given.pop("set", None) or []
-    merged = configuration.layered(command, file=path, flags=given, sets=assignments)
     run_keys = ({a.dest for a in parser._actions}
                 - set(configuration.option_keys(command)) - {"help", "config", "set"})
-    run = {"out": None, "json": None, "progress": True}
-    for key in run_keys:
-        if key in merged:
-            run[key] = merged.pop(key)
+    settings, given_run = configuration.resolve(command, file=path, flags=given,
+                                                sets=assignments, run_keys=run_keys)
+    run = {"out": None, "json": None, "progress": True} | given_run
     for key in configuration.RUN_PATHS:
         if run[key] is not None and not isinstance(run[key], str):
             raise ValueError(f"{key} must be a file name, got {run[key]!r}")
     for key in run_keys - set(configuration.RUN_PATHS):
         if key in run and not isinstance(run[key], bool):
             raise ValueError(f"{key} must be true or false, got {run[key]!r}")
-    return merged, run
+    return settings, run
 
 
 def _check_outputs(run: dict) -> None:
@@ -171,8 +172,7 @@ def main(argv: list[str] | None = None) -> int:
             _check_outputs(run)
             result = module.run(args)
         else:
-            settings_config, run = _configuration(command, subparsers[command], args)
-            settings = configuration.make_settings(command, settings_config)
+            settings, run = _configuration(command, subparsers[command], args)
             _check_outputs(run)
             options = {k: v for k, v in run.items() if k != "json"}
             result = module.simulate(settings, **options).to_dict()

@@ -37,15 +37,13 @@ import numpy as np
 
 from . import registry
 from .geometry import CellShape
-from .params import ElectricalParameters, MembraneParameters
 
-SECTIONS = ("electrical", "membrane", "cell")
+SECTIONS = tuple(registry.SECTIONS)
 RUN_KEYS = ("out", "json", "progress", "resume", "overwrite")  # of a run, not of its Settings (CLI config only)
 RUN_PATHS = ("out", "json")  # run keys that name files (relative to a config file)
 #: Top-level keys that mean a section key: alias → (section, key).
 ALIASES = {"frequency": ("electrical", "frequency")}
-SECTION_CLASSES = {"electrical": ElectricalParameters, "membrane": MembraneParameters,
-                   "cell": CellShape}
+SECTION_CLASSES = registry.SECTIONS
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _BARE_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_.+-]*\Z")
 
@@ -219,7 +217,7 @@ def make_settings(experiment_name: str, config: Mapping):
 
 def echo(settings) -> dict:
     """The inputs of a run as its JSON reports them: ``inputs`` (the options, keys with the unit
-    suffix their field declares, :func:`rbc_ngs.registry.option`, e.g. ``voltage_max_V``) and each
+    suffix their field declares, :func:`rbc_ngs.units.option`, e.g. ``voltage_max_V``) and each
     section (its fields, SI)."""
     out = {"inputs": {}}
     for f in dataclasses.fields(settings):

@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from .checks import choice, is_real, real, reals
+from .units import option
 
 LENGTH_UNIT = 1e-6  # metres per mesh unit (meshes are in µm)
 
@@ -150,8 +151,8 @@ class CellShape:
     """
 
     shape: str = "biconcave"
-    radius: float | None = None
-    semi_axes: tuple | None = None
+    radius: float | None = option(None, "m", "cell radius")
+    semi_axes: tuple | None = option(None, "m", "cell semi-axes")
 
     def __post_init__(self):
         choice("shape", self.shape, CELL_SHAPES)

@@ -505,10 +505,15 @@ class ElectrodeformForward:
         m = self.measurement
         out = {n: np.empty(m.load.size) for n in m.diameters}
         for k, result in enumerate(results):
-            at = {s["voltage_V"]: s for s in result["steps"]}
+            voltages = np.array([s["voltage_V"] for s in result["steps"]])
+            at = [np.flatnonzero(np.isclose(voltages, v, rtol=1e-12, atol=0.0)) for v in
+                  self._stops(k)]
+            if any(len(i) == 0 for i in at):
+                raise RuntimeError(f"electrodeform forward run at {self.frequencies[k]:g} Hz has "
+                                   "no step at a measured voltage")
             for n in m.diameters:
                 ref = result["reference_diameters_m"][DIAMETERS.index(n)] if m.reference else 0.0
-                out[n][self.rows[k]] = [at[v][f"{n}_m"] - ref for v in self._stops(k)]
+                out[n][self.rows[k]] = [result["steps"][i[-1]][f"{n}_m"] - ref for i in at]
         return np.concatenate([out[n] for n in m.diameters])
 
     def __call__(self, fitted, jacobian=True):

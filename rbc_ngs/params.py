@@ -9,6 +9,7 @@ import dataclasses
 import math
 
 from .checks import real
+from .units import option
 
 BOLTZMANN = 1.380649e-23  # J/K
 VACUUM_PERMITTIVITY = 8.8541878128e-12  # F/m
@@ -27,15 +28,15 @@ class ElectricalParameters:
     `electrode_capacitance = math.inf` models ideal electrodes (the potential is imposed).
     """
 
-    sigma_cell: float = 0.5                 # σ1, S/m
-    eps_cell: float = 60.0                  # ε1, relative permittivity
-    sigma_medium: float = 0.05              # σ2, S/m
-    eps_medium: float = 80.0                # ε2, relative permittivity
-    membrane_capacitance: float = 10e-3     # C, F/m²
-    membrane_conductance: float = 0.0       # G, S/m²
-    electrode_capacitance: float = 144e-3   # Ce, F/m² (inf: ideal electrode)
-    electrode_conductance: float = 0.0      # Ge, S/m²
-    frequency: float = 500e3                # Hz
+    sigma_cell: float = option(0.5, "S/m", "σ_cell")                        # σ1
+    eps_cell: float = option(60.0, "1", "ε_cell")                           # ε1, relative
+    sigma_medium: float = option(0.05, "S/m", "σ_medium")                   # σ2
+    eps_medium: float = option(80.0, "1", "ε_medium")                       # ε2, relative
+    membrane_capacitance: float = option(10e-3, "F/m^2", "C_m")             # C
+    membrane_conductance: float = option(0.0, "S/m^2", "G_m")               # G
+    electrode_capacitance: float = option(144e-3, "F/m^2", "C_e")  # Ce (inf: ideal electrode)
+    electrode_conductance: float = option(0.0, "S/m^2", "G_e")              # Ge
+    frequency: float = option(500e3, "Hz", "frequency")
 
     def __post_init__(self):
         _check(self, "sigma_cell", low=0.0)
@@ -109,16 +110,16 @@ class MembraneParameters:
     curvature, element by element, so the undeformed cell is stress-free) or a number in 1/m.
     """
 
-    contour_length: float = 166.1e-9        # L_max, m
-    rest_length: float = _L0                # L0, m
-    persistence_length: float = 18.7e-9     # p, m
-    exponent_q: float = 1.0                 # q
-    temperature: float = 296.0              # T, K
-    bending_modulus: float = 48.9 * _KT296  # k_c, J
-    gaussian_modulus: float = -4.0 / 3.0 * 48.9 * _KT296  # k_g, J
-    area_penalty: float = 263.3 * _KT296 / _A0          # k_surf, N/m
-    volume_penalty: float = 1.34e8 * _KT296 / _V0_TABLE3  # k_vol, Pa
-    spontaneous_curvature: float | str = "reference"   # J0, 1/m or "reference"
+    contour_length: float = option(166.1e-9, "m", "L_max")
+    rest_length: float = option(_L0, "m", "L_0")
+    persistence_length: float = option(18.7e-9, "m", "p")
+    exponent_q: float = option(1.0, "1", "q")
+    temperature: float = option(296.0, "K", "T")
+    bending_modulus: float = option(48.9 * _KT296, "J", "k_c")
+    gaussian_modulus: float = option(-4.0 / 3.0 * 48.9 * _KT296, "J", "k_g")
+    area_penalty: float = option(263.3 * _KT296 / _A0, "N/m", "k_surf")
+    volume_penalty: float = option(1.34e8 * _KT296 / _V0_TABLE3, "Pa", "k_vol")
+    spontaneous_curvature: float | str = option("reference", "1/m", "J_0")  # or "reference"
 
     def __post_init__(self):
         for name in ("contour_length", "rest_length", "persistence_length", "exponent_q",

@@ -1,15 +1,15 @@
 """Which experiments exist, what they report, and the unit and label of every configuration key.
 
-The command line, studies, fits, figures and the documentation all read this module: adding an
-experiment, an output or a configuration key with a unit is one entry here.
+The command line, studies, figures and the documentation read this module (fits read the
+experiments whose data they parse, :data:`rbc_ngs.inverse.LOAD_COLUMN`): adding an experiment or
+an output is one entry here.
 
 - :data:`EXPERIMENTS`: name → :class:`Experiment` (the module that provides ``Settings``,
   ``simulate`` and ``Result``, the command's help, its outputs, the load-step key of a result
   whose outputs are per step).
-- an experiment's option declares its unit and label where it is defined, on its ``Settings``
-  field (:func:`option`); :data:`QUANTITIES` holds those of the sections' fields (the last part
-  of a dotted key) and of the load-step keys → :class:`Quantity` (SI unit, label for tables and
-  figures). :func:`quantity` reads both.
+- every configuration key with a unit — an experiment's option, a field of a section — declares
+  its unit and label where it is defined, on its dataclass field (:func:`rbc_ngs.units.option`);
+  :func:`quantity` reads them (and :data:`STEP_QUANTITIES`, the load-step keys).
 
 An output name carries its unit and, for a component, its axis (DESIGN.md): ``half_force_N`` of
 the ellipsoid is the vector (dimension ``component``), ``axial_m`` a number. :func:`outputs` reads
@@ -23,24 +23,13 @@ from __future__ import annotations
 import dataclasses
 import importlib
 
+from .geometry import CellShape
+from .params import ElectricalParameters, MembraneParameters
+from .units import Quantity, field_quantity
+
 COMPONENTS = ("x", "y", "z")
-
-
-@dataclasses.dataclass(frozen=True)
-class Quantity:
-    """SI unit (``"1"``: dimensionless) and the label of a figure axis or a table column."""
-
-    unit: str
-    label: str
-
-    @property
-    def suffix(self) -> str:
-        """The unit as a name suffix: ``V/m`` → ``V_per_m``, ``m^2`` → ``m2`` (empty for 1)."""
-        return "" if self.unit == "1" else self.unit.replace("/", "_per_").replace("^", "")
-
-    def axis(self) -> str:
-        """``label (unit)``, for a figure axis."""
-        return self.label if self.unit == "1" else f"{self.label} ({self.unit})"
+#: The configuration sections and their classes (their fields are the section keys).
+SECTIONS = {"electrical": ElectricalParameters, "membrane": MembraneParameters, "cell": CellShape}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,12 +65,6 @@ class Experiment:
                 return output
         raise ValueError(f"{self.name} has no output {name!r}; its outputs: "
                          f"{', '.join(o.name for o in self.outputs)}")
-
-
-def option(default, unit: str, label: str):
-    """A ``Settings`` field with a unit and a label (``dataclasses.field`` metadata), e.g.
-    ``gap: float = option(20e-6, "m", "electrode gap")``."""
-    return dataclasses.field(default=default, metadata={"quantity": Quantity(unit, label)})
 
 
 class Reported:
@@ -141,23 +124,8 @@ EXPERIMENTS = {e.name: e for e in (
          "axial_stretch", "deformation_index")),
 )}
 
-#: Unit and label of the sections' fields and of the load-step keys: key → :class:`Quantity`.
-QUANTITIES = {key: Quantity(unit, label) for key, (unit, label) in {
-    "force_N": ("N", "force on each bead"),  # the load-step key of tweezers
-    # [electrical]
-    "sigma_cell": ("S/m", "σ_cell"), "sigma_medium": ("S/m", "σ_medium"), "eps_cell": ("1", "ε_cell"),
-    "eps_medium": ("1", "ε_medium"), "membrane_capacitance": ("F/m^2", "C_m"),
-    "membrane_conductance": ("S/m^2", "G_m"), "electrode_capacitance": ("F/m^2", "C_e"),
-    "electrode_conductance": ("S/m^2", "G_e"),
-    # [membrane]
-    "contour_length": ("m", "L_max"), "rest_length": ("m", "L_0"),
-    "persistence_length": ("m", "p"), "temperature": ("K", "T"), "bending_modulus": ("J", "k_c"),
-    "gaussian_modulus": ("J", "k_g"), "area_penalty": ("N/m", "k_surf"),
-    "volume_penalty": ("Pa", "k_vol"), "spontaneous_curvature": ("1/m", "J_0"),
-    "exponent_q": ("1", "q"),
-    # [cell]
-    "radius": ("m", "cell radius"),
-}.items()}
+#: Unit and label of the load-step keys of the experiments' results.
+STEP_QUANTITIES = {"force_N": Quantity("N", "force on each bead")}
 
 
 def experiment(name: str) -> Experiment:
@@ -168,21 +136,22 @@ def experiment(name: str) -> Experiment:
 
 
 def quantity(key: str, settings=None) -> Quantity:
-    """Unit and label of a configuration key (dotted or not: an option of the ``Settings`` class
-    `settings`, declared by :func:`option`, or a section's field), of a load-step key or of an
-    output name of any experiment; a key without one is dimensionless and labelled by its name."""
-    if settings is not None and "." not in key:
-        for f in dataclasses.fields(settings):
-            if f.name == key and "quantity" in f.metadata:
-                return f.metadata["quantity"]
-    last = key.split(".")[-1]
-    if last in QUANTITIES:
-        return QUANTITIES[last]
+    """Unit and label of a configuration key — an option of the ``Settings`` class `settings` or
+    a section key ``section.field``, as its field declares it (:func:`rbc_ngs.units.option`) —,
+    of a load-step key or of an output name of any experiment; a key without one is
+    dimensionless and labelled by its name."""
+    section, _, name = key.rpartition(".")
+    declared = (field_quantity(SECTIONS[section], name) if section in SECTIONS else
+                field_quantity(settings, name) if settings is not None and not section else None)
+    if declared is not None:
+        return declared
+    if name in STEP_QUANTITIES:
+        return STEP_QUANTITIES[name]
     for e in EXPERIMENTS.values():
         for output in e.outputs:
-            if output.name == last:
+            if output.name == name:
                 return Quantity(output.unit, output.label)
-    return Quantity("1", last)
+    return Quantity("1", name)
 
 
 def outputs(name: str, result: dict, names=None) -> dict:

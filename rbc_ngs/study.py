@@ -346,12 +346,27 @@ def run(study, client=None, *, out=None, workers: int | None = None, threads_per
 
 
 def _stored_records(study: dict, points: list, out: Path | None) -> list:
-    """The finished record of each point found in `out` (None where it must run)."""
+    """The finished record of each point found in `out` (None where it must run). A record
+    written before points were identified by their settings (no ``identity``) is renamed to its
+    point's identity first, so that such a folder resumes too."""
     if out is None:
         return [None] * len(points)
-    (out / "points").mkdir(parents=True, exist_ok=True)
-    return [_read_record(out / "points" / f"{p['hash']}.json", p, study["experiment"])
-            for p in points]
+    folder = out / "points"
+    folder.mkdir(parents=True, exist_ok=True)
+    wanted = {p["hash"] for p in points}
+    for path in folder.glob("*.json"):
+        if path.stem in wanted:
+            continue
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if isinstance(record, dict) and "identity" not in record and \
+                record.get("experiment") == study["experiment"]:
+            identity = point_hash(study["experiment"], record.get("config", {}))
+            if identity in wanted and not (folder / f"{identity}.json").exists():
+                path.rename(folder / f"{identity}.json")
+    return [_read_record(folder / f"{p['hash']}.json", p, study["experiment"]) for p in points]
 
 
 @contextlib.contextmanager
@@ -455,8 +470,8 @@ def assemble(study: dict, points: list, records: list):
     e = registry.experiment(study["experiment"])
     parts = [_point_dataset(study, p, r) for p, r in zip(points, records)]
     present = {name for part in parts for name in study["outputs"] if name in part}
-    dataset = xr.combine_by_coords(parts, compat="no_conflicts", combine_attrs="drop",
-                                   join="outer")
+    dataset = xr.combine_by_coords(parts, data_vars="minimal", compat="no_conflicts",
+                                   combine_attrs="drop", join="outer")
     order = {k: _coordinate(v) for k, v in study["grid"].items()}
     dataset = dataset.reindex(order)
     if study["points"]:

@@ -43,7 +43,12 @@ def kernels_run(kernel: str) -> tuple[str, ...] | None:
     None if the CPU cannot execute it."""
     env = dict(os.environ, OPENBLAS_CORETYPE=kernel)
     probe = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True)
-    return tuple(probe.stdout.split()) if probe.returncode == 0 else None
+    if probe.returncode < 0:  # killed by a signal (SIGILL: an instruction the CPU lacks)
+        return None
+    if probe.returncode != 0 or len(probe.stdout.split()) != 3:
+        raise RuntimeError(f"the OpenBLAS probe found not the three libraries (numpy's, scipy's, "
+                           f"NGSolve's) under {kernel}: {probe.stdout!r} {probe.stderr[-500:]!r}")
+    return tuple(probe.stdout.split())
 
 
 def main(pytest_args: list[str]) -> int:

@@ -493,3 +493,21 @@ def test_newton_failure_is_told_in_the_terms_of_the_options():
     assert "(no convergence in 25 iterations (residual 2.4e-23))" in message
     assert message.endswith("4 converged steps (to Ψ = 0.625 V) not saved (no --out)")
     assert ".path" not in message and "load factor" not in message
+
+
+def test_stops_on_step_and_outputs_of_the_entry_style():
+    """`stops` adds potentials to the schedule (a fit's measured ones), `on_step` sees a copy of
+    every converged step's record, and `Result.outputs()` are the registered outputs of the last
+    step."""
+    seen = []
+    result = simulate(Settings(**TINY), stops=[0.5], on_step=seen.append)
+    steps = result.to_dict()["steps"]
+    assert [s["voltage_V"] for s in steps] == [0.25, 0.5, 1.0] == [s["voltage_V"] for s in seen]
+    seen[-1]["axial_m"] = -1.0  # the run's own records are not the callback's
+    assert steps[-1]["axial_m"] > 0
+    outputs = result.outputs()
+    assert outputs["axial_m"] == steps[-1]["axial_m"]
+    assert outputs["axial_stretch"] == steps[-1]["axial_m"] / \
+        result.to_dict()["reference_diameters_m"][0]
+    with pytest.raises(ValueError, match="stops"):
+        simulate(Settings(**TINY), stops=[2.0])

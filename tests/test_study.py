@@ -326,3 +326,45 @@ def test_spellings_of_one_point_resume_and_conflicts_are_refused(client, tmp_pat
     with pytest.raises(ValueError, match="same settings"):
         study.expand(study.load({"experiment": "ellipsoid", "points": [{"field": 1e5},
                                                                        {"field": 100000}]}))
+
+
+def test_tweezers_points_with_different_load_steps_keep_one_status_each(client, tmp_path):
+    """Points whose load paths differ (another number of steps) share the union of the loads;
+    each keeps one status, the loads a point did not reach are NaN, and study.csv has one row per
+    point and load."""
+    s = {"experiment": "tweezers", "base": {"membrane.persistence_length": 20e-9},
+         "grid": {"steps": [1, 2, 3]}}
+    ds = study.run(s, client, out=tmp_path, runner=uneven_runner)
+    assert ds["status"].dims == ("steps",) and ds.attrs["failed"] == 1
+    np.testing.assert_allclose(ds["force_N"].values, [0.0, 1e-11, 2e-11])
+    assert np.isnan(float(ds["axial_m"].sel(steps=1, force_N=1e-11)))
+    assert float(ds["axial_m"].sel(steps=2, force_N=1e-11)) == pytest.approx(12e-6)
+    with open(tmp_path / "study.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 9 and list(rows[0])[:2] == ["steps", "force_N"]
+
+
+def uneven_runner(experiment, config):
+    """A stand-in tweezers result whose load path has config["steps"] steps to 2e-11 N (the
+    point with 3 steps fails)."""
+    if config["steps"] == 3:
+        raise ValueError("steps: a failing point")
+    loads = np.linspace(0.0, 2e-11, config["steps"] + 1)
+    return {"steps": [{"force_N": x, "axial_m": 8e-6 * (1 + x / 2e-11), "transverse_m": 7e-6,
+                       "polar_m": 2e-6} for x in loads]}
+
+
+def test_records_written_before_point_identities_resume(client, tmp_path):
+    """A record named by the old hash of its configuration (no `identity`) is found, renamed to
+    the point's identity and resumed."""
+    spec = dict(SPECTRUM, grid={"frequency": [1e5, 1e6]})
+    first = study.run(spec, client, out=tmp_path, runner=dipole_runner)
+    for path in (tmp_path / "points").glob("*.json"):  # as an earlier version wrote them
+        record = json.loads(path.read_text())
+        del record["identity"]
+        path.unlink()
+        (tmp_path / "points" / f"old{path.stem[:8]}.json").write_text(json.dumps(record))
+    again = study.run(spec, client, out=tmp_path, runner=dipole_runner)
+    assert again.attrs["skipped"] == 2
+    np.testing.assert_array_equal(first["half_force_N"].values, again["half_force_N"].values)
+    assert not list((tmp_path / "points").glob("old*.json"))

@@ -1,8 +1,10 @@
 """Experiments of the paper, one module per `rbc-ngs` sub-command: `ellipsoid` (§5.1), `tweezers`
 (§5.2), `electrodeform` (§5.3).
 
-Each provides a validated ``Settings`` dataclass, ``simulate(settings, out=None, *,
-progress=False, ...) -> Result`` (``Result.to_dict()`` is the ``--json`` output),
-``add_arguments(parser)`` and ``summary(result) -> str``; :mod:`rbc_ngs.config` builds the
-Settings from a configuration.
+Each provides a validated ``Settings`` dataclass, ``simulate(settings, *, stops=None,
+on_step=None, out=None, progress=False, ...) -> Result`` (``Result.to_dict()`` is the ``--json``
+output, ``Result.outputs()`` the registered outputs), ``add_arguments(parser)`` and
+``summary(result) -> str``, and is registered in :mod:`rbc_ngs.registry`; :mod:`rbc_ngs.config`
+builds the Settings from a configuration. The electro-deformation's coupled step and its files
+are the modules ``electrodeform_step`` and ``electrodeform_files``.
 """

@@ -53,6 +53,7 @@ import numpy as np
 from .. import checks, coupling, registry
 from ..geometry import CellShape, check_rotation, diameters
 from ..params import ElectricalParameters, MembraneParameters, electrical_at
+from ..units import option
 from . import electrodeform_files as files
 from .electrodeform_step import ElectroDeformation, State
 
@@ -76,17 +77,17 @@ class Settings:
     None: from `resolution`. `frequency` is an alias of ``electrical.frequency`` (both given and
     different: ValueError)."""
 
-    voltage_max: float = registry.option(2.5, "V", "Ψ_max")
+    voltage_max: float = option(2.5, "V", "Ψ_max")
     steps: int = 8                    # potential steps, quadratic spacing
-    frequency: float | None = registry.option(None, "Hz", "frequency")  # alias of electrical.frequency
+    frequency: float | None = option(None, "Hz", "frequency")  # alias of electrical.frequency
     resolution: str = "coarse"
     order: int | None = None
-    membrane_h: float | None = registry.option(None, "m", "membrane mesh size")
-    far_h: float | None = registry.option(None, "m", "far-field mesh size")
+    membrane_h: float | None = option(None, "m", "membrane mesh size")
+    far_h: float | None = option(None, "m", "far-field mesh size")
     acceleration: str = "none"
-    gap: float = registry.option(20e-6, "m", "electrode gap")
+    gap: float = option(20e-6, "m", "electrode gap")
     rotation: tuple | None = None     # 3×3 rotation of the cell about its centre (rows)
-    electrode_size: float = registry.option(50e-6, "m", "electrode size")
+    electrode_size: float = option(50e-6, "m", "electrode size")
     tolerance: float = 1e-3           # δ of §4.3
     max_iterations: int = 10          # fixed-point iterations before a step is split
     max_splits: int = 4               # splits of one scheduled step
@@ -232,7 +233,7 @@ class _Run:
         if scheduled and self.bar is not None:
             self.bar.update()
         if self.on_step is not None:
-            self.on_step(record)
+            self.on_step(dict(record))  # a copy: the run keeps its own records
 
     def finish(self) -> Result | None:
         """The Result of the converged steps (None if none), written to `out`; the checkpoint's

@@ -24,7 +24,7 @@ the ellipsoid):
 The benchmark is run with ideal electrodes (Ce = ∞): the analytic problem has no electrode layer,
 so an ``electrical.electrode_capacitance`` other than ``inf`` is rejected (ValueError).
 
-Python: ``simulate(Settings(...), out=None) -> Result``; ``Result.to_dict()`` is the JSON of
+Python: ``simulate(Settings(...), *, out=None) -> Result``; ``Result.to_dict()`` is the JSON of
 ``rbc-ngs ellipsoid --json``.
 """
 from __future__ import annotations
@@ -40,6 +40,7 @@ import numpy as np
 
 from .. import checks, registry
 from ..params import ElectricalParameters, electrical_at
+from ..units import option
 
 PAPER_SEMI_AXES = (7.05e-6, 2.32e-6, 1.22e-6)
 PAPER_FIELD = 1.25e5  # V/m
@@ -69,13 +70,13 @@ class Settings:
     between the two); with `remesh`, the moved mesh is then remeshed as the coupled experiment
     does (:func:`rbc_ngs.coupling.remesh`). The errors are against Appendix B for `semi_axes`."""
 
-    semi_axes: tuple = registry.option(PAPER_SEMI_AXES, "m", "semi-axes")  # AX along the field x
-    field: float = registry.option(PAPER_FIELD, "V/m", "E∞")
-    frequency: float | None = registry.option(None, "Hz", "frequency")  # alias of electrical.frequency
+    semi_axes: tuple = option(PAPER_SEMI_AXES, "m", "semi-axes")  # AX along the field x
+    field: float = option(PAPER_FIELD, "V/m", "E∞")
+    frequency: float | None = option(None, "Hz", "frequency")  # alias of electrical.frequency
     resolution: str = "coarse"
     order: int | None = None
-    membrane_h: float | None = registry.option(None, "m", "membrane mesh size")
-    far_h: float | None = registry.option(None, "m", "far-field mesh size")
+    membrane_h: float | None = option(None, "m", "membrane mesh size")
+    far_h: float | None = option(None, "m", "far-field mesh size")
     curvature_safety: float | None = None
     grading: float = 0.3
     box_factor: float = 80.0
@@ -83,7 +84,7 @@ class Settings:
     symmetric: bool = True
     solver: str = "auto"
     refinements: int = 0
-    moved_from: tuple | None = registry.option(None, "m", "meshed semi-axes")
+    moved_from: tuple | None = option(None, "m", "meshed semi-axes")
     remesh: bool = False
     export_traction: str | None = None
     export_loads: str | None = None

@@ -34,8 +34,8 @@ Diameters (Fig. 5, DESIGN.md): axial = extent of the deformed cell along x (the 
 transverse = along y, polar = along z (the symmetry axis). They are compared with the optical
 tweezers measurements of Mills et al. (2004) shipped in ``rbc_ngs/data``.
 
-Python: ``simulate(Settings(...), out=None) -> Result``; ``Result.to_dict()`` is the JSON of
-``rbc-ngs tweezers --json``.
+Python: ``simulate(Settings(...), *, stops=None, on_step=None, out=None, progress=False,
+overwrite=False) -> Result``; ``Result.to_dict()`` is the JSON of ``rbc-ngs tweezers --json``.
 """
 from __future__ import annotations
 
@@ -57,6 +57,7 @@ from ..mechanics.model import ShellModel
 from ..mechanics.newton import (ConvergenceError, LinearConstraints, LoadPath, NewtonOptions,
                                 solve_load_steps)
 from ..params import MembraneParameters
+from ..units import option
 
 # membrane mesh size per resolution; full-cell triangles coarse/medium/fine: 1,440 / 4,040 / 13,080
 # (mirrored eighth: 180 / 505 / 1,635 per eighth, the paper had 524) or 1,468 / 4,140 / 13,174 (netgen)
@@ -71,11 +72,11 @@ MILLS2004 = "mills2004_optical_tweezers.csv"
 class Settings:
     """Inputs of the experiment (SI), validated on construction. `maxh` None: from `resolution`."""
 
-    force_max: float = registry.option(200e-12, "N", "F_max")  # on each bead
+    force_max: float = option(200e-12, "N", "F_max")  # on each bead
     steps: int = 16                   # uniform load steps
-    contact_diameter: float = registry.option(1.1e-6, "m", "contact diameter")
+    contact_diameter: float = option(1.1e-6, "m", "contact diameter")
     resolution: str = "medium"
-    maxh: float | None = registry.option(None, "m", "membrane mesh size")
+    maxh: float | None = option(None, "m", "membrane mesh size")
     symmetry: str = "eighth"
     residual_tol: float = 1e-8        # Newton's relative residual tolerance (NewtonOptions)
     membrane: MembraneParameters = MembraneParameters()
@@ -250,10 +251,10 @@ def compare_with_mills(steps: list[dict]) -> dict:
     return out
 
 
-def load_factors(steps: int, force_max: float, forces=None) -> np.ndarray:
-    """F/F_max of the load path: the uniform steps k/steps and the measured `forces` (N; default: those
-    of Mills (2004)) below F_max, so that the comparison needs no interpolation."""
-    measured = np.asarray(load_mills2004()["force_N"] if forces is None else forces,
+def load_factors(steps: int, force_max: float, stops=None) -> np.ndarray:
+    """F/F_max of the load path: the uniform steps k/steps and the `stops` (N, measured forces;
+    default: those of Mills (2004)) below F_max, so that a comparison needs no interpolation."""
+    measured = np.asarray(load_mills2004()["force_N"] if stops is None else stops,
                           dtype=float) / force_max
     return np.union1d(np.linspace(0.0, 1.0, steps + 1), measured[(measured > 0) & (measured < 1)])
 
@@ -270,8 +271,10 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     :class:`~rbc_ngs.mechanics.newton.ConvergenceError` if a load step cannot be completed; the
     error's ``solution`` (a :class:`Result`) holds the converged steps. The load path also stops at
     the `stops` (N, the forces of a measurement; default: those of Mills 2004). `on_step(record)`
-    is called with the record of every converged load step (a dict of ``force_N``, the diameters,
-    …: an entry of ``Result.to_dict()["steps"]``). A folder `out` holding the outputs of an
+    is called with the record of every converged state of the path — the start (F = 0), the
+    uniform steps and the stops — a dict of ``force_N``, the diameters, the area and volume
+    changes (:func:`step_record`; ``Result.to_dict()["steps"]`` lists the uniform steps with
+    their iteration counts). A folder `out` holding the outputs of an
     earlier run (:data:`OUTPUT_FILES`) is refused (ValueError, before any computation) unless
     `overwrite` (they are removed first). On an interrupt (KeyboardInterrupt, its note saying how
     far the run got) the converged steps are written to `out` as well.
@@ -300,6 +303,8 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     try:
         path = _solve(s, model, X, constraints, pattern, factors, on_step, progress)
     except (ConvergenceError, KeyboardInterrupt) as exc:  # hand the converged steps back
+        if not hasattr(exc, "path"):  # interrupted before the load path started
+            raise
         timings["solve"] = time.perf_counter() - t0
         exc.solution = Result(_result(s, echo, X, model, constraints, beads, supports, exc.path,
                                       timings), surface, model, exc.path, constraints)

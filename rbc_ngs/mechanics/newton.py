@@ -47,10 +47,12 @@ floor leave the start state unchanged (zero load: no iteration at all). A state 
 tolerance is accepted when the last correction is at most ``max(displacement_tol · |u − u_start|,
 δ_ε)`` (a tiny sub-step makes the first bound round-off itself) or when the residual is at most
 ``r_ε`` (then the correction is round-off noise whatever its size); and when the line search finds
-no step that lowers either Π or the residual, a state within the tolerance has stagnated at
-round-off and is accepted. None of these decisions depends on the last bits of a BLAS call: each
-compares a norm with a floor some orders of magnitude above its rounding. A sub-step has failed on
-too many iterations, a failed line search above the tolerance, a growing residual or a singular
+no step that lowers either Π or the residual by a sufficient fraction, the state has stagnated
+at round-off and is accepted if its residual is at most ``max(r_ε, residual_tol ε_ref F_s)``
+(counted in ``SolverStatistics.stagnations``). None of these decisions depends on the last bits
+of a BLAS call: each compares a norm with a floor, or with a fraction of another norm, some
+orders of magnitude above its rounding. A sub-step has failed on
+too many iterations, a failed line search above that floor, a growing residual or a singular
 tangent.
 
 A failed sub-step is halved (at most
@@ -184,6 +186,7 @@ class SolverStatistics:
     energies: int = 0            # energy evaluations (line search)
     energy_time: float = 0.0
     rejected_substeps: int = 0
+    stagnations: int = 0         # sub-steps accepted because the residual stagnated at its floor
 
 
 @dataclasses.dataclass(frozen=True)
@@ -288,7 +291,8 @@ class _Solver:
         A step length α is accepted on the Armijo condition Π(α) ≤ Π(0) − c α |rᵀδu|, or, where
         Π cannot resolve the step (|Π(α) − Π(0)| ≤ Π_ε: under loads of 1e-10 of the stiffness Π
         ~ 1e-20 J is the difference of much larger rounded terms), when the reduced residual
-        decreases or is at its round-off r_ε. An inadmissible state (Π = +inf) is rejected.
+        decreases by the same fraction c (not by a rounding difference) or is at its round-off
+        r_ε. An inadmissible state (Π = +inf) is rejected.
 
         If δu is not a descent direction, δuᵀ K δu = rᵀδu < 0: the tangent is indefinite (an unstable
         equilibrium, e.g. past a bifurcation of a symmetric path) and δu a direction of negative
@@ -307,8 +311,8 @@ class _Solver:
                     return (alpha * delta, u, pi, roundoff) + self.residual(u, f_ext)
                 if abs(pi - pi0) <= max(roundoff, roundoff0):
                     res, r = self.residual(u, f_ext)
-                    if res < res0 or res <= self.force_roundoff + ROUNDOFF_FACTOR * EPS * \
-                            float(np.linalg.norm(self.c.T.T @ f_ext)):
+                    if res <= (1.0 - self.opt.armijo) * res0 or res <= self.force_roundoff + \
+                            ROUNDOFF_FACTOR * EPS * float(np.linalg.norm(self.c.T.T @ f_ext)):
                         return alpha * delta, u, pi, roundoff, res, r
             alpha *= 0.5
         raise _SubstepFailed("line search found no admissible decrease of the potential energy "
@@ -339,7 +343,8 @@ class _Solver:
                     step, u, pi, roundoff, res, r = self.line_search(u, delta, r, res, f_ext, pi,
                                                                       roundoff)
                 except _SubstepFailed:
-                    if res <= tol:  # nothing lowers Π or the residual: stagnated at round-off
+                    if res <= max(at_roundoff, self.residual_floor):  # stagnated at round-off
+                        self.stats.stagnations += 1
                         return u, iteration, history
                     raise
                 history.append(res)

@@ -1,0 +1,41 @@
+"""Units and labels of quantities, declared where a quantity is defined.
+
+A field of a parameter class or of an experiment's ``Settings`` that carries a unit is declared
+with :func:`option`: ``gap: float = option(20e-6, "m", "electrode gap")``. The JSON echo of the
+inputs (its unit suffix, ``gap_m``), a study's coordinates (CF ``units`` and ``long_name``) and
+figure axes read it (:func:`field_quantity`, :func:`rbc_ngs.registry.quantity`). This module
+imports nothing of the package, so that every other module may use it.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class Quantity:
+    """SI unit (``"1"``: dimensionless) and the label of a figure axis or a table column."""
+
+    unit: str
+    label: str
+
+    @property
+    def suffix(self) -> str:
+        """The unit as a name suffix: ``V/m`` → ``V_per_m``, ``m^2`` → ``m2`` (empty for 1)."""
+        return "" if self.unit == "1" else self.unit.replace("/", "_per_").replace("^", "")
+
+    def axis(self) -> str:
+        """``label (unit)``, for a figure axis."""
+        return self.label if self.unit == "1" else f"{self.label} ({self.unit})"
+
+
+def option(default, unit: str, label: str):
+    """A dataclass field with a unit and a label (``dataclasses.field`` metadata)."""
+    return dataclasses.field(default=default, metadata={"quantity": Quantity(unit, label)})
+
+
+def field_quantity(cls, name: str) -> Quantity | None:
+    """The quantity declared on the field `name` of the dataclass `cls` (None if none)."""
+    for f in dataclasses.fields(cls):
+        if f.name == name:
+            return f.metadata.get("quantity")
+    return None
