@@ -58,6 +58,7 @@ import numpy as np
 from .geometry import diameters
 from .params import ElectricalParameters, MembraneParameters
 
+#: The load column of the data of each experiment a fit reads, and its scale to SI.
 LOAD_COLUMN = {"tweezers": ("force_pN", 1e-12), "electrodeform": ("voltage_V", 1.0)}
 EXPERIMENTS = tuple(LOAD_COLUMN)  # the registered experiments a fit can read data of
 DIAMETERS = ("axial", "transverse")
