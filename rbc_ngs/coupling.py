@@ -323,6 +323,23 @@ def project_membrane(domain, motion: MeshMotion, projection, *, bcname: str = "m
     return total
 
 
+def _moved_surface(domain, motion: MeshMotion):
+    """The surface mesh of `domain` at its moved positions: (points used by surface elements, in
+    their order; face descriptors {number: (domin, domout, bcname)}; each triangle's face
+    number; triangles numbered into those points)."""
+    old = domain.mesh.ngmesh
+    points = np.asarray(old.Coordinates()) + motion._vertex_values(motion.deformation).T
+    elements = old.Elements2D().NumPy()
+    index = np.asarray(elements["index"])
+    nodes = np.asarray(elements["nodes"])[:, :3] - 1
+    used = np.unique(nodes)
+    surface = np.full(len(points), -1)
+    surface[used] = np.arange(len(used))
+    faces = {k + 1: (old.FaceDescriptor(k + 1).domin, old.FaceDescriptor(k + 1).domout,
+                     old.FaceDescriptor(k + 1).bcname) for k in range(old.GetNFaceDescriptors())}
+    return points[used], faces, index, surface[nodes]
+
+
 def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     """A new electric domain meshed from the currently deformed surface mesh of `domain`.
 
@@ -349,18 +366,8 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
 
     from .geometry import membrane_curvature
 
-    old = domain.mesh.ngmesh
     curvature = membrane_curvature(domain.mesh, motion.vertex_numbers, domain.order)
-    points = np.asarray(old.Coordinates()) + motion._vertex_values(motion.deformation).T
-    elements = old.Elements2D().NumPy()
-    index = np.asarray(elements["index"])
-    nodes = np.asarray(elements["nodes"])[:, :3] - 1
-    used = np.unique(nodes)
-    surface = np.full(len(points), -1)
-    surface[used] = np.arange(len(used))
-    triangles, points = surface[nodes], points[used]
-    faces = {k + 1: (old.FaceDescriptor(k + 1).domin, old.FaceDescriptor(k + 1).domout,
-                     old.FaceDescriptor(k + 1).bcname) for k in range(old.GetNFaceDescriptors())}
+    points, faces, index, triangles = _moved_surface(domain, motion)
     materials = domain.mesh.GetMaterials()
     cell = {k + 1 for k, name in enumerate(materials) if name == "cell"}
 
