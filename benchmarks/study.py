@@ -12,6 +12,12 @@
 Overhead includes writing study.nc, study.csv and the figures (timed again apart: the column
 "writing"); the overhead of a resumed run is not defined (its point seconds are the first run's).
 
+With ``--cold``, instead: the whole command ``rbc-ngs study`` as a user runs it (a new process, a
+LocalCluster started and closed, imports and meshing on the workers), 1 and 2 workers in
+alternating order `--repeat` times, then a resume of the last 1-worker run; per run the wall time,
+the phases the study records (cluster start, points, assembly) and the rest (process start,
+imports, reading the records, writing study.nc, study.csv and the figures).
+
 The spectrum: `--points` log-spaced frequencies 10 kHz–100 MHz, the paper's ellipsoid, σ_medium
 0.05 S/m, `--resolution`. The cluster start (spawning and warming the workers) is reported
 apart. Prints a Markdown table, appended with the command line to benchmarks/RESULTS_study.md
@@ -71,13 +77,79 @@ def timed(spec, client, out, workers, **kwargs):
     return ds, row
 
 
+PHASES = ("cluster_start_s", "points_s", "assemble_s")
+
+
+def cold_command(spec: dict, folder: Path, workers: int) -> dict:
+    """Wall time of ``rbc-ngs study`` in a new process, and the phases it recorded."""
+    import subprocess
+
+    import xarray as xr
+
+    folder.mkdir(parents=True, exist_ok=True)
+    toml = folder / "study.toml"
+    grid = ", ".join(repr(f) for f in spec["grid"]["frequency"])
+    toml.write_text(f'experiment = "ellipsoid"\n[base]\nresolution = '
+                    f'"{spec["base"]["resolution"]}"\n[grid]\nfrequency = [{grid}]\n')
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "rbc_ngs.cli", "study", str(toml), "--out",
+                    str(folder / "out"), "--workers", str(workers), "--no-progress"],
+                   check=True, capture_output=True)
+    wall = time.perf_counter() - start
+    with xr.open_dataset(folder / "out" / "study.nc", engine="h5netcdf") as ds:
+        phases = {k: float(ds.attrs.get(k, math.nan)) for k in PHASES}
+        mean = float(np.nanmean(ds["seconds"].values))
+    rest = wall - sum(phases.values())  # process start, imports, reading, writing the outputs
+    return {"workers": workers, "wall": wall, "mean_point": mean, **phases, "rest": rest}
+
+
+def cold(args, spec) -> str:
+    """The --cold table (module docstring)."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(args.repeat):
+            for workers in ((1, 2) if k % 2 == 0 else (2, 1)):
+                rows.append(cold_command(spec, Path(tmp) / f"{k}-{workers}", workers))
+        resumed = cold_command(spec, Path(tmp) / f"{args.repeat - 1}-1", 1)
+    lines = [f"`python benchmarks/study.py --cold --points {args.points} --resolution "
+             f"{args.resolution} --repeat {args.repeat}` ({time.strftime('%Y-%m-%d %H:%M')}, "
+             f"load average before: {' / '.join(f'{x:.1f}' for x in os.getloadavg())})", "",
+             "| run | workers | wall (s) | mean point (s) | cluster start | points | assemble "
+             "| rest: process, imports, writing (s) |", "|---|---|---|---|---|---|---|---|"]
+    for i, r in enumerate(rows + [resumed]):
+        name = "resume of the last 1-worker run" if i == len(rows) else f"pair {i // 2 + 1}"
+        lines.append(f"| {name} | {r['workers']} | {r['wall']:.1f} | {r['mean_point']:.2f} | "
+                     + " | ".join(f"{r[k]:.1f}" for k in (*PHASES, "rest")) + " |")
+    ratios = [a["wall"] / b["wall"] for a, b in zip(
+        [r for r in rows if r["workers"] == 1], [r for r in rows if r["workers"] == 2])]
+    lines += ["", f"- wall 1 worker / 2 workers per pair: "
+              + ", ".join(f"{x:.2f}" for x in ratios)
+              + f" (median {float(np.median(ratios)):.2f})",
+              f"- resume: {resumed['wall']:.1f} s = "
+              f"{100 * resumed['wall'] / [r for r in rows if r['workers'] == 1][-1]['wall']:.0f} %"
+              " of the first run of that folder"]
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=16)
     parser.add_argument("--resolution", default="coarse")
+    parser.add_argument("--cold", action="store_true", help="the whole command, cold (docstring)")
+    parser.add_argument("--repeat", type=int, default=3, help="pairs of the --cold runs")
     parser.add_argument("--write", action="store_true", help="append to RESULTS_study.md")
     args = parser.parse_args(argv)
     spec = spectrum(args.points, args.resolution)
+    text = cold(args, spec) if args.cold else warm(args, spec)
+    print(text)
+    if args.write:
+        with open(ROOT / "benchmarks" / "RESULTS_study.md", "a") as f:
+            f.write("\n" + text + "\n")
+    return 0
+
+
+def warm(args, spec) -> str:
+    """The table of the warm clusters (module docstring)."""
     rows, starts = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -113,12 +185,7 @@ def main(argv=None) -> int:
         f"- resume: {resumed['total']:.2f} s = {100 * resumed['total'] / two['total']:.1f} % of "
         f"the first run; results identical: {identical}",
     ]
-    text = "\n".join(lines)
-    print(text)
-    if args.write:
-        with open(ROOT / "benchmarks" / "RESULTS_study.md", "a") as f:
-            f.write("\n" + text + "\n")
-    return 0
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -43,14 +43,13 @@ RUN_KEYS = ("out", "json", "progress", "resume", "overwrite")  # of a run, not o
 RUN_PATHS = ("out", "json")  # run keys that name files (relative to a config file)
 #: Top-level keys that mean a section key: alias → (section, key).
 ALIASES = {"frequency": ("electrical", "frequency")}
-SECTION_CLASSES = registry.SECTIONS
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _BARE_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_.+-]*\Z")
 
 
 def section_keys(section: str) -> tuple[str, ...]:
     """The accepted keys of a section: the fields of its class."""
-    return tuple(f.name for f in dataclasses.fields(SECTION_CLASSES[section]))
+    return tuple(f.name for f in dataclasses.fields(registry.SECTIONS[section]))
 
 
 def experiment(name: str):

@@ -14,7 +14,7 @@ an output is one entry here.
 An output name carries its unit and, for a component, its axis (DESIGN.md): ``half_force_N`` of
 the ellipsoid is the vector (dimension ``component``), ``axial_m`` a number. :func:`outputs` reads
 an experiment's outputs from its JSON result (:meth:`Result.to_dict`), which is what a study
-records and a fit compares.
+records.
 
 This module imports no solver; :meth:`Experiment.module` imports the experiment.
 """

@@ -138,7 +138,7 @@ def load(study) -> dict:
     if points and any(set(p) != set(points[0]) for p in points):
         raise ValueError("study: every [[points]] table must set the same keys")
     sources = {"[base]": base, "[grid]": grid, "[[points]]": points[0] if points else {}}
-    meant = {name: {_meaning(k) for k in keys} for name, keys in sources.items()}
+    meant = {name: {_meaning(k, experiment) for k in keys} for name, keys in sources.items()}
     for a, b in (("[base]", "[grid]"), ("[base]", "[[points]]"), ("[grid]", "[[points]]")):
         if meant[a] & meant[b]:
             raise ValueError(f"study: {', '.join(sorted(meant[a] & meant[b]))} set both in {a} "
@@ -163,10 +163,14 @@ def load(study) -> dict:
             "outputs": tuple(outputs), "description": study.get("description", "")}
 
 
-def _meaning(key: str) -> str:
-    """The dotted key that `key` means (an alias as its section key)."""
-    alias = configuration.ALIASES.get(key)
-    return ".".join(alias) if alias else key
+def _meaning(key: str, experiment: str) -> str:
+    """The dotted key that `key` means for `experiment` (an alias as its section key, by the
+    configuration's own rule, :func:`rbc_ngs.config.normalise`)."""
+    try:
+        normalised = configuration.normalise({key: None}, experiment, check=False)
+    except ValueError:  # an unknown key: load() reports it
+        return key
+    return next(iter(configuration.flatten(normalised)), key)
 
 
 def expand(study: dict) -> list[dict]:
@@ -200,8 +204,7 @@ def point_hash(experiment: str, config: dict) -> str:
     configuration that does not validate (it will be a failed point) is identified by its
     canonical dotted form."""
     try:
-        settings = configuration.make_settings(experiment, configuration.nest(
-            configuration.flatten(config)))
+        settings = configuration.make_settings(experiment, config)
     except ValueError:
         return configuration.identity(experiment, "invalid", configuration.flatten(config))
     return configuration.identity(experiment, settings)
@@ -482,7 +485,6 @@ def assemble(study: dict, points: list, records: list):
             dataset[name].attrs.update(_attributes(name, e.name))
     dataset["seconds"].attrs.update(units="s", long_name="wall time of the point")
     absent = [n for n in study["outputs"] if n not in present]
-    dataset = dataset.drop_vars([n for n in absent if n in dataset])
     point_dims = list(study["grid"]) + (["point"] if study["points"] else [])
     dataset = dataset.transpose(*point_dims, ...)
     dataset.attrs.update(experiment=e.name, description=study["description"],
@@ -585,6 +587,11 @@ def main(argv: list[str]) -> int:
     except ValueError as exc:
         print(f"rbc-ngs: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # e.g. a full disk: the finished points' records are kept
+        print(f"rbc-ngs: failed: cannot write to {args.out}: {exc.strerror or exc} (the "
+              "finished points' records are kept; run the study again to resume)",
+              file=sys.stderr)
+        return 1
     print(summary(dataset, args.out))
     return 1 if dataset.attrs["failed"] else 0
 

@@ -23,10 +23,6 @@ class Quantity:
         """The unit as a name suffix: ``V/m`` → ``V_per_m``, ``m^2`` → ``m2`` (empty for 1)."""
         return "" if self.unit == "1" else self.unit.replace("/", "_per_").replace("^", "")
 
-    def axis(self) -> str:
-        """``label (unit)``, for a figure axis."""
-        return self.label if self.unit == "1" else f"{self.label} ({self.unit})"
-
 
 def option(default, unit: str, label: str):
     """A dataclass field with a unit and a label (``dataclasses.field`` metadata)."""

@@ -74,4 +74,7 @@ def main(pytest_args: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    try:
+        sys.exit(main(sys.argv[1:]))
+    except RuntimeError as exc:  # the probe found no usable OpenBLAS: say so in one line
+        sys.exit(f"tests/kernels.py: {exc}")

@@ -368,3 +368,25 @@ def test_records_written_before_point_identities_resume(client, tmp_path):
     assert again.attrs["skipped"] == 2
     np.testing.assert_array_equal(first["half_force_N"].values, again["half_force_N"].values)
     assert not list((tmp_path / "points").glob("old*.json"))
+
+
+def test_cli_outputs_that_cannot_be_written_are_one_line_and_exit_1(tmp_path, monkeypatch,
+                                                                    capsys):
+    """A full disk while study.nc is written: one line, exit 1, the point records kept."""
+    def full_disk(dataset, out):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(study, "write_outputs", full_disk)
+    monkeypatch.setattr(study, "run_config", dipole_runner)
+    path = tmp_path / "s.toml"
+    path.write_text('experiment = "ellipsoid"\n[grid]\nfrequency = [1e6]\n')
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:
+        status = cli.main(["study", str(path), "--scheduler", cluster.scheduler_address,
+                           "--out", str(tmp_path / "out"), "--no-progress"])
+    assert status == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "No space left on device" in err[0] and "resume" in err[0]
+    assert len(list((tmp_path / "out" / "points").glob("*.json"))) == 1

@@ -284,7 +284,7 @@ class _Solver:
             raise _SubstepFailed("non-finite Newton correction")
         return delta
 
-    def line_search(self, u0, delta, r0, res0, f_ext, pi0, roundoff0):
+    def line_search(self, u0, delta, r0, res0, f_ext, pi0, roundoff0, at_roundoff):
         """Backtracking along δu; returns (accepted step, new state, Π, Π_ε, residual norm,
         residual) or raises :class:`_SubstepFailed`.
 
@@ -292,7 +292,7 @@ class _Solver:
         Π cannot resolve the step (|Π(α) − Π(0)| ≤ Π_ε: under loads of 1e-10 of the stiffness Π
         ~ 1e-20 J is the difference of much larger rounded terms), when the reduced residual
         decreases by the same fraction c (not by a rounding difference) or is at its round-off
-        r_ε. An inadmissible state (Π = +inf) is rejected.
+        `at_roundoff` (r_ε). An inadmissible state (Π = +inf) is rejected.
 
         If δu is not a descent direction, δuᵀ K δu = rᵀδu < 0: the tangent is indefinite (an unstable
         equilibrium, e.g. past a bifurcation of a symmetric path) and δu a direction of negative
@@ -311,8 +311,7 @@ class _Solver:
                     return (alpha * delta, u, pi, roundoff) + self.residual(u, f_ext)
                 if abs(pi - pi0) <= max(roundoff, roundoff0):
                     res, r = self.residual(u, f_ext)
-                    if res <= (1.0 - self.opt.armijo) * res0 or res <= self.force_roundoff + \
-                            ROUNDOFF_FACTOR * EPS * float(np.linalg.norm(self.c.T.T @ f_ext)):
+                    if res <= (1.0 - self.opt.armijo) * res0 or res <= at_roundoff:
                         return alpha * delta, u, pi, roundoff, res, r
             alpha *= 0.5
         raise _SubstepFailed("line search found no admissible decrease of the potential energy "
@@ -341,7 +340,7 @@ class _Solver:
                 delta = self.correction(u, r)
                 try:
                     step, u, pi, roundoff, res, r = self.line_search(u, delta, r, res, f_ext, pi,
-                                                                      roundoff)
+                                                                      roundoff, at_roundoff)
                 except _SubstepFailed:
                     if res <= max(at_roundoff, self.residual_floor):  # stagnated at round-off
                         self.stats.stagnations += 1
