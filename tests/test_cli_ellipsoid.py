@@ -117,14 +117,23 @@ def test_moved_and_remeshed_meshes_are_as_accurate_as_a_direct_mesh(tmp_path, ca
     assert "moved_from" in capsys.readouterr().err
 
 
-def test_moved_meshes_are_within_1_5_times_the_direct_error_on_a_held_out_shape():
-    """Issue 17, point 2: an ellipsoid not used to develop the projection of the moved membrane
-    (benchmarks/RESULTS_ellipsoid.md), meshed with semi-axes 15 % / 9 % / 12 % off and moved onto
-    it (and remeshed), coarse: traction error within 1.5 × that of the directly meshed target."""
+@pytest.mark.parametrize("target, meshed", [
+    ((4.0e-6, 3.5e-6, 2.5e-6), (4.6e-6, 3.2e-6, 2.2e-6)),
+    pytest.param((6.0e-6, 2.5e-6, 1.5e-6), (5.4e-6, 2.8e-6, 1.7e-6), marks=pytest.mark.xfail(
+        strict=True, reason="issue 17 §2, open: a mesh made for a blunter ellipsoid has too few "
+                            "triangles at the target's tips (moved 1.64 × direct at coarse, "
+                            "benchmarks/RESULTS_ellipsoid.md); the projection fixes the shape, "
+                            "not the density")),
+])
+def test_moved_meshes_are_within_1_5_times_the_direct_error_on_a_held_out_shape(target, meshed):
+    """Issue 17, point 2: ellipsoids not used to develop the projection of the moved membrane
+    (benchmarks/RESULTS_ellipsoid.md), meshed with other semi-axes and moved onto the target (and
+    remeshed), coarse: traction error within 1.5 × that of the directly meshed target. Of the
+    held-out shapes, those meshed for a blunter ellipsoid than the target do not meet it yet
+    (the second case, a strict expected failure)."""
     from rbc_ngs.experiments.ellipsoid import Settings, simulate
 
-    base = dict(semi_axes=(4.0e-6, 3.5e-6, 2.5e-6), field=1e5, frequency=2e6, bc="exact")
-    meshed = (4.6e-6, 3.2e-6, 2.2e-6)
+    base = dict(semi_axes=target, field=1e5, frequency=2e6, bc="exact")
     direct = simulate(Settings(**base)).to_dict()["error_traction_l2"]
     for remesh in (False, True):
         r = simulate(Settings(**base, moved_from=meshed, remesh=remesh)).to_dict()
