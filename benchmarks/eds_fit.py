@@ -11,10 +11,11 @@ synthetic 34 kV/m electro-deformation spectrum, and what the simplified analysis
    reference row; Gaussian noise of σ = 0.05 µm on every diameter (seed :data:`SEED`) and error
    columns of 0.05 µm. Written to ``eds_fit_spectrum.csv`` (the noise-free diameters to
    ``eds_fit_truth.json``).
-2. ``--fit``: ``rbc-ngs fit electrodeform --data benchmarks/eds_fit_spectrum.csv --parameters
-   membrane_capacitance shear_modulus sigma_cell --resolution coarse --set coupling=newton
-   --set steps=2 --json benchmarks/eds_fit.json`` from the defaults (Table 1, Table 3), its
-   printed summary to ``eds_fit_summary.txt``.
+2. ``--fit [--workers N]``: ``rbc-ngs fit electrodeform --data benchmarks/eds_fit_spectrum.csv
+   --parameters membrane_capacitance shear_modulus sigma_cell --resolution coarse --set
+   coupling=newton --set steps=2 --workers N --cache benchmarks/eds_fit_runs --json
+   benchmarks/eds_fit.json`` from the defaults (Table 1, Table 3), its printed summary to
+   ``eds_fit_summary.txt``; stopped and run again, it resumes from the cached runs.
 3. ``--simplified``: the comparison model (:mod:`rbc_ngs.simplified_eds`) fitted to the same CSV;
    ``eds_fit_simplified.json``.
 
@@ -40,6 +41,7 @@ TRUTH_JSON = HERE / "eds_fit_truth.json"
 FIT_JSON = HERE / "eds_fit.json"
 SUMMARY = HERE / "eds_fit_summary.txt"
 SIMPLIFIED_JSON = HERE / "eds_fit_simplified.json"
+RUNS = HERE / "eds_fit_runs"      # the fit's forward runs (rbc-ngs fit --cache)
 NAMES = ("membrane_capacitance", "shear_modulus", "sigma_cell")
 VOLTAGE = 0.68          # V: 34 kV/m over the 20 µm gap
 NOISE = 0.05e-6         # m, σ of every diameter
@@ -101,16 +103,18 @@ def make_data() -> None:
     print(f"data: {f.size} frequencies in {seconds:.1f} s -> {SPECTRUM}")
 
 
-def run_fit() -> None:
-    """``rbc-ngs fit electrodeform`` on the spectrum (the CLI, one process), its summary kept."""
+def run_fit(workers: int) -> None:
+    """``rbc-ngs fit electrodeform`` on the spectrum (the CLI on `workers` processes), its forward
+    runs kept in :data:`RUNS` (a stopped fit run again resumes from them), its summary kept."""
     command = [sys.executable, "-m", "rbc_ngs.cli", "fit", "electrodeform", "--data",
-               str(SPECTRUM), "--parameters", *NAMES, *CLI_SETS, "--json", str(FIT_JSON)]
+               str(SPECTRUM), "--parameters", *NAMES, *CLI_SETS, "--workers", str(workers),
+               "--cache", str(RUNS), "--json", str(FIT_JSON)]
     t0 = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True)
+    done = subprocess.run(command, stdout=subprocess.PIPE, text=True)  # progress on stderr
     seconds = time.perf_counter() - t0
-    print(done.stdout, done.stderr, sep="\n")
-    SUMMARY.write_text(done.stdout + (f"\nstderr:\n{done.stderr}" if done.stderr else "")
-                       + f"\n(process wall time {seconds:.1f} s)\n")
+    print(done.stdout)
+    SUMMARY.write_text(done.stdout + f"\n(process wall time {seconds:.1f} s, {workers} workers; "
+                       f"forward runs cached in {RUNS.relative_to(HERE.parent)})\n")
     if done.returncode != 0:
         raise SystemExit(f"fit failed with exit status {done.returncode}")
 
@@ -235,12 +239,13 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", action="store_true", help="make the synthetic spectrum")
     parser.add_argument("--fit", action="store_true", help="run rbc-ngs fit on it")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes of --fit")
     parser.add_argument("--simplified", action="store_true", help="fit the comparison model")
     args = parser.parse_args(argv)
     if args.data:
         make_data()
     if args.fit:
-        run_fit()
+        run_fit(args.workers)
     if args.simplified:
         run_simplified()
     text = report()

@@ -55,7 +55,7 @@ def warm_cluster(workers: int):
     from distributed import Client
 
     start = time.perf_counter()
-    cluster = study._cluster(workers, 1)
+    cluster = study.local_cluster(workers, 1)
     client = Client(cluster)
     client.run(_import_heavy_modules)
     return cluster, client, time.perf_counter() - start

@@ -67,14 +67,18 @@ profile of the misfit χ² over ϑ̂ ± 3 se. The coverage of the intervals is m
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
+import json
 import math
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from . import __version__
 from .geometry import diameters
 from .params import ElectricalParameters, MembraneParameters
 
@@ -587,6 +591,7 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
                                     "values": [parameters[0].from_fitted(g) for g in grid],
                                     "chi2": chi2}
     result["forward_solves"] = forward.solves
+    result["forward_runs_from_cache"] = getattr(forward, "cached", 0)
     result["wall_time_s"] = time.perf_counter() - t0
     return FitResult(plain(result))
 
@@ -722,12 +727,16 @@ class ElectrodeformForward:
     differences of step `step` in the fitted variables (only at the optimiser's accepted points),
     the runs mapped on a dask.distributed `client` when given (as the study engine's tasks,
     :func:`rbc_ngs.study.run_point`). The fixed-point `tolerance` defaults to 1e-6 so that the
-    differences are not swamped by the iteration error."""
+    differences are not swamped by the iteration error. `cache`: a folder where each finished run
+    is kept (``<identity>.json``, :meth:`_key`) and found again, so that a fit stopped by an
+    interrupt or a crash and run again with the same cache replays the runs it had done (the
+    optimiser is deterministic) instead of repeating them; runs of another package version are
+    not used. `progress`: a line on stderr per finished run."""
 
     jacobian_method = "finite differences (forward, n_params runs per frequency, accepted points)"
 
     def __init__(self, measurement: Measurement, parameters, membrane, electrical, base: dict,
-                 client=None, step=1e-3):
+                 client=None, step=1e-3, cache=None, progress: bool = False):
         self.measurement = measurement
         self.parameters = parameters
         self.membrane, self.electrical = membrane, electrical
@@ -740,7 +749,9 @@ class ElectrodeformForward:
                      else measurement.frequency == f for f in self.frequencies]
         self.client = client
         self.step = float(step)
-        self.solves = 0
+        self.cache = None if cache is None else Path(cache)
+        self.progress = progress
+        self.solves = self.cached = 0   # runs made, runs found in the cache
         self._last = None   # (fitted, prediction)
 
     def _config(self, fitted, frequency) -> dict:
@@ -779,24 +790,69 @@ class ElectrodeformForward:
 
     def _evaluate(self, points) -> list[np.ndarray]:
         """The predicted observations at each of the fitted points `points` (one coupled run per
-        point and frequency, mapped on the client when given)."""
-        from . import config
-
+        point and frequency: from the cache, else run)."""
         configs, stops = zip(*(run for p in points for run in self.runs(p)))
-        if self.client is not None:  # the study engine's task: one thread per worker
-            from .study import run_point
+        keys = [self._key(c, v) for c, v in zip(configs, stops)]
+        results = [self._cached(k) for k in keys]
+        todo = [i for i, r in enumerate(results) if r is None]
+        self.cached += len(results) - len(todo)
+        for done, (i, result) in enumerate(self._run_each(todo, configs, stops), start=1):
+            results[i] = {"reference_diameters_m": result["reference_diameters_m"],
+                          "steps": result["steps"]}
+            self.solves += 1
+            if self.cache is not None:
+                from .io import write_json
 
-            records = self.client.gather(self.client.map(
-                run_point, ["electrodeform"] * len(configs), configs, stops, pure=False))
-            failed = [r["error"] for r in records if r["status"] != "ok"]
-            if failed:
-                raise RuntimeError(f"electrodeform forward run failed: {failed[0]}")
-            results = [r["result"] for r in records]
-        else:
-            results = [config.run("electrodeform", c, stops=v) for c, v in zip(configs, stops)]
-        self.solves += len(configs)
+                write_json(self.cache / f"{keys[i]}.json", {
+                    "version": __version__, "config": configs[i], "stops": stops[i],
+                    "result": results[i]})
+            if self.progress:
+                frequency = self.frequencies[i % len(self.frequencies)]
+                print(f"fit: forward run {done}/{len(todo)} of this evaluation done ({frequency:.4g}"
+                      f" Hz; {self.solves} run, {self.cached} from the cache in all)",
+                      file=sys.stderr, flush=True)
         nf = len(self.frequencies)
         return [self._predict(results[i * nf:(i + 1) * nf]) for i in range(len(points))]
+
+    def _run_each(self, todo, configs, stops):
+        """(index, result) of the coupled runs `todo` (indices into `configs`, `stops`) as they
+        finish: mapped on the client when given (the study engine's tasks), else one by one."""
+        from . import config
+
+        if self.client is None:
+            for i in todo:
+                yield i, config.run("electrodeform", configs[i], stops=stops[i])
+            return
+        from distributed import as_completed
+
+        from .study import run_point
+
+        futures = {self.client.submit(run_point, "electrodeform", configs[i], stops[i],
+                                      pure=False): i for i in todo}
+        for future in as_completed(futures):
+            record = future.result()
+            if record["status"] != "ok":
+                raise RuntimeError(f"electrodeform forward run failed: {record['error']}")
+            yield futures[future], record["result"]
+
+    @staticmethod
+    def _key(config: dict, stops) -> str:
+        """A run's identity: that of its settings (:func:`rbc_ngs.study.point_hash`) and stops."""
+        from .config import identity
+        from .study import point_hash
+
+        return identity(point_hash("electrodeform", config), [float(v) for v in stops])
+
+    def _cached(self, key: str) -> dict | None:
+        """The cached result of the run `key`, or None (no cache, not there, unreadable or of
+        another package version)."""
+        if self.cache is None:
+            return None
+        try:
+            record = json.loads((self.cache / f"{key}.json").read_text())
+        except (OSError, json.JSONDecodeError):
+            return None
+        return record["result"] if record.get("version") == __version__ else None
 
     def predict(self, fitted) -> np.ndarray:
         """The predicted observations at the fitted variables `fitted`."""
@@ -817,11 +873,13 @@ class ElectrodeformForward:
 
 # ------------------------------------------------------------------------------------ CLI, output
 def run_fit(experiment: str, data, parameters, *, bounds: dict | None = None,
-            config: dict | None = None, client=None, profile: bool = True) -> FitResult:
+            config: dict | None = None, client=None, profile: bool = True, cache=None,
+            progress: bool = False) -> FitResult:
     """Fit `parameters` (names) of `experiment` to the CSV `data`. `config`: the experiment's
     configuration (:mod:`rbc_ngs.config`; ``force_max`` defaults to the largest measured force);
-    `client`: a dask.distributed client for the finite-difference runs of electrodeform. n ≤ k
-    is refused before any forward run."""
+    `client`, `cache`, `progress`: the electrodeform forward runs' dask.distributed client, cache
+    folder and progress lines (:class:`ElectrodeformForward`). n ≤ k is refused before any
+    forward run."""
     from . import config as configuration
 
     measurement = read_data(data, experiment)
@@ -838,7 +896,8 @@ def run_fit(experiment: str, data, parameters, *, bounds: dict | None = None,
     elif experiment == "tweezers":
         forward = TweezersForward(measurement, pars, settings)
     else:
-        forward = ElectrodeformForward(measurement, pars, settings.membrane, electrical, base, client)
+        forward = ElectrodeformForward(measurement, pars, settings.membrane, electrical, base,
+                                       client, cache=cache, progress=progress)
     result = fit(forward, measurement, pars, profile=profile)
     return FitResult(result.data | {"inputs": configuration.plain({
         "data": str(data), "parameters": list(parameters), "bounds": bounds or {},
@@ -891,6 +950,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--bounds", nargs="+", metavar="NAME=LO:HI",
                         help="bounds of fitted parameters, SI")
     parser.add_argument("--resolution", help="mesh resolution of the experiment")
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="electrodeform: run the forward runs on N local worker processes "
+                             "(default 1: in this process)")
+    parser.add_argument("--cache", metavar="DIR",
+                        help="electrodeform: keep every forward run in DIR and reuse the ones "
+                             "there (a stopped fit run again with the same DIR resumes)")
 
 
 def run(args) -> dict:
@@ -901,8 +966,22 @@ def run(args) -> dict:
     flags = {"resolution": args.resolution} if getattr(args, "resolution", None) else {}
     config = configuration.layered(args.experiment, file=getattr(args, "config", None),
                                    flags=flags, sets=getattr(args, "set", None) or ())
-    result = run_fit(args.experiment, args.data, args.parameters,
-                     bounds=_parse_bounds(getattr(args, "bounds", None)), config=config).to_dict()
+    workers, cache = getattr(args, "workers", None), getattr(args, "cache", None)
+    if args.experiment != "electrodeform" and (workers is not None or cache is not None):
+        raise ValueError("--workers and --cache are options of electrodeform fits")
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be ≥ 1, not {workers}")
+    options = dict(bounds=_parse_bounds(getattr(args, "bounds", None)), config=config,
+                   cache=cache, progress=True)
+    with contextlib.ExitStack() as stack:
+        if workers is not None and workers > 1:
+            from distributed import Client
+
+            from .study import local_cluster
+
+            options["client"] = stack.enter_context(Client(stack.enter_context(
+                local_cluster(workers, 1))))
+        result = run_fit(args.experiment, args.data, args.parameters, **options).to_dict()
     if getattr(args, "out", None):
         write_outputs(result, args.out)
     return result

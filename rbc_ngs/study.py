@@ -295,7 +295,7 @@ def _read_record(path: Path, point: dict, experiment: str, outputs) -> dict | No
     return record
 
 
-def _cluster(workers, threads_per_worker):
+def local_cluster(workers, threads_per_worker):
     """A LocalCluster of `workers` processes, each running one task at a time with
     `threads_per_worker` threads for NGSolve, BLAS and numba: the thread variables of the
     numerical libraries set in each worker's environment before it starts (Dask's own thread
@@ -404,7 +404,7 @@ def _client(scheduler, workers, threads_per_worker):
         with Client(scheduler) as client:
             yield client
         return
-    with _cluster(workers or os.cpu_count() or 1, threads_per_worker) as cluster, \
+    with local_cluster(workers or os.cpu_count() or 1, threads_per_worker) as cluster, \
             Client(cluster) as client:
         yield client
 

@@ -537,3 +537,67 @@ def test_recovery_fit_wiring_on_a_surrogate_run(tmp_path, monkeypatch):
     assert stops.tolist() == times[1:]
     assert np.array_equal(grid, Loading(kind="step").grid(inverse.GRID_POINTS))
     assert r["data"]["timed"] and r["jacobian"].startswith("finite differences")
+
+
+def test_electrodeform_forward_runs_are_kept_in_the_cache_and_reused(tmp_path, monkeypatch, capsys):
+    """With a cache folder every finished forward run is stored and a second forward model (a fit
+    run again) makes no run it finds there; a record of another package version is run again."""
+    from rbc_ngs import config
+
+    made = []
+
+    def fake_run(experiment, cfg, stops, **options):
+        made.append(cfg["electrical"]["frequency"])
+        c = cfg["electrical"]["membrane_capacitance"]
+        return {"reference_diameters_m": [8e-6, 8e-6, 2e-6],
+                "steps": [{"voltage_V": v, "axial_m": 8e-6 + c * 1e-5 * v**2} for v in stops]}
+
+    monkeypatch.setattr(config, "run", fake_run)
+    data = inverse.Measurement("electrodeform", np.array([1.0, 2.0, 1.5]),
+                               np.array([1e5, 1e5, 1e6]), {"axial": np.zeros(3)}, None,
+                               {"axial": 0.0})
+    P, E = MembraneParameters(), ElectricalParameters()
+    pars = inverse.make_parameters("electrodeform", ["membrane_capacitance"], P, E)
+
+    def forward():
+        return inverse.ElectrodeformForward(data, pars, P, E, {"resolution": "coarse"},
+                                            cache=tmp_path / "cache", progress=True)
+
+    x = np.log([2e-2])
+    first = forward()
+    prediction, jacobian = first.predict(x), first.jacobian(x)
+    assert (first.solves, first.cached, len(made)) == (4, 0, 4)
+    assert "fit: forward run 2/2 of this evaluation done" in capsys.readouterr().err
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 4
+    again = forward()
+    assert again.predict(x) == pytest.approx(prediction, rel=1e-15)
+    assert again.jacobian(x) == pytest.approx(jacobian, rel=1e-12)
+    assert (again.solves, again.cached, len(made)) == (0, 4, 4)
+    from distributed import Client
+
+    with Client(processes=False, n_workers=1, threads_per_worker=1,
+                dashboard_address=None) as client:  # the --workers path, in this process
+        mapped = forward()
+        mapped.client, mapped.cache = client, None
+        assert mapped.predict(x) == pytest.approx(prediction, rel=1e-15)
+        assert mapped.jacobian(x) == pytest.approx(jacobian, rel=1e-12)
+    assert (mapped.solves, len(made)) == (4, 8)
+    record = next((tmp_path / "cache").glob("*.json"))
+    record.write_text(record.read_text().replace(f'"{inverse.__version__}"', '"0.0.0"'))
+    third = forward()
+    third.predict(x), third.jacobian(x)
+    assert (third.solves, third.cached) == (1, 3)
+
+
+def test_workers_and_cache_are_electrodeform_options(tmp_path, capsys):
+    from rbc_ngs.cli import main
+
+    data = tmp_path / "d.csv"
+    data.write_text("force_pN,axial_um\n0,7.8\n20,9.0\n40,10.0\n")
+    for extra in (["--workers", "2"], ["--cache", str(tmp_path / "c")]):
+        assert main(["fit", "tweezers", "--data", str(data), "--parameters", "shear_modulus",
+                     *extra]) == 2
+        assert "electrodeform" in capsys.readouterr().err
+    assert main(["fit", "electrodeform", "--data", str(data), "--parameters",
+                 "membrane_capacitance", "--workers", "0"]) == 2
+    assert "--workers must be" in capsys.readouterr().err
