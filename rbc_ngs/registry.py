@@ -65,7 +65,7 @@ class Experiment:
         """The step dimension of `result`: ``time_s`` for a time-dependent run (its steps carry
         their times), else the experiment's load-step key."""
         steps = result.get("steps") or [{}]
-        return "time_s" if self.step is not None and "time_s" in steps[0] else self.step
+        return "time_s" if "time_s" in steps[0] else self.step
 
     def output(self, name: str) -> Output:
         """The output `name` (ValueError naming the accepted ones)."""
@@ -170,25 +170,34 @@ def quantity(key: str, settings=None) -> Quantity:
 def outputs(name: str, result: dict, names=None) -> dict:
     """The outputs `names` (default: every registered one) of experiment `name` read from its
     JSON result: a top-level entry, else the last step's entry, else a derived quantity of the
-    last step — ``axial_stretch`` (axial diameter / the reference's) and ``deformation_index``
-    ((axial − transverse)/(axial + transverse)); for an experiment with a load-step key, the
-    list over its ``steps``. Names the result does not hold are left out."""
+    last step (:func:`_step_value`); for a result with a step dimension
+    (:meth:`Experiment.step_key`: the load steps of tweezers, the times of a time-dependent run),
+    the list over its ``steps``. Names the result does not hold are left out."""
     e = experiment(name)
     steps = result.get("steps") or []
-    last = steps[-1] if steps else {}
+    per_step = e.step_key(result) is not None
     values = {}
     for output in e.outputs if names is None else [e.output(n) for n in names]:
         key = output.name
-        if e.step is not None:
-            if steps and key in steps[0]:
-                values[key] = [step[key] for step in steps]
+        if per_step:
+            series = [_step_value(key, step, result) for step in steps]
+            if series and series[0] is not None:
+                values[key] = series
         elif key in result:
             values[key] = result[key]
-        elif key in last:
-            values[key] = last[key]
-        elif key == "axial_stretch" and "axial_m" in last and "reference_diameters_m" in result:
-            values[key] = last["axial_m"] / result["reference_diameters_m"][0]
-        elif key == "deformation_index" and "axial_m" in last and "transverse_m" in last:
-            values[key] = (last["axial_m"] - last["transverse_m"]) / \
-                (last["axial_m"] + last["transverse_m"])
+        elif (value := _step_value(key, steps[-1] if steps else {}, result)) is not None:
+            values[key] = value
     return values
+
+
+def _step_value(key: str, step: dict, result: dict):
+    """Output `key` of one step: its entry, or the derived ``axial_stretch`` (axial diameter /
+    the reference's) or ``deformation_index`` ((axial − transverse)/(axial + transverse)); None
+    when the step has neither."""
+    if key in step:
+        return step[key]
+    if key == "axial_stretch" and "axial_m" in step and "reference_diameters_m" in result:
+        return step["axial_m"] / result["reference_diameters_m"][0]
+    if key == "deformation_index" and "axial_m" in step and "transverse_m" in step:
+        return (step["axial_m"] - step["transverse_m"]) / (step["axial_m"] + step["transverse_m"])
+    return None

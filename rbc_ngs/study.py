@@ -29,7 +29,9 @@ its error message and the study goes on. Results:
 
 - ``OUT/study.nc`` (h5netcdf): one dimension per grid key (coordinate with a ``units`` attribute),
   ``point`` for ``[[points]]``, ``component`` (x, y, z) for vector outputs, ``force_N`` for the
-  per-load-step outputs of tweezers (``time_s`` for a time-dependent ``[loading]``); one variable per output (``units`` attribute), ``status``
+  per-load-step outputs of tweezers and ``voltage_V`` of electrodeform (``time_s`` for a
+  time-dependent ``[loading]``: the loading's fixed grid of :data:`TIME_POINTS` times per phase,
+  at which every point's run stops, :func:`time_stops`); one variable per output (``units`` attribute), ``status``
   (``ok``/``failed``), ``error`` and ``seconds`` (the point's own wall time on its worker);
 - ``OUT/study.csv``: one row per point (per point and load step for tweezers): the grid keys, the
   outputs (vectors as ``NAME_x``, ``NAME_y``, ``NAME_z``), ``status``, ``error``, ``seconds``;
@@ -231,6 +233,9 @@ def run_config(experiment: str, config: dict, stops=None) -> dict:
     return configuration.run(experiment, config, out=None, progress=False, stops=stops)
 
 
+#: The output times per phase of a time-dependent point (:func:`time_stops`): the states between
+#: them (the adaptive steps) stay in the point's record, study.nc and study.csv hold these.
+TIME_POINTS = 16
 _ONE_TASK = threading.Lock()  # one point at a time in a process: they share its mesh cache
 
 
@@ -418,8 +423,10 @@ def _collect(client, study, points, todo, records, out, bar, **options) -> None:
 
     from .io import write_json
 
-    futures = {client.submit(run_point, study["experiment"], points[i]["config"], **options,
-                             key=f"point-{points[i]['hash']}", pure=False): i for i in todo}
+    e = study["experiment"]
+    futures = {client.submit(run_point, e, points[i]["config"], time_stops(e, points[i]["config"]),
+                             **options, key=f"point-{points[i]['hash']}", pure=False): i
+               for i in todo}
     for future in as_completed(futures):
         i = futures[future]
         try:
@@ -478,6 +485,9 @@ def _point_dataset(study: dict, point: dict, record: dict):
     if record["status"] == "ok":
         result = record["result"]
         step = e.step_key(result)
+        if step == "time_s":  # the states at the output times, the same for every point
+            result = dict(result, steps=_at_times(result["steps"],
+                                                  time_stops(e.name, record["config"])))
         if step is not None:
             coords[step] = (step, np.asarray([s[step] for s in result["steps"]], float))
         for name, value in registry.outputs(e.name, result, study["outputs"]).items():
@@ -488,6 +498,25 @@ def _point_dataset(study: dict, point: dict, record: dict):
         if any(e.output(n).vector for n in study["outputs"]):
             coords["component"] = ("component", np.asarray(COMPONENTS, dtype=object))
     return xr.Dataset(data, coords=coords)
+
+
+def time_stops(experiment: str, config: dict) -> np.ndarray | None:
+    """The output times (s) of a time-dependent point: its loading's fixed grid of
+    :data:`TIME_POINTS` per phase (:meth:`rbc_ngs.loading.Loading.grid`), at which the run stops;
+    None for a static point or one that does not validate."""
+    try:
+        settings = configuration.make_settings(experiment, config)
+    except ValueError:
+        return None
+    loading = getattr(settings, "loading", None)
+    return loading.grid(TIME_POINTS) if loading is not None and loading.time_dependent else None
+
+
+def _at_times(steps: list, times) -> list:
+    """The `steps` at the output `times` (all of them when there are none)."""
+    if times is None:
+        return steps
+    return [s for s in steps if np.isclose(s["time_s"], times, rtol=1e-12, atol=0.0).any()]
 
 
 def assemble(study: dict, points: list, records: list):

@@ -370,18 +370,51 @@ def test_time_dependent_tweezers_points_have_time_as_their_step_dimension(client
     ds = study.run(s, client, out=tmp_path, runner=creep_runner)
     assert ds["axial_m"].dims == ("membrane.shear_viscosity", "time_s")
     assert ds["time_s"].attrs["units"] == "s"
-    late = ds["axial_m"].sel(time_s=0.2)
+    times = ds["time_s"].values
+    late = ds["axial_m"].sel(time_s=times[times < 0.25].max())
     assert float(late[0]) > float(late[1])  # the stiffer dashpot creeps less
     with open(tmp_path / "study.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 2 * 3 and "time_s" in rows[0]
+    assert len(rows) == 2 * len(times) and "time_s" in rows[0]
 
 
-def creep_runner(experiment, config):
-    """A stand-in time-dependent tweezers result: creep 1 - exp(-t eta0/eta) at t = 0, 0.1, 0.2 s."""
+def creep_runner(experiment, config, stops):
+    """A stand-in time-dependent tweezers result: creep 1 - exp(-t eta0/eta) at the output times."""
     rate = 0.5e-6 / configuration.nest(config)["membrane"]["shear_viscosity"] / 0.08
     return {"steps": [{"time_s": t, "force_N": 1e-10, "axial_m": 8e-6 * (2 - np.exp(-t * rate)),
-                       "transverse_m": 7e-6, "polar_m": 2e-6} for t in (0.0, 0.1, 0.2)]}
+                       "transverse_m": 7e-6, "polar_m": 2e-6} for t in stops]}
+
+
+def ask_runner(experiment, config, stops):
+    """A stand-in ASK electro-deformation: states at the `stops` (the study's output times) and at
+    adaptive times between them that depend on the point (as a real run's do)."""
+    settings = configuration.make_settings(experiment, config)
+    period = settings.loading.period_s
+    times = np.union1d(stops, np.linspace(0.0, settings.loading.duration, 7 + int(4 * period)))
+    on = np.array([settings.loading.envelope(t) for t in times])
+    return {"reference_diameters_m": [7.82e-6, 7.82e-6, 2.5e-6],
+            "steps": [{"time_s": t, "voltage_V": 2.5 * np.sqrt(a), "half_force_x_N": 2.5e-10 * a,
+                       "axial_m": 7.82e-6 * (1 + 0.7 * a), "transverse_m": 7.82e-6 * (1 - 0.4 * a),
+                       "polar_m": 2.5e-6} for t, a in zip(times, on)]}
+
+
+def test_time_dependent_electrodeform_points_report_at_the_loadings_output_times(client, tmp_path):
+    """An ASK study over the period: each point's run stops at its loading's fixed output grid
+    (TIME_POINTS per phase), and study.nc keeps the states there — the adaptive steps between
+    them, different for every point, are left out — with time as the step dimension."""
+    s = {"experiment": "electrodeform",
+         "base": {"loading.kind": "ask", "loading.cycles": 1, "loading.duty": 0.5,
+                  "membrane.shear_viscosity": 1e-6},
+         "grid": {"loading.period_s": [1.0, 2.0]},
+         "outputs": ["half_force_x_N", "axial_m", "deformation_index"]}
+    ds = study.run(s, client, out=tmp_path, runner=ask_runner)
+    assert ds["axial_m"].dims == ("loading.period_s", "time_s")
+    for period in (1.0, 2.0):
+        point = ds.sel({"loading.period_s": period}).dropna("time_s", subset=["axial_m"])
+        grid = configuration.make_settings("electrodeform", {
+            **s["base"], "loading.period_s": period}).loading.grid(study.TIME_POINTS)
+        np.testing.assert_allclose(point["time_s"], grid, rtol=1e-12)
+        assert point["deformation_index"].max() > 0.3 and point["deformation_index"].min() == 0.0
 
 
 @pytest.mark.parametrize("earlier", ["no identity", "another identity"])
