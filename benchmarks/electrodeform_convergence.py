@@ -1,0 +1,132 @@
+"""Mesh convergence of the §5.3 end point (issue 21): the 2.5 V half-cell force and diameters at
+four membrane mesh sizes, their observed orders, Richardson-extrapolated values and error estimates.
+
+The levels refine the membrane only — ``membrane_h`` (m) 1.0, 0.5, 0.26 (the paper's) and 0.18
+µm — with everything else at the ``paper`` preset (far-field size 2.5 µm, p = 2, the default
+coupling and tolerance): one parameter refined. netgen grades the membrane mesh by curvature, so
+the triangle count N does not grow as membrane_h⁻² at the coarse levels (1.0 → 0.5 µm: ×1.44); the
+size of a level is therefore N^(−1/2), the mean triangle size up to a constant. Per level the
+coupled run to 2.5 V (8 steps, ``rbc_ngs.config.run``), stored as
+``benchmarks/electrodeform_convergence/h_<membrane_h>.json`` and reused by later invocations
+(``--rerun`` runs them again). For every reported number :func:`rbc_ngs.convergence.estimate` on
+the last three levels: the observed order, f* by Richardson from the two finest and the error
+estimate 1.25 ‖f₄ − f₃‖/(r^p − 1) of the finest (Roache's grid convergence index); the orders of
+the coarser triple beside it show whether the levels are in the asymptotic range.
+
+Writes its section ``## Mesh convergence of the 2.5 V end point`` of
+``benchmarks/RESULTS_electrodeform.md`` (the rest of the page is kept) and prints it.
+
+    python benchmarks/electrodeform_convergence.py [--levels 1e-6 5e-7 2.6e-7 1.8e-7] [--rerun]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from rbc_ngs import config, convergence
+from rbc_ngs.io import write_json
+
+HERE = Path(__file__).resolve().parent
+RUNS = HERE / "electrodeform_convergence"
+RESULTS = HERE / "RESULTS_electrodeform.md"
+HEADING = "## Mesh convergence of the 2.5 V end point"
+LEVELS = (1.0e-6, 0.5e-6, 0.26e-6, 0.18e-6)
+BASE = {"resolution": "paper"}
+#: (result key of the last step, label, scale to the printed unit)
+QUANTITIES = (("half_force_x_N", "F½,x (pN)", 1e12), ("axial_m", "axial (µm)", 1e6),
+              ("transverse_m", "transverse (µm)", 1e6), ("polar_m", "polar (µm)", 1e6))
+
+
+def run_level(membrane_h: float, rerun: bool, tolerance: float | None) -> dict:
+    """The stored result of the level `membrane_h` (at `tolerance`), else its run (stored)."""
+    name = f"h_{membrane_h:.3g}" + ("" if tolerance is None else f"_tol_{tolerance:.0e}")
+    path = RUNS / f"{name}.json"
+    if path.exists() and not rerun:
+        return json.loads(path.read_text())
+    print(f"membrane_h = {membrane_h:.3g} m ...", flush=True)
+    t0 = time.perf_counter()
+    options = {} if tolerance is None else {"tolerance": tolerance}
+    result = config.run("electrodeform", dict(BASE, membrane_h=membrane_h, **options), out=None,
+                        progress=False)
+    result = config.plain(result)
+    result["benchmark_seconds"] = time.perf_counter() - t0
+    write_json(path, result)
+    return result
+
+
+def end_point(result: dict) -> dict:
+    last = result["steps"][-1]
+    return {key: last[key] for key, _, _ in QUANTITIES}
+
+
+def sizes(results) -> list[float]:
+    """The levels' sizes N^(−1/2), N the membrane triangles (module docstring)."""
+    return [r["mesh"]["membrane_triangles"] ** -0.5 for r in results]
+
+
+def table(levels, results) -> list[str]:
+    """The levels' table and the estimate of each number."""
+    h = sizes(results)
+    rows = ["| membrane_h (µm) | membrane triangles | size ratio to the next | electric dofs | "
+            "wall (s) | peak RSS (GiB) | " + " | ".join(label for _, label, _ in QUANTITIES) + " |",
+            "|" + "---|" * (6 + len(QUANTITIES))]
+    for i, (level, r) in enumerate(zip(levels, results)):
+        values = end_point(r)
+        rss = r.get("peak_rss_bytes")
+        ratio = f"{h[i] / h[i + 1]:.2f}" if i + 1 < len(h) else "—"
+        rows.append(f"| {level * 1e6:.3g} | {r['mesh']['membrane_triangles']:,} | {ratio} | "
+                    f"{r['mesh']['electric_ndof']:,} | {r['wall_times_s']['total']:.1f} | "
+                    + (f"{rss / 2**30:.2f}" if rss else "") + " | "
+                    + " | ".join(f"{values[k] * s:.4f}" for k, _, s in QUANTITIES) + " |")
+    rows += ["", "| number | order, levels 1–3 | order, levels 2–4 | Richardson f* | finest "
+             "value ± estimate | estimate / value |", "|---|---|---|---|---|---|"]
+    for key, label, scale in QUANTITIES:
+        f = [end_point(r)[key] * scale for r in results]
+        coarse = convergence.observed_order(h[:3], f[:3]) if len(f) >= 4 else None
+        e = convergence.estimate(h, f)
+        order = "oscillatory" if e.order is None else f"{e.order:.2f}"
+        rows.append(f"| {label} | {'oscillatory' if coarse is None else f'{coarse:.2f}'} | "
+                    f"{order} | {'—' if e.extrapolated is None else f'{e.extrapolated:.4f}'} | "
+                    f"{e.value:.4f} ± {e.error:.4f} | {e.error / abs(e.value):.2e} |")
+    return rows
+
+
+def write_section(section: list[str]) -> None:
+    """Replace this script's section of RESULTS_electrodeform.md (or append it)."""
+    text = RESULTS.read_text() if RESULTS.exists() else ""
+    head, _, rest = text.partition(HEADING)
+    after = rest.find("\n## ") if rest else -1
+    tail = rest[after:] if after >= 0 else ""
+    RESULTS.write_text(head.rstrip("\n") + "\n\n" + "\n".join(section) + "\n" + tail)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--levels", type=float, nargs="+", default=list(LEVELS),
+                        help="membrane_h of the levels (m), coarsest first (at least 3)")
+    parser.add_argument("--rerun", action="store_true", help="run the stored levels again")
+    parser.add_argument("--tolerance", type=float,
+                        help="the fixed-point tolerance δ (default: the experiment's)")
+    args = parser.parse_args(argv)
+    levels = sorted(args.levels, reverse=True)
+    results = [run_level(h, args.rerun, args.tolerance) for h in levels]
+    tol = "" if args.tolerance is None else f" --tolerance {args.tolerance:g}"
+    section = [HEADING, "", "`python benchmarks/electrodeform_convergence.py --levels "
+               + " ".join(f"{h:.3g}" for h in levels) + tol + "`: 2.5 V, 8 potential steps, the "
+               "`paper` preset with only the membrane's mesh size changed (far field 2.5 µm, "
+               "p = 2, default coupling); the runs in `benchmarks/electrodeform_convergence/`. "
+               "Sizes N^(−1/2) (N membrane triangles: netgen grades the coarse meshes by "
+               "curvature). Observed orders (`rbc_ngs.convergence.observed_order`) on the "
+               "coarser and the finer three levels; Richardson from the two finest; the estimate "
+               "is Roache's grid convergence index of the finest level, 1.25 ‖f₄ − f₃‖/(r^p − 1), "
+               "or 1.25 × the largest change of the finest three where they change sign "
+               "(oscillatory).", "",
+               *table(levels, results)]
+    write_section(section)
+    print("\n".join(section))
+
+
+if __name__ == "__main__":
+    main()
