@@ -276,6 +276,29 @@ def test_cli_bad_input_is_one_line_and_exit_2(capsys, tmp_path):
     assert "voltage_max" in capsys.readouterr().err
 
 
+def test_error_estimate_compares_the_run_with_one_at_twice_the_membrane_mesh_size(tiny, capsys):
+    """--error-estimate: the coarser run has fewer membrane triangles, each end-point number's
+    estimate is Roache's two-level one with the assumed order (rbc_ngs.convergence), the summary
+    prints value ± estimate. Refused in one line: a coarser run that is not coarser (the tiny
+    case's 1.5 µm is already the curvature's size), a time-dependent run (before any work)."""
+    with pytest.raises(ValueError, match="no fewer membrane triangles"):
+        electrodeform.estimate_error(Settings(**TINY), tiny[0])
+    settings = Settings(**dict(TINY, membrane_h=0.5e-6, voltage_max=0.5, steps=1))
+    result = run(settings, error_estimate=True)
+    estimates = result["error_estimate"]
+    assert estimates["coarser_membrane_h_m"] == pytest.approx(1e-6)
+    for key in electrodeform.ESTIMATED:
+        e = estimates[key]
+        assert e["value"] == result["steps"][-1][key] and e["sizes"][0] > e["sizes"][1]
+        r, p = e["sizes"][0] / e["sizes"][1], electrodeform.ORDERS[key]
+        assert e["order"] == p and not e["observed"]
+        assert e["error"] == pytest.approx(3 * abs(e["values"][1] - e["values"][0]) / (r**p - 1))
+    assert "discretisation error estimate" in electrodeform._error_line(estimates)
+    assert cli.main(["electrodeform", "--error-estimate", "--set", "loading.kind=step",
+                     "--set", "membrane.shear_viscosity=1e-6"]) == 2
+    assert "--error-estimate" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_paper_resolution_matches_section_5_3():
     """Acceptance (issue 4): at 2.5 V and `paper` resolution, half-cell force 252 pN ± 5 % and

@@ -65,6 +65,15 @@ RESOLUTIONS = {
     "medium": dict(membrane_h=0.5e-6, far_h=4e-6, order=2),
     "paper": dict(membrane_h=0.26e-6, far_h=2.5e-6, order=2),  # 4,144 triangles ≈ 8 × 524
 }
+#: --error-estimate: the membrane mesh size of the coarser run, relative to the run's (the
+#: presets' ratio), the end-point numbers estimated and their orders, assumed: those observed on
+#: the finest three levels (0.5, 0.26, 0.18 µm) of the mesh convergence study
+#: (benchmarks/electrodeform_convergence.py --tolerance 1e-5, RESULTS_electrodeform.md): 2.53 for
+#: the axial, 1.77 for the transverse diameter; the force and the polar extent change sign
+#: between those levels (no order), for them the conservative p = 1.
+COARSER = 2.0
+ESTIMATED = ("half_force_x_N", "axial_m", "transverse_m", "polar_m")
+ORDERS = {"half_force_x_N": 1.0, "axial_m": 2.5, "transverse_m": 1.8, "polar_m": 1.0}
 CHAMBER_MESHES = ("mirrored", "netgen")
 COUPLINGS = ("fixed-point", "newton")  # the solve of a potential step (electrodeform_step)
 PAPER = {"half_force_x_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
@@ -275,8 +284,9 @@ class _Run:
 
 
 def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress: bool = False,
-             resume: bool = False, overwrite: bool = False) -> Result:
-    """Run the experiment; with `out`, checkpoint every converged step to ``out/state.json``.
+             resume: bool = False, overwrite: bool = False, error_estimate: bool = False) -> Result:
+    """Run the experiment; with `out`, checkpoint every converged step to ``out/state.json``;
+    with `error_estimate`, then the run one level coarser (:func:`estimate_error`).
 
     The scheduled potentials are :func:`schedule` (`stops`: potentials, V, at which states are
     wanted besides the quadratic schedule); `on_step(record)` is called with the record of every
@@ -284,16 +294,12 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     the split ones included.
 
     A folder `out` holding the outputs of an earlier run is refused (ValueError) unless `resume`
-    (continue from its checkpoint: the same inputs, except that
-    :data:`~rbc_ngs.experiments.electrodeform_files.SOLVER_CONTROLS` may change) or `overwrite`
-    (its outputs, the files of :data:`~rbc_ngs.experiments.electrodeform_files.OUTPUT_FILES`, are
-    removed first). The folder and the checkpoint are checked before any computation. After a
-    resume the wall times and counts cover the whole run; ``resumed`` tells the part before it.
+    (continue from its checkpoint: the same inputs but :data:`~.electrodeform_files.SOLVER_CONTROLS`)
+    or `overwrite` (its :data:`~.electrodeform_files.OUTPUT_FILES` are removed first), checked
+    before any computation. After a resume the wall times and counts cover the whole run;
+    ``resumed`` tells the part before it.
 
-    A time-dependent ``loading`` (:mod:`~rbc_ngs.experiments.electrodeform_time`) runs in time
-    instead: `stops` are times (s), every accepted time state is a step (its record carries
-    ``time_s``), no checkpoint is written (`resume` is refused) and a step rejected too often
-    raises ConvergenceError with ``.solution`` as below.
+    A time-dependent ``loading`` runs in time instead (:func:`_simulate_in_time`).
 
     A step that still fails after ``max_splits`` splits raises its error
     (:class:`~rbc_ngs.coupling.FixedPointError`, :class:`~rbc_ngs.coupling.MeshQualityError`,
@@ -307,6 +313,8 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     from ..mechanics.newton import ConvergenceError
 
     if settings.loading.time_dependent:
+        if error_estimate:
+            raise ValueError("--error-estimate: only for a static run")
         return _simulate_in_time(settings, stops, on_step, out, progress, resume, overwrite)
     voltages = schedule(settings, stops)
     inputs = files.checkpoint_inputs(settings, None if stops is None else voltages)
@@ -330,14 +338,43 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
         run.finish()
         exc.add_note(run.interruption(len(voltages)))
         raise
-    return run.finish()
+    result = run.finish()
+    if error_estimate:
+        result.data["error_estimate"] = estimate_error(settings, result.data, stops, progress)
+    return result
+
+
+def estimate_error(settings: Settings, result: dict, stops=None, progress: bool = False) -> dict:
+    """The discretisation error of the end point of `result` (the run of `settings`): the same
+    run with the membrane mesh size × :data:`COARSER`, then for each number of
+    :data:`ESTIMATED` Roache's estimate from the two levels with the order of :data:`ORDERS`
+    assumed (:func:`rbc_ngs.convergence.estimate`, safety factor 3), the levels' sizes N^(−1/2)
+    of their membrane triangle counts N: ``{"coarser_membrane_h_m", "coarser_wall_s",
+    key: Estimate.to_dict()}``."""
+    from ..convergence import estimate
+
+    h = COARSER * settings.mesh["membrane_h"]
+    t0 = time.perf_counter()
+    other = simulate(dataclasses.replace(settings, membrane_h=h), stops=stops,
+                     progress=progress).data
+    sizes = [r["mesh"]["membrane_triangles"] ** -0.5 for r in (other, result)]
+    if sizes[0] <= sizes[1]:
+        raise ValueError(f"--error-estimate: the run at membrane_h = {h:.3g} m has no fewer "
+                         "membrane triangles than this one; nothing to compare")
+    out = {"coarser_membrane_h_m": h, "coarser_wall_s": time.perf_counter() - t0}
+    for key in ESTIMATED:
+        values = (other["steps"][-1][key], result["steps"][-1][key])
+        out[key] = estimate(sizes, values, order=ORDERS[key]).to_dict()
+    return out
 
 
 def _simulate_in_time(settings: Settings, stops, on_step, out, progress: bool, resume: bool,
                       overwrite: bool) -> Result:
     """:func:`simulate` of a time-dependent loading: every accepted time state of
     :func:`~rbc_ngs.experiments.electrodeform_time.evolve` is a converged step of the run (its
-    record and VTK file), the outputs written at the end (also of a failed or interrupted run)."""
+    record, carrying ``time_s``, and VTK file), the outputs written at the end (also of a failed
+    or interrupted run). `stops` are times (s); no checkpoint is written (`resume` is refused); a
+    step rejected too often raises ConvergenceError with ``.solution``, as :func:`simulate`."""
     from tqdm.auto import tqdm
 
     from ..mechanics.newton import ConvergenceError
@@ -498,6 +535,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "--max-splits, --max-iterations, --acceleration, --coupling may change)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace the outputs of an earlier run in --out (removes them first)")
+    parser.add_argument("--error-estimate", action="store_true",
+                        help="then the run with the membrane mesh size doubled, and the end "
+                             "point's discretisation error estimated from the two (value ± "
+                             "estimate)")
 
 
 class _RowsOf3(argparse.Action):
@@ -553,9 +594,22 @@ def summary(result: dict) -> str:
                  f"{t['electric']:.1f}, mechanics {t['mechanics']:.1f}, mesh motion "
                  f"{t['motion']:.1f}, transfer {t['transfer']:.1f}, reported fields {t['post']:.1f} "
                  f"(coupling overhead {100 * result['coupling_overhead']:.1f} %)")
+    if "error_estimate" in result:
+        lines.append(_error_line(result["error_estimate"]))
     if result["resumed"] is not None:
         r = result["resumed"]
         lines.append(f"resumed after {r['converged_steps']} converged steps (Ψ = "
                      f"{r['voltage_V']:.4g} V): the wall times and counts include the "
                      f"{r['wall_times_s']['total']:.1f} s before")
     return "\n".join(lines)
+
+
+def _error_line(estimates: dict) -> str:
+    """The summary's line of --error-estimate: each end-point number ± its estimate."""
+    units = {"half_force_x_N": ("F½,x", 1e12, "pN", ".2f"), "axial_m": ("axial", 1e6, "µm", ".4f"),
+             "transverse_m": ("transverse", 1e6, "µm", ".4f"), "polar_m": ("polar", 1e6, "µm", ".4f")}
+    parts = [f"{label} {estimates[k]['value'] * s:{form}} ± {estimates[k]['error'] * s:{form}} {unit}"
+             for k, (label, s, unit, form) in units.items()]
+    return (f"discretisation error estimate (the run at membrane_h = "
+            f"{estimates['coarser_membrane_h_m'] * 1e6:.3g} µm, "
+            f"{estimates['coarser_wall_s']:.0f} s; assumed orders): " + ", ".join(parts))
