@@ -91,15 +91,19 @@ def cold_command(spec: dict, folder: Path, workers: int) -> dict:
     grid = ", ".join(repr(f) for f in spec["grid"]["frequency"])
     toml.write_text(f'experiment = "ellipsoid"\n[base]\nresolution = '
                     f'"{spec["base"]["resolution"]}"\n[grid]\nfrequency = [{grid}]\n')
+    written = folder / "out" / "study.nc"
+    before = written.stat().st_mtime_ns if written.exists() else None
     start = time.perf_counter()
     subprocess.run([sys.executable, "-m", "rbc_ngs.cli", "study", str(toml), "--out",
                     str(folder / "out"), "--workers", str(workers), "--no-progress"],
                    check=True, capture_output=True)
     wall = time.perf_counter() - start
-    with xr.open_dataset(folder / "out" / "study.nc", engine="h5netcdf") as ds:
+    with xr.open_dataset(written, engine="h5netcdf") as ds:
         phases = {k: float(ds.attrs.get(k, math.nan)) for k in PHASES}
         mean = float(np.nanmean(ds["seconds"].values))
-    rest = wall - sum(phases.values())  # process start, imports, reading, writing the outputs
+    if written.stat().st_mtime_ns == before:  # a resume that found its outputs current: the
+        phases = dict.fromkeys(PHASES, math.nan)  # recorded phases are the first run's
+    rest = wall - sum(v for v in phases.values() if not math.isnan(v))  # process, imports, I/O
     return {"workers": workers, "wall": wall, "mean_point": mean, **phases, "rest": rest}
 
 
@@ -119,7 +123,8 @@ def cold(args, spec) -> str:
     for i, r in enumerate(rows + [resumed]):
         name = "resume of the last 1-worker run" if i == len(rows) else f"pair {i // 2 + 1}"
         lines.append(f"| {name} | {r['workers']} | {r['wall']:.1f} | {r['mean_point']:.2f} | "
-                     + " | ".join(f"{r[k]:.1f}" for k in (*PHASES, "rest")) + " |")
+                     + " | ".join("—" if math.isnan(r[k]) else f"{r[k]:.1f}"
+                                  for k in (*PHASES, "rest")) + " |")
     ratios = [a["wall"] / b["wall"] for a, b in zip(
         [r for r in rows if r["workers"] == 1], [r for r in rows if r["workers"] == 2])]
     lines += ["", f"- wall 1 worker / 2 workers per pair: "
