@@ -13,7 +13,8 @@ kinds:
 The start (t = 0) is the unloaded state, a(0) = 0. The envelope is continuous between its
 breakpoints (:meth:`Loading.breakpoints`: the start, every jump, the end) and left-continuous at
 them: its value at a breakpoint is that of the phase that ends there. The time integration
-(:mod:`rbc_ngs.mechanics.dynamics`, `scheme`, `time_tolerance`) lands on every breakpoint.
+(:mod:`rbc_ngs.mechanics.dynamics`, `scheme`, `time_tolerance`, `error_measure`: the local error
+on the displacements or on the viscous strains) lands on every breakpoint.
 """
 from __future__ import annotations
 
@@ -27,6 +28,8 @@ from .units import option
 
 KINDS = ("static", "step", "ask", "sine")
 SCHEMES = ("bdf2", "euler")
+#: What the time integration's local error is measured on (rbc_ngs.mechanics.dynamics).
+MEASURES = ("displacement", "strain")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,6 +45,7 @@ class Loading:
     low: float = option(0.0, "1", "off-phase load fraction")
     time_tolerance: float = option(1e-3, "1", "time tolerance")
     scheme: str = "bdf2"
+    error_measure: str = "displacement"
 
     def __post_init__(self):
         def put(name, value):
@@ -57,6 +61,7 @@ class Loading:
         put("time_tolerance", checks.real("time_tolerance", self.time_tolerance, 0.0, 1.0,
                                           low_open=True, high_open=True))
         checks.choice("scheme", self.scheme, SCHEMES)
+        checks.choice("error_measure", self.error_measure, MEASURES)
 
     @property
     def time_dependent(self) -> bool:

@@ -42,14 +42,16 @@ def _hold_release(t):
     return 1.0 if 0 < t <= 6 * TC else 0.0
 
 
-@pytest.mark.parametrize("scheme, tolerance", [("euler", 1e-5), ("bdf2", 1e-4)])
-def test_creep_and_recovery_are_the_exponential_of_t_c(scheme, tolerance):
+@pytest.mark.parametrize("scheme, tolerance, measure", [
+    ("euler", 1e-5, "displacement"), ("bdf2", 1e-4, "displacement"), ("bdf2", 1e-4, "strain")])
+def test_creep_and_recovery_are_the_exponential_of_t_c(scheme, tolerance, measure):
     """t_c fitted to log(1 - gamma) (creep) and log(gamma) (recovery) over 0.2..3 t_c is eta/mu0
     within 1 %, and the curve is the exponential within 1 % of the final strain (the first-order
-    scheme needs the tighter tolerance for that)."""
+    scheme needs the tighter tolerance for that), with the local error measured on the
+    displacements or on the strains."""
     stops = np.concatenate([np.linspace(0.2, 3, 15), 6 + np.linspace(0.2, 3, 15)]) * TC
     path, dissipation, _ = _run(_hold_release, [0, 6 * TC, 12 * TC], stops=stops, scheme=scheme,
-                                tolerance=tolerance)
+                                tolerance=tolerance, measure=measure)
     t, gamma = _gamma(path, dissipation)
     at = np.isin(t, stops)
     creep, recovery = at & (t < 6 * TC), at & (t > 6 * TC)
@@ -138,5 +140,7 @@ def test_bad_options():
         TimeOptions(first_step=1.0, scheme="rk4")
     with pytest.raises(ValueError, match="time_tolerance"):
         TimeOptions(first_step=1.0, tolerance=0.0)
+    with pytest.raises(ValueError, match="error_measure"):
+        TimeOptions(first_step=1.0, measure="energy")
     with pytest.raises(ValueError, match="breakpoints"):
         _run(lambda t: float(t > 0), [0.0, 0.0])

@@ -121,7 +121,8 @@ def time_options(settings) -> TimeOptions:
     t_c = η_s/µ0) of the settings' loading."""
     loading = settings.loading
     return TimeOptions(first_step=loading.first_step(relaxation_time(settings.membrane)),
-                       scheme=loading.scheme, tolerance=loading.time_tolerance)
+                       scheme=loading.scheme, tolerance=loading.time_tolerance,
+                       measure=loading.error_measure)
 
 
 def evolve(problem: ElectroDeformation, settings, *, stops=(), on_state=None,

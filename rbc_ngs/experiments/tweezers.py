@@ -400,7 +400,7 @@ def _evolve(s: Settings, model, X, tri, constraints, pattern, times, on_step, pr
         stops = np.union1d(stops, grid)
         first = float(np.diff(np.union1d(stops, loading.breakpoints())).max())
     options = TimeOptions(first_step=first, scheme=loading.scheme, fixed=times[1] is not None,
-                          tolerance=loading.time_tolerance,
+                          tolerance=loading.time_tolerance, measure=loading.error_measure,
                           newton=NewtonOptions(residual_tol=s.residual_tol))
     bar = tqdm(total=loading.duration, disable=not progress, desc="time (s)", leave=False)
 

@@ -22,7 +22,13 @@ discontinuity (u[…] below; the exact solution is smooth there):
   constant is 2/9 at ω = 1).
 
 The error is measured relative to the tolerance times the largest displacement of the run so far
-(max-norm): a step with a ratio above 1 is repeated shorter, and the next step is
+(max-norm; ``measure = "displacement"``), or — ``measure = "strain"`` — on the element strains E
+(the variables the viscosity acts on) relative to the tolerance times the largest strain so far:
+the state is a differential-algebraic system, and only its differential part (the viscous
+in-plane strains) carries a local truncation error that a shorter step reduces; the undamped
+modes (bending, the volume) follow the load at once and may jump between neighbouring
+equilibria, which no step length resolves (the usual treatment of a DAE's algebraic variables,
+left out of the error test). A step with a ratio above 1 is repeated shorter, and the next step is
 ``Δt · min(2, max(0.2, 0.9 ratio^(−1/(p+1))))``. Steps before enough states exist for an estimate
 keep the first step's length. The loading's discontinuities (`breakpoints`) and the caller's
 `stops` are landed on exactly; a discontinuity restarts the history. A Newton failure is a
@@ -42,6 +48,7 @@ from .newton import ConvergenceError, LinearConstraints, NewtonOptions, SolverSt
 from .viscosity import IncrementalPotential, MembraneDissipation
 
 SCHEMES = {"euler": 1, "bdf2": 2}   # scheme -> order
+MEASURES = ("displacement", "strain")  # what the local error is measured on
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,10 +61,14 @@ class TimeOptions:
     fixed: bool = False               # constant steps of first_step, no error control
     max_rejections: int = 12          # successive rejections of one step
     newton: NewtonOptions = NewtonOptions()
+    measure: str = "displacement"     # MEASURES: the states the local error is measured on
 
     def __post_init__(self):
         if self.scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
+        if self.measure not in MEASURES:
+            raise ValueError(f"error_measure must be one of {', '.join(MEASURES)}, got "
+                             f"{self.measure!r}")
         if not 0.0 < self.tolerance < 1.0:
             raise ValueError(f"time_tolerance must lie in (0, 1), got {self.tolerance!r}")
         if not (self.first_step > 0.0 and math.isfinite(self.first_step)):
@@ -142,7 +153,11 @@ class _Integrator:
     def __init__(self, elastic, dissipation, step, envelope, options, path, failures):
         self.elastic, self.dissipation, self.step = elastic, dissipation, step
         self.envelope, self.opt, self.path, self.failures = envelope, options, path, failures
-        self.scale = max(float(np.abs(s.u).max()) for s in path.steps)
+        self.scale = max(float(np.abs(self.measured(s.u)).max()) for s in path.steps)
+
+    def measured(self, u) -> np.ndarray:
+        """What the local error is measured on (module docstring): `u` or its element strains."""
+        return self.dissipation.strain(u) if self.opt.measure == "strain" else u
 
     def _scheme(self, start: int, h: float):
         """(β, E*) of the next step of length h from the states of the phase from `start`."""
@@ -175,15 +190,16 @@ class _Integrator:
         if self.opt.fixed or len(smooth) < order + 1:
             return None
         states = smooth[-(order + 1):]
-        lte = local_error(order, [s.time for s in states] + [t], [s.u for s in states] + [u])
-        scale = max(self.scale, float(np.abs(u).max()))
+        values = [self.measured(s.u) for s in states] + [self.measured(u)]
+        lte = local_error(order, [s.time for s in states] + [t], values)
+        scale = max(self.scale, float(np.abs(values[-1]).max()))
         return 0.0 if scale == 0.0 else float(np.abs(lte).max()) / (self.opt.tolerance * scale)
 
     def accept(self, t, u, iterations, dissipated, rejected, error, h) -> TimeState:
         state = TimeState(float(t), float(self.envelope(t)), np.asarray(u).reshape(-1, 3),
                           float(dissipated), int(iterations), int(rejected), error, float(h))
         self.path.steps.append(state)
-        self.scale = max(self.scale, float(np.abs(u).max()))
+        self.scale = max(self.scale, float(np.abs(self.measured(u)).max()))
         return state
 
 
