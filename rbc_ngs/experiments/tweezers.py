@@ -290,15 +290,14 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     (:func:`eighth_cell_surface`) for ``symmetry="eighth"``, ``cell_surface(cell, maxh)`` for
     ``"none"``; or it is `surface` (a closed triangulation of ``settings.cell`` with symmetry axis
     z, in m; mirror symmetric if ``symmetry="eighth"``). With `out`, writes the outputs of
-    :func:`write_outputs` there (also of the converged steps when a step fails). Raises
-    :class:`~rbc_ngs.mechanics.newton.ConvergenceError` if a load step cannot be completed; the
-    error's ``solution`` (a :class:`Result`) holds the converged steps. The load path also stops at
-    the `stops` (N, the forces of a measurement; default: those of Mills 2004). `on_step(record)`
-    is called with the record (:func:`step_record`) of every converged state: the start (F = 0),
-    the uniform steps and the stops. A folder `out` holding the outputs of an earlier run
-    (:data:`OUTPUT_FILES`) is refused (ValueError, before any computation) unless `overwrite`.
-    On an interrupt (KeyboardInterrupt, its note saying how far it got) the converged steps are
-    written to `out` as well.
+    :func:`write_outputs` there (also of the converged steps when a step fails or an interrupt
+    comes: KeyboardInterrupt, its note saying how far it got). Raises
+    :class:`~rbc_ngs.mechanics.newton.ConvergenceError` if a load step cannot be completed, its
+    ``solution`` (a :class:`Result`) the converged steps. The load path also stops at the `stops`
+    (N, a measurement's forces; default: Mills 2004's). `on_step(record)` gets the record
+    (:func:`step_record`) of every converged state (the start, the steps, the stops). A folder
+    `out` holding an earlier run's :data:`OUTPUT_FILES` is refused (ValueError, before any
+    computation) unless `overwrite`.
 
     A time-dependent run (``loading.kind`` not static) lands on the `stops` as times (s); with
     `grid` (s, :meth:`~rbc_ngs.loading.Loading.grid`) it steps to the grid, stops and breakpoints
