@@ -293,9 +293,9 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     converged step (a dict of :data:`~rbc_ngs.experiments.electrodeform_files.CSV_COLUMNS`, SI),
     the split ones included.
 
-    A folder `out` holding the outputs of an earlier run is refused (ValueError) unless `resume`
-    (continue from its checkpoint: the same inputs but :data:`~.electrodeform_files.SOLVER_CONTROLS`)
-    or `overwrite` (its :data:`~.electrodeform_files.OUTPUT_FILES` are removed first), checked
+    A folder `out` holding an earlier run's outputs is refused (ValueError) unless `resume`
+    (from its checkpoint: the same inputs but ``SOLVER_CONTROLS``) or `overwrite` (its
+    ``OUTPUT_FILES`` removed first; :mod:`~rbc_ngs.experiments.electrodeform_files`), checked
     before any computation. After a resume the wall times and counts cover the whole run;
     ``resumed`` tells the part before it.
 

@@ -299,11 +299,9 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     `out` holding an earlier run's :data:`OUTPUT_FILES` is refused (ValueError, before any
     computation) unless `overwrite`.
 
-    A time-dependent run (``loading.kind`` not static) lands on the `stops` as times (s); with
-    `grid` (s, :meth:`~rbc_ngs.loading.Loading.grid`) it steps to the grid, stops and breakpoints
-    without error control (states smooth in the parameters, for
-    :class:`~rbc_ngs.inverse.RecoveryForward`); with `out` it keeps a checkpoint of every state
-    (:mod:`~rbc_ngs.experiments.tweezers_files`), continued by `resume`.
+    A time-dependent run lands on the `stops` as times (s), steps to the `grid` (s) without
+    error control if given (:class:`~rbc_ngs.inverse.RecoveryForward`) and with `out`
+    checkpoints every state (:mod:`~rbc_ngs.experiments.tweezers_files`) for `resume`.
     """
     from .. import config
 
