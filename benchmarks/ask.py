@@ -49,12 +49,13 @@ def _run(settings: dict) -> dict:
     return result
 
 
-def measure(repeat: int) -> dict:
+def measure(repeat: int, error_measure: str) -> dict:
     import ngsolve
 
     ngsolve.SetNumThreads(1)
-    pairs = [{"static": _run(STATIC), "ask": _run(ASK)} for _ in range(repeat)]
-    return {"eta_s": ETA, "t_c_s": TC, "static_settings": STATIC, "ask_settings": ASK,
+    ask = {**ASK, "loading.error_measure": error_measure}
+    pairs = [{"static": _run(STATIC), "ask": _run(ask)} for _ in range(repeat)]
+    return {"eta_s": ETA, "t_c_s": TC, "static_settings": STATIC, "ask_settings": ask,
             "pairs": pairs}
 
 
@@ -107,8 +108,11 @@ def lines(data: dict) -> list:
     ratios = [(_cost(p["ask"])["total"] / cycles / _cost(p["static"])["total"],
                _cost(p["ask"])["solve"] / cycles / _cost(p["static"])["solve"]) for p in pairs]
     end = static["steps"][-1]
-    out = [HEADING, "",
-           f"Made by `.venv/bin/python benchmarks/ask.py` ({len(pairs)} pair(s) of "
+    measure = ask["loading"].get("error_measure", "displacement")
+    out = [HEADING if measure == "displacement" else f"{HEADING}, local error on the {measure}s",
+           "", "Made by `.venv/bin/python benchmarks/ask.py"
+           + ("" if measure == "displacement" else f" --error-measure {measure}")
+           + f"` ({len(pairs)} pair(s) of "
            "runs in one process, static then ASK; single-threaded; wall times on the 2-core "
            "machine shared with two other jobs). `rbc-ngs electrodeform --resolution coarse "
            "--voltage-max 2.5` with `membrane.shear_viscosity` = "
@@ -131,10 +135,10 @@ def lines(data: dict) -> list:
     return out
 
 
-def write_section(section: list) -> None:
-    """Replace this script's section of RESULTS_dynamics.md (or append it at the end)."""
+def write_section(section: list, heading: str = HEADING) -> None:
+    """Replace the section `heading` of RESULTS_dynamics.md (or append it at the end)."""
     text = RESULTS.read_text() if RESULTS.exists() else ""
-    head, _, rest = text.partition(HEADING)
+    head, _, rest = text.partition(heading + "\n")
     tail = ""
     if rest:
         after = rest.find("\n## ")
@@ -145,14 +149,19 @@ def write_section(section: list) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=1, help="pairs of runs (static, ASK)")
+    parser.add_argument("--error-measure", choices=("displacement", "strain"),
+                        default="displacement",
+                        help="loading.error_measure of the ASK run (strain: ask_strain.json and "
+                             "its own section)")
     parser.add_argument("--from-json", action="store_true",
-                        help="rewrite the section from benchmarks/ask.json")
+                        help="rewrite the section from the stored JSON")
     args = parser.parse_args()
-    path = HERE / "ask.json"
+    strain = args.error_measure == "strain"
+    path = HERE / ("ask_strain.json" if strain else "ask.json")
     if not args.from_json:
-        write_json(path, measure(args.repeat))
+        write_json(path, measure(args.repeat, args.error_measure))
     section = lines(json.loads(path.read_text()))
-    write_section(section)
+    write_section(section, section[0])
     print("\n".join(section))
 
 
