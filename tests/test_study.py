@@ -5,6 +5,7 @@ import csv
 import json
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -507,3 +508,11 @@ def test_a_resume_that_runs_nothing_rewrites_nothing(client, tmp_path):
     written[-1].unlink()  # a missing figure: everything is written again
     third = study.run(spec, client, out=tmp_path, runner=dipole_runner)
     assert third.attrs["outputs_unchanged"] == 0 and written[-1].exists()
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (
+    Path(study.__file__).parent / "data" / "studies").glob("*.toml")))
+def test_every_shipped_study_loads_and_its_points_validate(name):
+    spec = study.load(study.shipped(name))
+    for point in study.expand(spec):
+        configuration.make_settings(spec["experiment"], point["config"])
