@@ -239,7 +239,7 @@ def grid_lines(r: dict) -> list[str]:
             "BDF2, second order, about 3/4 of the fit grid's own error)."]
 
 
-PARTS = {"truth": truth_part, "noise-free": lambda r: fit_part("noise-free", r),
+PARTS = {"truth": lambda r: truth_part(), "noise-free": lambda r: fit_part("noise-free", r),
          "noisy": lambda r: fit_part("noisy", r), "coverage": lambda r: coverage_part(),
          "grid": grid_part}
 
