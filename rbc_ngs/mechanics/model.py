@@ -137,9 +137,13 @@ class SparseLDLT:
     """Solves with symmetric sparse matrices plus a rank-one term, A + c h h^T (A scipy CSR), one
     after another, as Newton needs them (the rank-one term: the volume penalty, eq. 46).
 
-    Factorisation: NGSolve's sparse LDL^T (``sparsecholesky``: minimum-degree ordering, both
-    cores) of A, in place of SuperLU's LU (benchmarks/electrodeform.py --compare prints the cost per
-    mechanical solve); the rank-one term by Sherman-Morrison,
+    Factorisation: NGSolve's sparse LDL^T (``sparsecholesky``: minimum-degree ordering) of A, in
+    place of SuperLU's LU (benchmarks/electrodeform.py --compare prints the cost per mechanical
+    solve), and its triangular solves, on the calling thread: in NGSolve's TaskManager a
+    triangular solve of the `paper` tangent took 32 ms instead of 3 ms on the 2 shared cores (the
+    threads' start and synchronisation; benchmarks/RESULTS_scaling.md), and the factorisation
+    gained nothing (UMFPACK's LU and SuperLU's were 3–30 times slower); the rank-one term by
+    Sherman-Morrison,
     (A + c h h^T)^-1 b = A^-1 b - A^-1 h c h^T A^-1 b / (1 + c h^T A^-1 h).  The NGSolve matrix
     is refilled, not rebuilt, while the pattern stays; :meth:`reduce` gives the constrained
     matrices T^T K T on one fixed pattern, so that it is built once.
@@ -218,13 +222,10 @@ class SparseLDLT:
         self._matrix.AsVector().FV().NumPy()[:] = A.data
 
     def _inverse_of(self, b):
-        """A⁻¹ b by the factorisation (its triangular solves on both cores)."""
-        from ngsolve import TaskManager
-
+        """A⁻¹ b by the factorisation (its triangular solves, on the calling thread)."""
         rhs, x = self._matrix.CreateColVector(), self._matrix.CreateColVector()
         rhs.FV().NumPy()[:] = b
-        with TaskManager():
-            x.data = self._inverse * rhs
+        x.data = self._inverse * rhs
         return x.FV().NumPy().copy()
 
     def _apply(self, b):
@@ -236,7 +237,6 @@ class SparseLDLT:
     def __call__(self, A, h=None, c: float = 0.0):
         """solve(b) -> (A + c h h^T)^-1 b for the symmetric CSR matrix `A` (h None: A^-1 b)."""
         import scipy.sparse.linalg as spla
-        from ngsolve import TaskManager
 
         A = sp.csr_matrix(A)
         A.sum_duplicates()
@@ -274,8 +274,7 @@ class SparseLDLT:
                     return y
             if not state["factorised"]:
                 self._refill(A)
-                with TaskManager():
-                    self._inverse = self._matrix.Inverse(inverse="sparsecholesky")
+                self._inverse = self._matrix.Inverse(inverse="sparsecholesky")
                 self._rank_one = (h, c, self._inverse_of(h))
                 self.counts["factorisations"] += 1
                 state["factorised"] = True
