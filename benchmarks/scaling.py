@@ -233,7 +233,8 @@ def end_points(rows: list[dict], codes: list[str]) -> list[str]:
     return lines
 
 
-def run_levels(levels, repeat: int, revision: str | None, from_json: bool) -> list[dict]:
+def run_levels(levels, repeat: int, revision: str | None, from_json: bool,
+               this_only=()) -> list[dict]:
     codes = [("this", ROOT)] if revision is None else [(revision, None), ("this", ROOT)]
     RUNS.mkdir(exist_ok=True)
     if not from_json:
@@ -244,6 +245,8 @@ def run_levels(levels, repeat: int, revision: str | None, from_json: bool) -> li
     for level in levels:
         for k in range(repeat):
             order = codes if k % 2 == 0 else codes[::-1]
+            if level in this_only:
+                order = [c for c in codes if c[0] == "this"]
             for name, code in order:
                 path = RUNS / f"{name}_{level}_{k}.json"
                 run = json.loads(path.read_text()) if from_json else _launch(code, level, path)
@@ -258,6 +261,8 @@ def main() -> None:
                         help="resolution presets, or membrane h in µm (paper's far field)")
     parser.add_argument("--repeat", type=int, default=1, help="runs per level (and code)")
     parser.add_argument("--compare", metavar="REVISION", help="also run REVISION's code")
+    parser.add_argument("--this-only", nargs="*", default=[],
+                        help="levels (of --levels) run by this code alone (with --compare)")
     parser.add_argument("--from-json", action="store_true", help="tables from scaling_runs/")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--output", help=argparse.SUPPRESS)
@@ -267,10 +272,11 @@ def main() -> None:
         return
     if args.repeat < 1:
         parser.error("--repeat must be ≥ 1")
-    rows = run_levels(args.levels, args.repeat, args.compare, args.from_json)
+    rows = run_levels(args.levels, args.repeat, args.compare, args.from_json, args.this_only)
     codes = list(dict.fromkeys(r["code"] for r in rows))
     command = " ".join(["benchmarks/scaling.py", "--levels", *args.levels, "--repeat",
-                        str(args.repeat)] + (["--compare", args.compare] if args.compare else []))
+                        str(args.repeat)] + (["--compare", args.compare] if args.compare else [])
+                       + (["--this-only", *args.this_only] if args.this_only else []))
     text = ["# Cost against the mesh size (§5.3 at 2.5 V)", "",
             " ".join(__doc__.split("\n\n")[1].split()), "",
             f"Machine: {os.cpu_count()} cores, shared with other jobs. Produced by `{command}`.", "",

@@ -215,9 +215,19 @@ class MeshMotion:
         element degenerates (flattening, shear, needle) and is negative where it is inverted. On
         an affine element F is constant: that of its vertex edges, D_def D_ref⁻¹.
         """
-        F = np.concatenate([self._jacobians(self._points) @ self._reference_inverse,
-                            self._straight_edges() @ self._reference_edges_inverse])
-        return float(_mean_ratio(F).min())
+        return float(self.element_quality().min())
+
+    def element_quality(self) -> np.ndarray:
+        """The relative quality of :meth:`quality` per element of the mesh (its minimum over the
+        element's quadrature points), in the order of the mesh's elements."""
+        curved = _mean_ratio(self._jacobians(self._points) @ self._reference_inverse)
+        quality = np.empty(len(self._tets))
+        quality[self._curved] = curved.reshape(len(self._curved), -1).min(axis=1) \
+            if len(self._curved) else curved
+        straight = np.ones(len(self._tets), dtype=bool)
+        straight[self._curved] = False
+        quality[straight] = _mean_ratio(self._straight_edges() @ self._reference_edges_inverse)
+        return quality
 
     def apply(self, displacement) -> dict:
         """Deform the mesh so that membrane vertex i moves by ``displacement[i]`` (m).
@@ -340,7 +350,8 @@ def _moved_surface(domain, motion: MeshMotion):
     return points[used], faces, index, surface[nodes]
 
 
-def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
+def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3,
+           keep_quality: float | None = None):
     """A new electric domain meshed from the currently deformed surface mesh of `domain`.
 
     Every surface element (membrane, outer faces, interior cuts) is kept, its vertices at their
@@ -361,6 +372,15 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     no CAD geometry; its membrane is curved instead by the deformation ``curvature``
     (:func:`rbc_ngs.geometry.curve_membrane`) carrying the current membrane's high-order part
     over: the new membrane is the old (moved, order-p) membrane exactly.
+
+    `keep_quality`: a remesh only where the quality asks for it. If every element of the medium
+    keeps a relative quality (:meth:`MeshMotion.element_quality`) of at least this, the medium's
+    moved tetrahedra are kept; the cell (whose interior is what the stretch distorts) is first
+    its moved tetrahedra improved by netgen's volume optimisation (swaps, point removals and
+    smoothing where its quality measure asks; the surfaces stay), and filled as above only if
+    that leaves a sliver. The fills cost most of a remesh (at 0.18 µm, 52 of 62 s for the cell
+    alone; the optimisation of the moved coarse cell at the 3.13 V shape took 1.6 s against
+    7.1 s for the fills, and its worst curved element was 0.14 against 0.087).
     """
     import netgen.meshing as nm
 
@@ -371,29 +391,65 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3):
     materials = domain.mesh.GetMaterials()
     cell = {k + 1 for k, name in enumerate(materials) if name == "cell"}
 
-    def fill(domains, delaunay, points):
+    def fill(domains, delaunay, points, volume=None):
         # netgen's fill is decided by the round-off of its input: given the surface on a grid of
         # 1e-12 mesh units, the same geometry (a run and its resume) is filled alike
+        if volume is not None:
+            volume = (*volume[:2], np.round(volume[2], 12))
         return _fill(np.round(points, 12), faces, index, triangles, domains,
                      nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading,
-                                          delaunay=delaunay))
+                                          delaunay=delaunay), volume)
 
     # the parts' interior points are numbered after the surface's and the medium's; the surface
     # points are kept exact
-    medium = fill(set(range(1, len(materials) + 1)) - cell, True, points)
+    others = set(range(1, len(materials) + 1)) - cell
+    if keep_quality is not None and _worst_in(motion, domain.mesh, others) >= keep_quality:
+        medium = _moved_part(domain, motion, others, len(points))
+    else:
+        medium = fill(others, True, points)
     points = np.concatenate([points, medium[2]])
     candidates = []
-    for delaunay in (True, False):
+    fills = [lambda: fill(cell, True, points), lambda: fill(cell, False, points)]
+    if keep_quality is not None:  # first the moved cell, improved where its quality asks
+        fills.insert(0, lambda: fill(cell, True, points,
+                                     _moved_part(domain, motion, cell, len(points))))
+    for cell_part in fills:
         new = _assemble(domain, motion, curvature, faces, index, triangles, materials, points,
-                        [medium, fill(cell, delaunay, points)])
+                        [medium, cell_part()])
         candidates.append((shape_quality(new.mesh), new))
-        if candidates[0][0] >= SLIVER_QUALITY:
+        if candidates[-1][0] >= SLIVER_QUALITY:
             break
     quality, new = max(candidates, key=lambda c: c[0])
     if quality <= 0.0:  # a bump of the curved membrane larger than its tetrahedron's height
         raise MeshQualityError(f"remeshing made an inverted curved element (mean ratio "
                                f"{quality:.3g}); take a smaller step from the last remesh")
     return new
+
+
+def _worst_in(motion: MeshMotion, mesh, domains) -> float:
+    """The worst relative quality of the moved elements of the netgen `domains` (numbers)."""
+    index = np.asarray(mesh.ngmesh.Elements3D().NumPy()["index"])
+    quality = motion.element_quality()[np.isin(index, list(domains))]
+    return float(quality.min()) if quality.size else 1.0
+
+
+def _moved_part(domain, motion: MeshMotion, domains, n_surface: int):
+    """The moved tetrahedra of the netgen `domains` as a part of :func:`remesh` (the result of
+    :func:`_fill`): surface vertices numbered as :func:`_moved_surface` numbers them, the
+    others (interior to the part) after the `n_surface` surface points, at their moved
+    positions."""
+    ngmesh = domain.mesh.ngmesh
+    elements = ngmesh.Elements3D().NumPy()
+    index = np.asarray(elements["index"])
+    mine = np.isin(index, list(domains))
+    tets = np.asarray(elements["nodes"])[mine, :4].astype(np.int64) - 1
+    on_surface = np.unique(np.asarray(ngmesh.Elements2D().NumPy()["nodes"])[:, :3] - 1)
+    number = np.full(len(motion._vertices), -1)
+    number[on_surface] = np.arange(len(on_surface))
+    interior = np.setdiff1d(np.unique(tets), on_surface)
+    number[interior] = n_surface + np.arange(len(interior))
+    moved = motion._vertices + motion._vertex_values(motion.deformation).T
+    return number[tets], index[mine], moved[interior]
 
 
 def _assemble(domain, motion, curvature, faces, index, triangles, materials, points, parts):
@@ -428,12 +484,16 @@ def _assemble(domain, motion, curvature, faces, index, triangles, materials, poi
                           positive_faces=domain.positive_faces)
 
 
-def _fill(points, faces, index, triangles, domains, parameters):
+def _fill(points, faces, index, triangles, domains, parameters, volume=None):
     """netgen's volume mesh of the `domains` (netgen domain numbers) alone, bounded by their
     surface triangles (`triangles`: rows of indices into `points`; `index`: their face
     descriptors, `faces` maps one to its (domin, domout, bcname)). Returns the tetrahedra (rows of
     indices: into `points`, then ``len(points) + i`` for the new interior point i), their domain
-    numbers and the new interior points."""
+    numbers and the new interior points. `volume`: the tetrahedra of a mesh of the domains
+    (:func:`_moved_part`: rows of indices into `points`, then ``len(points) + i`` for its interior
+    point i; its domains; its interior points), improved by netgen's volume optimisation (swaps,
+    point removals and smoothing of the elements its quality measure asks for; the surface
+    stays) instead of a fill."""
     import netgen.meshing as nm
 
     part = nm.Mesh(dim=3)
@@ -450,14 +510,28 @@ def _fill(points, faces, index, triangles, domains, parameters):
     ids = {int(i): part.Add(nm.MeshPoint(nm.Pnt(*points[i]))) for i in used}
     for k, (a, b, c) in zip(index[mine], triangles[mine]):
         part.Add(nm.Element2D(numbers[int(k)], [ids[int(a)], ids[int(b)], ids[int(c)]]))
-    part.GenerateVolumeMesh(parameters)
+    if volume is None:
+        part.GenerateVolumeMesh(parameters)
+    else:
+        tets, tet_domains, interior = volume
+        local = np.zeros(len(points) + len(interior), dtype=np.int64)
+        local[used] = np.arange(1, len(used) + 1)
+        local[len(points):] = len(used) + 1 + np.arange(len(interior))
+        part.AddPoints(np.ascontiguousarray(interior, dtype=float))
+        for k in np.unique(tet_domains):
+            part.AddElements(dim=3, index=int(k), base=1, data=np.ascontiguousarray(
+                local[tets[tet_domains == k]], dtype=np.int32))
+        part.OptimizeVolumeMesh(parameters)
     coordinates = np.asarray(part.Coordinates())
     if not np.array_equal(coordinates[:len(used)], points[used]):
         raise RuntimeError("netgen moved or renumbered the surface points of a remesh")
-    volume = part.Elements3D().NumPy()
-    number = np.concatenate([used, len(points) + np.arange(len(coordinates) - len(used))])
-    return (number[np.asarray(volume["nodes"])[:, :4] - 1], np.asarray(volume["index"]),
-            coordinates[len(used):])
+    elements = part.Elements3D().NumPy()
+    nodes = np.asarray(elements["nodes"])[:, :4] - 1
+    # interior points that the optimisation left without an element are dropped
+    kept = np.union1d(np.arange(len(used)), nodes.ravel())
+    number = np.full(len(coordinates), -1)
+    number[kept] = np.concatenate([used, len(points) + np.arange(len(kept) - len(used))])
+    return number[nodes], np.asarray(elements["index"]), coordinates[kept[len(used):]]
 
 
 # ---------------------------------------------------------------------------------------------

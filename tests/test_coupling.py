@@ -397,6 +397,50 @@ def test_remesh_of_the_stretched_cell_is_valid():
     assert shape_quality(new.mesh) > 0.0
 
 
+def test_remesh_keeps_the_moved_medium_where_its_quality_allows():
+    # the coarse chamber at the 3.13 V shape (as above): the stretch distorts the cell's interior
+    # far more than the medium, so a remesh with keep_quality keeps the medium's moved
+    # tetrahedra exactly and fills only the cell
+    from pathlib import Path
+
+    u = np.load(Path(__file__).parent / "data" / "electrodeform_coarse_3.13V.npz")["u_m"]
+    domain = mirrored_chamber_domain(membrane_h=1.0e-6, far_h=5e-6, order=2)
+    surface = membrane_surface(domain.mesh)
+    motion = MeshMotion(domain.mesh, surface.vertex_numbers, curvature=domain.curvature)
+    for k in (1, 2, 3, 4):
+        motion.apply(u * k / 4)
+        motion.rebase()
+    quality = motion.element_quality()
+    assert quality.min() == pytest.approx(motion.quality(), rel=1e-14)
+    materials = np.array(domain.mesh.GetMaterials())
+
+    def in_medium(mesh):
+        return materials[np.asarray(mesh.ngmesh.Elements3D().NumPy()["index"]) - 1] != "cell"
+
+    medium = in_medium(domain.mesh)
+    assert quality[medium].min() > quality[~medium].min()
+
+    def medium_tets(mesh, moved):
+        tets = np.asarray(mesh.ngmesh.Elements3D().NumPy()["nodes"])[in_medium(mesh), :4] - 1
+        rows = np.round(moved[tets].reshape(-1, 12), 12)
+        return rows[np.lexsort(rows.T[::-1])]
+
+    moved = np.asarray(domain.mesh.ngmesh.Coordinates()) + motion._vertex_values(
+        motion.deformation).T
+    new = remesh(domain, motion, maxh=5e-6, keep_quality=quality[medium].min())
+    new_surface = membrane_surface(new.mesh)
+    assert np.array_equal(new_surface.triangles, surface.triangles)
+    assert np.allclose(new_surface.vertices, surface.vertices + u, rtol=0, atol=1e-15)
+    assert shape_quality(new.mesh) > 0.0
+    assert np.array_equal(medium_tets(new.mesh, np.asarray(new.mesh.ngmesh.Coordinates())),
+                          medium_tets(domain.mesh, moved))
+    # above the medium's worst quality the medium is filled anew
+    refilled = remesh(domain, motion, maxh=5e-6, keep_quality=quality[medium].min() + 1e-3)
+    assert refilled.mesh.ne != new.mesh.ne or not np.array_equal(
+        medium_tets(refilled.mesh, np.asarray(refilled.mesh.ngmesh.Coordinates())),
+        medium_tets(domain.mesh, moved))
+
+
 def test_symmetry_planes_let_vertices_slip():
     # one-eighth model: a vertex on the plane x_c = 0 keeps x_c = 0 and moves in the plane
     # (the 3 × 2 × 1.5 µm ellipsoid's octant gets sliver tets at the poles: not used here)

@@ -64,6 +64,8 @@ RESOLUTIONS = {
     "coarse": dict(membrane_h=1.0e-6, far_h=5e-6, order=2),
     "medium": dict(membrane_h=0.5e-6, far_h=4e-6, order=2),
     "paper": dict(membrane_h=0.26e-6, far_h=2.5e-6, order=2),  # 4,144 triangles ≈ 8 × 524
+    # half the paper's membrane h, for convergence studies (cost: benchmarks/RESULTS_scaling.md)
+    "fine": dict(membrane_h=0.13e-6, far_h=2.5e-6, order=2),
 }
 CHAMBER_MESHES = ("mirrored", "netgen")
 COUPLINGS = ("fixed-point", "newton")  # the solve of a potential step (electrodeform_step)
@@ -466,7 +468,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="frequency (Hz), alias of electrical.frequency")
     parser.add_argument("--order", type=int, help="order p of the electric problem")
     parser.add_argument("--resolution", choices=tuple(RESOLUTIONS), default=d.resolution,
-                        help="membrane mesh preset (paper: 0.26 µm, 4,144 triangles ≈ 8 × 524)")
+                        help="membrane mesh preset (paper: 0.26 µm, 4,144 triangles ≈ 8 × 524; "
+                             "fine: 0.13 µm)")
     parser.add_argument("--membrane-h", type=float, help="membrane mesh size (m), overrides the preset")
     parser.add_argument("--far-h", type=float, help="far-field mesh size (m), overrides the preset")
     parser.add_argument("--acceleration", choices=coupling.ACCELERATIONS, default=d.acceleration,

@@ -24,6 +24,9 @@ from ..geometry import diameters
 # 2.6-9.7e-2 of the coordinates: the steps grow faster than the path stays polynomial)
 PREDICTOR_DEGREE = 1
 REMESH_QUALITY = 0.3  # remesh before a step whose start's mesh quality fell below this
+# a remesh keeps the medium's moved tetrahedra (and fills only the cell) while every one of them
+# keeps this relative quality: the cell's interior is what the stretch distorts
+KEEP_MEDIUM_QUALITY = 0.5
 # the time-dependent path (electrodeform_time) rebases the mesh motion only when the moved mesh's
 # quality against its base falls below this (its steps are short: the membrane moves little)
 REBASE_QUALITY = 0.9
@@ -430,7 +433,8 @@ class ElectroDeformation:
     def remesh(self, u) -> None:
         """Re-mesh the electric volume from the current deformed surfaces (:func:`coupling.remesh`);
         the membrane triangulation and its order-p geometry are unchanged."""
-        domain = coupling.remesh(self.domain, self.motion, maxh=self.settings.mesh["far_h"])
+        domain = coupling.remesh(self.domain, self.motion, maxh=self.settings.mesh["far_h"],
+                                 keep_quality=KEEP_MEDIUM_QUALITY)
         self._use_mesh(domain, u)
         self.counts["remeshes"] += 1
 
