@@ -374,32 +374,18 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3,
     over: the new membrane is the old (moved, order-p) membrane exactly.
 
     `keep_quality`: a remesh only where the quality asks for it. If every element of the medium
-    keeps a relative quality (:meth:`MeshMotion.element_quality`) of at least this, the medium's
-    moved tetrahedra are kept; the cell (whose interior is what the stretch distorts) is first
-    its moved tetrahedra improved by netgen's volume optimisation (swaps, point removals and
-    smoothing where its quality measure asks; the surfaces stay), and filled as above only if
-    that leaves a sliver. The fills cost most of a remesh (at 0.18 µm, 52 of 62 s for the cell
-    alone; the optimisation of the moved coarse cell at the 3.13 V shape took 1.6 s against
-    7.1 s for the fills, and its worst curved element was 0.14 against 0.087).
+    keeps a relative quality (:meth:`MeshMotion.element_quality`) of at least this, its moved
+    tetrahedra are kept; the cell (whose interior the stretch distorts) is first its moved
+    tetrahedra improved by netgen's volume optimisation (:func:`_fill`), filled as above only if
+    that leaves a sliver (the fills are most of a remesh's cost: benchmarks/RESULTS_scaling.md).
     """
-    import netgen.meshing as nm
-
     from .geometry import membrane_curvature
 
     curvature = membrane_curvature(domain.mesh, motion.vertex_numbers, domain.order)
     points, faces, index, triangles = _moved_surface(domain, motion)
     materials = domain.mesh.GetMaterials()
     cell = {k + 1 for k, name in enumerate(materials) if name == "cell"}
-
-    def fill(domains, delaunay, points, volume=None):
-        # netgen's fill is decided by the round-off of its input: given the surface on a grid of
-        # 1e-12 mesh units, the same geometry (a run and its resume) is filled alike
-        if volume is not None:
-            volume = (*volume[:2], np.round(volume[2], 12))
-        return _fill(np.round(points, 12), faces, index, triangles, domains,
-                     nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading,
-                                          delaunay=delaunay), volume)
-
+    fill = _filler(domain, faces, index, triangles, maxh, grading)
     # the parts' interior points are numbered after the surface's and the medium's; the surface
     # points are kept exact
     others = set(range(1, len(materials) + 1)) - cell
@@ -408,11 +394,11 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3,
     else:
         medium = fill(others, True, points)
     points = np.concatenate([points, medium[2]])
-    candidates = []
     fills = [lambda: fill(cell, True, points), lambda: fill(cell, False, points)]
     if keep_quality is not None:  # first the moved cell, improved where its quality asks
         fills.insert(0, lambda: fill(cell, True, points,
                                      _moved_part(domain, motion, cell, len(points))))
+    candidates = []
     for cell_part in fills:
         new = _assemble(domain, motion, curvature, faces, index, triangles, materials, points,
                         [medium, cell_part()])
@@ -424,6 +410,23 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3,
         raise MeshQualityError(f"remeshing made an inverted curved element (mean ratio "
                                f"{quality:.3g}); take a smaller step from the last remesh")
     return new
+
+
+def _filler(domain, faces, index, triangles, maxh: float, grading: float):
+    """``fill(domains, delaunay, points, volume=None)``: :func:`_fill` of the surface of
+    :func:`remesh` with its mesh size and grading, its input on a grid of 1e-12 mesh units."""
+    import netgen.meshing as nm
+
+    def fill(domains, delaunay, points, volume=None):
+        # netgen's fill is decided by the round-off of its input: on the grid, the same geometry
+        # (a run and its resume) is filled alike
+        if volume is not None:
+            volume = (*volume[:2], np.round(volume[2], 12))
+        return _fill(np.round(points, 12), faces, index, triangles, domains,
+                     nm.MeshingParameters(maxh=maxh / domain.unit, grading=grading,
+                                          delaunay=delaunay), volume)
+
+    return fill
 
 
 def _worst_in(motion: MeshMotion, mesh, domains) -> float:

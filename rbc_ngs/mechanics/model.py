@@ -128,6 +128,39 @@ def cst_strain(x, triangles, M):
     return np.einsum("eij,ej->ei", M, gram) - np.array([0.5, 0.5, 0.0])
 
 
+def vector_dot(a, b) -> float:
+    """a·b of two vectors without BLAS: OpenBLAS splits a dot product of more than 10,000
+    entries over its threads, whose start and synchronisation took 15 ms per call on the
+    shared 2 cores (against 15 µs in one thread; at 0.18 µm the shell has 14,000 dofs)."""
+    return float(np.einsum("i,i->", a, b))
+
+
+def vector_norm(a) -> float:
+    """‖a‖ (Euclidean) without BLAS, as :func:`vector_dot`."""
+    return math.sqrt(vector_dot(a, a))
+
+
+def _pcg(matvec, precondition, b, tol: float, max_iterations: int):
+    """Preconditioned conjugate gradients for a symmetric positive definite operator from x = 0,
+    to ‖b − A x‖ ≤ tol ‖b‖ (the recursive residual); returns (x, iterations, converged). Its
+    reductions are :func:`vector_dot`'s."""
+    x, r = np.zeros_like(b), b.copy()
+    stop = tol * vector_norm(b)
+    z = precondition(r)
+    p, rz = z.copy(), vector_dot(r, z)
+    for k in range(1, max_iterations + 1):
+        q = matvec(p)
+        alpha = rz / vector_dot(p, q)
+        x += alpha * p
+        r -= alpha * q
+        if vector_norm(r) <= stop:
+            return x, k, True
+        z = precondition(r)
+        rz, previous = vector_dot(r, z), rz
+        p = z + (rz / previous) * p
+    return x, max_iterations, False
+
+
 class SingularTangent(ValueError):
     """Raised by :meth:`ShellTangent.solver` when the constrained tangent T^T K_sparse T is singular
     (rigid-body motions left free, or a singular state of the membrane)."""
@@ -232,12 +265,10 @@ class SparseLDLT:
         """The factorised matrix's inverse, its rank-one term by Sherman–Morrison."""
         y = self._inverse_of(b)
         h0, c0, z0 = self._rank_one
-        return y - (c0 * (h0 @ y) / (1.0 + c0 * (h0 @ z0))) * z0
+        return y - (c0 * vector_dot(h0, y) / (1.0 + c0 * vector_dot(h0, z0))) * z0
 
     def __call__(self, A, h=None, c: float = 0.0):
         """solve(b) -> (A + c h h^T)^-1 b for the symmetric CSR matrix `A` (h None: A^-1 b)."""
-        import scipy.sparse.linalg as spla
-
         A = sp.csr_matrix(A)
         A.sum_duplicates()
         h = np.zeros(A.shape[0]) if h is None else np.asarray(h, dtype=float)
@@ -250,27 +281,21 @@ class SparseLDLT:
             self.forget()
 
         def matvec(y):
-            return A @ y + c * h * (h @ y)
+            return A @ y + c * h * vector_dot(h, y)
 
         apply = self._apply
 
         def converged(b, y):
-            return np.linalg.norm(b - matvec(y)) <= self.tol * np.linalg.norm(b)
+            return vector_norm(b - matvec(y)) <= self.tol * vector_norm(b)
 
         def solve(b):
             b = np.asarray(b, dtype=float)
             if not state["factorised"] and self._inverse is not None:
-                iterations = [0]
-
-                def count(_):
-                    iterations[0] += 1
-
-                y, info = spla.cg(spla.LinearOperator(A.shape, matvec=matvec), b, rtol=self.tol,
-                                  atol=0.0, maxiter=self.max_krylov,
-                                  M=spla.LinearOperator(A.shape, matvec=apply), callback=count)
-                self.counts["krylov_iterations"] += iterations[0]
-                if info == 0 and converged(b, y):
-                    self._stale |= 2 * iterations[0] > self.max_krylov
+                with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                    y, iterations, done = _pcg(matvec, apply, b, self.tol, self.max_krylov)
+                self.counts["krylov_iterations"] += iterations
+                if done and converged(b, y):
+                    self._stale |= 2 * iterations > self.max_krylov
                     return y
             if not state["factorised"]:
                 self._refill(A)
@@ -285,7 +310,7 @@ class SparseLDLT:
                     y += apply(b - matvec(y))
                 solved = converged(b, y)
             if not solved:
-                error = np.linalg.norm(b - matvec(y)) / np.linalg.norm(b)
+                error = vector_norm(b - matvec(y)) / vector_norm(b)
                 raise SingularTangent(f"the constrained tangent is singular or too ill-conditioned "
                                       f"to factorise (relative residual {error:.1e}); remove the "
                                       "rigid-body motions")
@@ -313,7 +338,7 @@ class ShellTangent:
         v = np.asarray(v, dtype=float)
         g = self.volume_gradient
         if v.ndim == 1:
-            return self.sparse @ v + self.volume_coefficient * g * (g @ v)
+            return self.sparse @ v + self.volume_coefficient * g * vector_dot(g, v)
         return self.sparse @ v + self.volume_coefficient * np.outer(g, g @ v)
 
     dot = __matmul__

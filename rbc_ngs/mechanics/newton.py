@@ -70,7 +70,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .. import timelimit
-from .model import SingularTangent
+from .model import SingularTangent, vector_dot, vector_norm
 
 ROUNDOFF_FACTOR = 100.0  # ρ: rounded operations per element term × elements per node (docstring)
 EPS = float(np.finfo(float).eps)
@@ -237,8 +237,8 @@ class _Solver:
         X = np.asarray(model.vertices, dtype=float)
         dilation = options.reference_strain * (X - X.mean(axis=0))
         T = constraints.T
-        unit_strain_force = float(np.linalg.norm(T.T @ (
-            self.internal_force(dilation.ravel()) - self.internal_force(np.zeros(X.size))))) \
+        unit_strain_force = vector_norm(T.T @ (
+            self.internal_force(dilation.ravel()) - self.internal_force(np.zeros(X.size)))) \
             / options.reference_strain  # F_s
         size = float(np.abs(X - X.mean(axis=0)).max())  # ℓ
         self.residual_floor = options.residual_tol * options.reference_strain * unit_strain_force
@@ -260,13 +260,13 @@ class _Solver:
         e = float(self.model.energy(u.reshape(-1, 3))["total"])
         self.stats.energies += 1
         self.stats.energy_time += time.perf_counter() - t
-        w = float(f_ext @ u)
+        w = vector_dot(f_ext, u)
         return e - w, self.energy_roundoff + ROUNDOFF_FACTOR * EPS * (abs(e) + abs(w))
 
     def residual(self, u, f_ext):
         """Reduced residual norm |Tᵀ (q_ext − q_int(u))| and the full residual."""
         r = f_ext - self.internal_force(u)
-        return float(np.linalg.norm(self.c.T.T @ r)), r
+        return vector_norm(self.c.T.T @ r), r
 
     def correction(self, u, r):
         """Newton correction δu = T δũ with Tᵀ K T δũ = Tᵀ r, K the tangent (44)–(46)."""
@@ -301,7 +301,7 @@ class _Solver:
         curvature; the search then runs along −δu, which descends, so that a saddle is left for a
         stable state instead of being converged to.
         """
-        slope = -float(r0 @ delta)  # dΠ/dα at α = 0
+        slope = -vector_dot(r0, delta)  # dΠ/dα at α = 0
         if slope > 0.0:  # δᵀKδ = rᵀδ < 0: K is indefinite and −δ descends along negative curvature
             delta, slope = -delta, -slope
         alpha = 1.0
@@ -330,7 +330,7 @@ class _Solver:
             pi, roundoff = self.potential(u, f_ext)
         res, r = self.residual(u, f_ext)
         history = [res]
-        load = float(np.linalg.norm(self.c.T.T @ f_ext))
+        load = vector_norm(self.c.T.T @ f_ext)
         at_roundoff = self.force_roundoff + ROUNDOFF_FACTOR * EPS * load  # r_ε
         tol = max(self.opt.residual_tol * max(load, res), self.residual_floor, at_roundoff)
         if res <= tol:
