@@ -276,7 +276,8 @@ def main() -> None:
     codes = list(dict.fromkeys(r["code"] for r in rows))
     command = " ".join(["benchmarks/scaling.py", "--levels", *args.levels, "--repeat",
                         str(args.repeat)] + (["--compare", args.compare] if args.compare else [])
-                       + (["--this-only", *args.this_only] if args.this_only else []))
+                       + (["--this-only", *args.this_only] if args.this_only else [])
+                       + (["--from-json"] if args.from_json else []))
     text = ["# Cost against the mesh size (§5.3 at 2.5 V)", "",
             " ".join(__doc__.split("\n\n")[1].split()), "",
             f"Machine: {os.cpu_count()} cores, shared with other jobs. Produced by `{command}`.", "",
