@@ -284,3 +284,28 @@ def test_input_validation():
         ShellModel(np.vstack([v, 1.01 * v[f[0]].mean(axis=0)]), split, p)
     with pytest.raises(ValueError, match="u"):
         ShellModel(v, f, p).energy(np.zeros((3, 3)))
+
+
+def test_vector_reductions_and_pcg_match_numpy_and_a_direct_solve():
+    """vector_dot/vector_norm (no BLAS) equal numpy's to round-off beyond OpenBLAS's threading
+    threshold (10,000 entries); _pcg meets its residual test and agrees with a direct solve to
+    the accuracy the tolerance allows (error ≤ cond · tol for this well-conditioned matrix)."""
+    import scipy.sparse.linalg as spla
+
+    from rbc_ngs.mechanics.model import _pcg, vector_dot, vector_norm
+
+    rng = np.random.default_rng(8)
+    a, b = rng.standard_normal(30_000), rng.standard_normal(30_000)
+    assert vector_dot(a, b) == pytest.approx(float(np.dot(a, b)), rel=1e-12, abs=1e-10)
+    assert vector_norm(a) == pytest.approx(float(np.linalg.norm(a)), rel=1e-13)
+    n = 500
+    A = sp.diags([-np.ones(n - 1), 3.0 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1]).tocsr()
+    rhs = rng.standard_normal(n)
+    x, iterations, converged = _pcg(lambda y: A @ y, lambda r: r / 3.0, rhs, 1e-10, 200)
+    assert converged and 0 < iterations < 200
+    assert np.linalg.norm(A @ x - rhs) <= 1e-9 * np.linalg.norm(rhs)
+    exact = spla.spsolve(A.tocsc(), rhs)
+    # ‖x − x*‖/‖x*‖ ≤ cond(A) ‖A x − b‖/‖b‖, cond(A) ≤ 5
+    assert np.linalg.norm(x - exact) <= 5 * 1e-9 * np.linalg.norm(exact)
+    _, iterations, converged = _pcg(lambda y: A @ y, lambda r: r / 3.0, rhs, 1e-10, 3)
+    assert not converged and iterations == 3
