@@ -113,10 +113,10 @@ def run_fit(workers: int) -> None:
     done = subprocess.run(command, stdout=subprocess.PIPE, text=True)  # progress on stderr
     seconds = time.perf_counter() - t0
     print(done.stdout)
+    if done.returncode != 0:  # the runs made so far are in RUNS: run --fit again to go on
+        raise SystemExit(f"fit failed with exit status {done.returncode}")
     SUMMARY.write_text(done.stdout + f"\n(process wall time {seconds:.1f} s, {workers} workers; "
                        f"forward runs cached in {RUNS.relative_to(HERE.parent)})\n")
-    if done.returncode != 0:
-        raise SystemExit(f"fit failed with exit status {done.returncode}")
 
 
 def run_simplified() -> None:
