@@ -378,9 +378,11 @@ TIMED = {"maxh": 0.8e-6, "contact_diameter": 2e-6, "force_max": 20e-12,
 def test_a_resumed_time_run_takes_the_uninterrupted_path(tmp_path):
     """Interrupted after five accepted steps, the run keeps its states (the interrupt's note
     offers --resume); resumed, it takes the uninterrupted run's path, state for state, and says
-    from where it continued. The same path to round-off, not bit for bit: two runs of the same
-    inputs are not bitwise equal (NGSolve's parallel sums; observed under OpenBLAS's Prescott and
-    Nehalem kernels: a step's time 7 ulp apart), and the adaptive step sizes carry that on."""
+    from where it continued. The same path to the solver's reproducibility, not bit for bit: two
+    runs of the same inputs are not bitwise equal (NGSolve's parallel sums; observed under
+    OpenBLAS's Prescott, Nehalem and Zen kernels: a step's time 7 ulp apart, displacements
+    1.7e-12 of their maximum apart), Newton's stopping test amplifies that, and the adaptive step
+    lengths carry it on; 1e-9 (as in test_electrodeform) is far below the time tolerance."""
     settings = config.make_settings("tweezers", TIMED)
     whole = tweezers.simulate(settings)
     seen = []
@@ -397,15 +399,15 @@ def test_a_resumed_time_run_takes_the_uninterrupted_path(tmp_path):
     resumed = tweezers.simulate(settings, out=tmp_path, resume=True)
     assert len(resumed.path.steps) == len(whole.path.steps) > 8
     for a, b in zip(resumed.path.steps, whole.path.steps):
-        assert a.time == pytest.approx(b.time, rel=1e-12)
-        assert a.load_factor == pytest.approx(b.load_factor, rel=1e-12)
-        np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-12 * np.abs(b.u).max())
+        assert a.time == pytest.approx(b.time, rel=1e-9)
+        assert a.load_factor == pytest.approx(b.load_factor, rel=1e-9)
+        np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-9 * np.abs(b.u).max())
     data = resumed.to_dict()
     assert data["resumed"] == {"states": 6, "time_s": resumed.path.steps[5].time,
                                "statistics_kept": True}
-    assert resumed.path.steps[5].time == pytest.approx(whole.path.steps[5].time, rel=1e-12)
+    assert resumed.path.steps[5].time == pytest.approx(whole.path.steps[5].time, rel=1e-9)
     assert [r["time_s"] for r in data["steps"]] == pytest.approx(
-        [r["time_s"] for r in whole.to_dict()["steps"]], rel=1e-12)
+        [r["time_s"] for r in whole.to_dict()["steps"]], rel=1e-9)
     assert len(list(tmp_path.glob("tweezers_state_*.npz"))) == len(whole.path.steps)
     with pytest.raises(ValueError, match="other inputs .*force_max"):
         tweezers.simulate(config.make_settings("tweezers", {**TIMED, "force_max": 25e-12}),
