@@ -28,7 +28,7 @@ for _name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 
 from rbc_ngs import config  # noqa: E402
-from rbc_ngs.io import write_json  # noqa: E402
+from rbc_ngs.io import write_json, write_results_section  # noqa: E402
 from rbc_ngs.mechanics.constitutive import small_strain_moduli  # noqa: E402
 from rbc_ngs.params import MembraneParameters  # noqa: E402
 
@@ -135,17 +135,6 @@ def lines(data: dict) -> list:
     return out
 
 
-def write_section(section: list, heading: str = HEADING) -> None:
-    """Replace the section `heading` of RESULTS_dynamics.md (or append it at the end)."""
-    text = RESULTS.read_text() if RESULTS.exists() else ""
-    head, _, rest = text.partition(heading + "\n")
-    tail = ""
-    if rest:
-        after = rest.find("\n## ")
-        tail = "" if after < 0 else rest[after:]
-    RESULTS.write_text(head.rstrip("\n") + "\n\n" + "\n".join(section) + "\n" + tail)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=1, help="pairs of runs (static, ASK)")
@@ -161,7 +150,7 @@ def main() -> None:
     if not args.from_json:
         write_json(path, measure(args.repeat, args.error_measure))
     section = lines(json.loads(path.read_text()))
-    write_section(section, section[0])
+    write_results_section(RESULTS, section)
     print("\n".join(section))
 
 

@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from rbc_ngs import config, convergence
-from rbc_ngs.io import write_json
+from rbc_ngs.io import write_json, write_results_section
 
 HERE = Path(__file__).resolve().parent
 RUNS = HERE / "electrodeform_convergence"
@@ -93,15 +93,6 @@ def table(levels, results) -> list[str]:
     return rows
 
 
-def write_section(section: list[str]) -> None:
-    """Replace this script's section of RESULTS_electrodeform.md (or append it)."""
-    text = RESULTS.read_text() if RESULTS.exists() else ""
-    head, _, rest = text.partition(HEADING)
-    after = rest.find("\n## ") if rest else -1
-    tail = rest[after:] if after >= 0 else ""
-    RESULTS.write_text(head.rstrip("\n") + "\n\n" + "\n".join(section) + "\n" + tail)
-
-
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--levels", type=float, nargs="+", default=list(LEVELS),
@@ -124,7 +115,7 @@ def main(argv=None) -> None:
                "or 1.25 × the largest change of the finest three where they change sign "
                "(oscillatory).", "",
                *table(levels, results)]
-    write_section(section)
+    write_results_section(RESULTS, section)
     print("\n".join(section))
 
 

@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 from rbc_ngs import config, inverse  # noqa: E402
 from rbc_ngs.experiments import tweezers  # noqa: E402
 from rbc_ngs.geometry import diameters  # noqa: E402
-from rbc_ngs.io import write_json  # noqa: E402
+from rbc_ngs.io import write_json, write_results_section  # noqa: E402
 from rbc_ngs.mechanics.constitutive import small_strain_moduli  # noqa: E402
 from rbc_ngs.params import MembraneParameters  # noqa: E402
 
@@ -264,20 +264,6 @@ def section(results: dict) -> list[str]:
     return lines
 
 
-def write_section(lines: list[str]) -> None:
-    """Replace this script's section of RESULTS_dynamics.md (from its heading to the next `## `
-    heading), or append it."""
-    page = HERE / "RESULTS_dynamics.md"
-    text = page.read_text().rstrip("\n").split("\n") if page.exists() else []
-    start = next((i for i, line in enumerate(text) if line.startswith(HEADING)), None)
-    if start is None:
-        text += [""] + lines
-    else:
-        end = next((i for i in range(start + 1, len(text)) if text[i].startswith("## ")), len(text))
-        text[start:end] = lines
-    page.write_text("\n".join(text).rstrip("\n") + "\n")
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--parts", nargs="+", default=list(PARTS), choices=list(PARTS))
@@ -289,7 +275,7 @@ def main() -> None:
             part = PARTS[name](json.loads(JSON.read_text()) if JSON.exists() else {})
             write_json(JSON, (json.loads(JSON.read_text()) if JSON.exists() else {}) | {name: part})
     results = json.loads(JSON.read_text()) if JSON.exists() else {}
-    write_section(section(results))
+    write_results_section(HERE / "RESULTS_dynamics.md", section(results))
     print("\n".join(section(results)))
 
 

@@ -125,6 +125,22 @@ def check_output_file(path, name: str) -> Path:
     return path
 
 
+def write_results_section(page, lines: list[str]) -> None:
+    """Replace the section of the Markdown `page` whose heading line is ``lines[0]`` (up to the
+    next ``## `` heading) by `lines`, or append it: a benchmark's part of a shared results page,
+    the other sections kept."""
+    page = Path(page)
+    text = page.read_text().rstrip("\n").split("\n") if page.exists() else []
+    start = next((i for i, line in enumerate(text) if line.rstrip() == lines[0]), None)
+    if start is None:
+        text += [""] + list(lines)
+    else:
+        end = next((i for i in range(start + 1, len(text)) if text[i].startswith("## ")),
+                   len(text))
+        text[start:end] = list(lines) + [""]
+    page.write_text("\n".join(text).rstrip("\n") + "\n")
+
+
 def write_csv(path, columns: dict[str, np.ndarray]) -> None:
     """Write equally long 1-D arrays as CSV columns with a header row."""
     path = Path(path)
