@@ -127,7 +127,7 @@ def check_output_file(path, name: str) -> Path:
 
 def write_results_section(page, lines: list[str]) -> None:
     """Replace the section of the Markdown `page` whose heading line is ``lines[0]`` (up to the
-    next ``## `` heading) by `lines`, or append it: a benchmark's part of a shared results page,
+    next level-2 heading) by `lines`, or append it: a benchmark's part of a shared results page,
     the other sections kept."""
     page = Path(page)
     text = page.read_text().rstrip("\n").split("\n") if page.exists() else []
