@@ -12,9 +12,13 @@ region of two threads waits for a descheduled one (see benchmarks/dynamics.py).
 
 Writes benchmarks/ask.json and its own section ``## ASK electro-deformation`` at the end of
 benchmarks/RESULTS_dynamics.md (the rest of the page is left as it is; ``--from-json`` rewrites
-the section from the stored JSON).
+the section from the stored JSON). ``--error-measure strain`` and ``--time-tolerance TOL`` (the
+loading's, default 1e-3) make a variant with its own JSON (``ask_strain_tol_1e-02.json``) and
+section, which also compares its peaks and troughs with those of the same error measure at the
+default tolerance (when that run is stored).
 
-    .venv/bin/python benchmarks/ask.py [--repeat N] [--from-json]
+    .venv/bin/python benchmarks/ask.py [--repeat N] [--error-measure strain]
+        [--time-tolerance TOL] [--from-json]
 """
 from __future__ import annotations
 
@@ -35,6 +39,7 @@ from rbc_ngs.params import MembraneParameters  # noqa: E402
 HERE = Path(__file__).parent
 RESULTS = HERE / "RESULTS_dynamics.md"
 HEADING = "## ASK electro-deformation"
+DEFAULT_TOLERANCE = 1e-3                  # the loading's time_tolerance (rbc_ngs.loading.Loading)
 TC = 0.2                                  # s, inside Hochmuth & Hampel's 0.1–0.3 s
 ETA = TC * small_strain_moduli(MembraneParameters())["shear_modulus"]
 STATIC = {"resolution": "coarse", "voltage_max": 2.5, "membrane.shear_viscosity": ETA}
@@ -49,11 +54,21 @@ def _run(settings: dict) -> dict:
     return result
 
 
-def measure(repeat: int, error_measure: str) -> dict:
+def variant(error_measure: str, tolerance: float) -> tuple[Path, str]:
+    """The JSON file and the section heading of the runs with `error_measure` and `tolerance`."""
+    parts = ([] if error_measure == "displacement" else [error_measure]) + (
+        [] if tolerance == DEFAULT_TOLERANCE else [f"tol_{tolerance:.0e}"])
+    label = ([] if error_measure == "displacement" else [f"local error on the {error_measure}s"]
+             ) + ([] if tolerance == DEFAULT_TOLERANCE else [f"time_tolerance {tolerance:g}"])
+    return (HERE / ("_".join(["ask", *parts]) + ".json"),
+            HEADING + "".join(f", {text}" for text in label))
+
+
+def measure(repeat: int, error_measure: str, tolerance: float) -> dict:
     import ngsolve
 
     ngsolve.SetNumThreads(1)
-    ask = {**ASK, "loading.error_measure": error_measure}
+    ask = {**ASK, "loading.error_measure": error_measure, "loading.time_tolerance": tolerance}
     pairs = [{"static": _run(STATIC), "ask": _run(ask)} for _ in range(repeat)]
     return {"eta_s": ETA, "t_c_s": TC, "static_settings": STATIC, "ask_settings": ask,
             "pairs": pairs}
@@ -101,6 +116,22 @@ def _cost_lines(pairs: list) -> list:
     return lines
 
 
+def _against_default(ask: dict) -> list:
+    """The largest change of a peak or trough diameter from the run of the same error measure at
+    the default tolerance (if this is another tolerance and that run is stored)."""
+    measure = ask["loading"].get("error_measure", "displacement")
+    path, _ = variant(measure, DEFAULT_TOLERANCE)
+    if ask["loading"]["time_tolerance"] == DEFAULT_TOLERANCE or not path.exists():
+        return []
+    reference = json.loads(path.read_text())["pairs"][-1]["ask"]["cycles"]
+    keys = [f"{phase}_{d}_m" for phase in ("peak", "trough")
+            for d in ("axial", "transverse", "polar")]
+    change = max(abs(a[k] - b[k]) for a, b in zip(ask["cycles"], reference) for k in keys)
+    return ["", f"Against the run at time_tolerance {DEFAULT_TOLERANCE:g} "
+            f"(`{path.name}`): its peak and trough diameters differ by at most "
+            f"{change * 1e6:.2e} µm."]
+
+
 def lines(data: dict) -> list:
     pairs = data["pairs"]
     ask, static = pairs[-1]["ask"], pairs[-1]["static"]
@@ -109,9 +140,11 @@ def lines(data: dict) -> list:
                _cost(p["ask"])["solve"] / cycles / _cost(p["static"])["solve"]) for p in pairs]
     end = static["steps"][-1]
     measure = ask["loading"].get("error_measure", "displacement")
-    out = [HEADING if measure == "displacement" else f"{HEADING}, local error on the {measure}s",
+    tolerance = ask["loading"]["time_tolerance"]
+    out = [variant(measure, tolerance)[1],
            "", "Made by `.venv/bin/python benchmarks/ask.py"
            + ("" if measure == "displacement" else f" --error-measure {measure}")
+           + ("" if tolerance == DEFAULT_TOLERANCE else f" --time-tolerance {tolerance:g}")
            + f"` ({len(pairs)} pair(s) of "
            "runs in one process, static then ASK; single-threaded; wall times on the 2-core "
            "machine shared with two other jobs). `rbc-ngs electrodeform --resolution coarse "
@@ -125,7 +158,7 @@ def lines(data: dict) -> list:
            + " / ".join(f"{d * 1e6:.4f}" for d in ask["reference_diameters_m"]) + " µm.", "",
            "Per cycle: the states at the end of the on phase (peak) and of the off phase "
            "(trough):", ""]
-    out += _cycle_lines(ask) + ["", "Cost:", ""] + _cost_lines(pairs) + [""]
+    out += _cycle_lines(ask) + _against_default(ask) + ["", "Cost:", ""] + _cost_lines(pairs) + [""]
     out += [f"Cost per cycle against the static run (pair {k}): {total:.2f}× of its wall time, "
             f"{solve:.2f}× without the mesh generation (goal ≤ 10×)."
             for k, (total, solve) in enumerate(ratios, 1)]
@@ -142,13 +175,15 @@ def main() -> None:
                         default="displacement",
                         help="loading.error_measure of the ASK run (strain: ask_strain.json and "
                              "its own section)")
+    parser.add_argument("--time-tolerance", type=float, default=DEFAULT_TOLERANCE,
+                        help="loading.time_tolerance of the ASK run (another: its own JSON and "
+                             "section)")
     parser.add_argument("--from-json", action="store_true",
                         help="rewrite the section from the stored JSON")
     args = parser.parse_args()
-    strain = args.error_measure == "strain"
-    path = HERE / ("ask_strain.json" if strain else "ask.json")
+    path, _ = variant(args.error_measure, args.time_tolerance)
     if not args.from_json:
-        write_json(path, measure(args.repeat, args.error_measure))
+        write_json(path, measure(args.repeat, args.error_measure, args.time_tolerance))
     section = lines(json.loads(path.read_text()))
     write_results_section(RESULTS, section)
     print("\n".join(section))
