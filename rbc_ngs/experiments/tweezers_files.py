@@ -4,10 +4,7 @@ A time-dependent run (``loading.kind`` not static) with `out` keeps, besides the
 :func:`rbc_ngs.experiments.tweezers.write_outputs`:
 
 - ``tweezers_state_NNN.npz``: every accepted state of the time path, written as it is accepted
-  (its time, envelope, displacements, dissipated energy, Newton iterations, rejected attempts,
-  error ratio and the step length proposed after it, float64: a resumed run continues from the
-  same numbers; one small file per state, so that the cost of a checkpoint does not grow with
-  the run);
+  (:mod:`~rbc_ngs.experiments.time_files`);
 - ``tweezers_state.json``: the inputs the run must match to be resumed (the validated settings,
   the stops and the fixed grid: :func:`checkpoint_inputs`), written before the first step, and
   the solver statistics of the run so far, added when it ends, fails or is interrupted.
@@ -22,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import re
 from pathlib import Path
 
 import numpy as np
@@ -30,13 +26,12 @@ import numpy as np
 from ..io import checkpoint_check
 from ..mechanics.dynamics import TimePath, TimeState
 from ..mechanics.newton import SolverStatistics
+from .time_files import StateFiles
 
 CHECKPOINT = "tweezers_state.json"
-STATE = "tweezers_state_{:03d}.npz"
-STATE_FILES = re.compile(r"tweezers_state_(\d{3,})\.npz\Z")
+STATES = StateFiles("tweezers_state")
 #: The checkpoint's file names (a regular expression; `overwrite` removes them with the outputs).
-FILES = r"tweezers_state(\.json(\.tmp)?|_\d{3,}\.npz(\.tmp\.npz)?)"
-_SCALARS = ("time", "load_factor", "dissipated", "newton_iterations", "rejected", "next_step")
+FILES = r"tweezers_state\.json(\.tmp)?|" + STATES.pattern
 
 
 def checkpoint_inputs(settings, stops, grid) -> dict:
@@ -68,13 +63,13 @@ class Checkpoint:
 
     def state(self, state: TimeState) -> None:
         """Write the next accepted state."""
-        write_state(self.out, self.written, state)
+        STATES.write(self.out, self.written, state)
         self.written += 1
 
     def complete(self, path: TimePath) -> None:
         """At the end, a failure or an interrupt: the states not yet on disk and the statistics."""
         for k in range(self.written, len(path.steps)):
-            write_state(self.out, k, path.steps[k])
+            STATES.write(self.out, k, path.steps[k])
         self.written = len(path.steps)
         write_inputs(self.out, self.inputs, path.statistics)
 
@@ -120,26 +115,6 @@ def write_inputs(out: Path, inputs: dict, statistics: SolverStatistics | None = 
                                   else dataclasses.asdict(statistics)})
 
 
-def write_state(out: Path, index: int, state: TimeState) -> None:
-    """The `index`-th accepted state, ``tweezers_state_NNN.npz`` (written atomically)."""
-    tmp = out / (STATE.format(index) + ".tmp.npz")
-    np.savez(tmp, u=state.u, error=np.nan if state.error is None else state.error,
-             **{name: getattr(state, name) for name in _SCALARS})
-    tmp.replace(out / STATE.format(index))
-
-
-def _state(path: Path, need) -> TimeState:
-    try:
-        with np.load(path) as f:
-            u, error = np.array(f["u"], dtype=float), float(f["error"])
-            values = {name: f[name].item() for name in _SCALARS}
-    except (OSError, ValueError, KeyError) as exc:
-        need(False, f"{path.name} cannot be read: {exc}")
-    need(u.ndim == 2 and u.shape[1] == 3 and np.all(np.isfinite(u)),
-         f"{path.name}: the displacements are not a finite (vertices, 3) array")
-    return TimeState(u=u, error=None if np.isnan(error) else error, **values)
-
-
 def read_checkpoint(out: Path, inputs: dict) -> tuple[TimePath, bool]:
     """(the accepted states of the checkpoint in `out` with its statistics, whether the statistics
     were kept), checked: ValueError
@@ -157,11 +132,7 @@ def read_checkpoint(out: Path, inputs: dict) -> tuple[TimePath, bool]:
     if changed:
         raise ValueError(f"--resume: {path} was written with other inputs ({', '.join(changed)}); "
                          "use the same options or another --out")
-    numbers = sorted(int(m.group(1)) for p in out.iterdir() if (m := STATE_FILES.match(p.name)))
-    need(numbers and numbers == list(range(len(numbers))),
-         "its states tweezers_state_NNN.npz are missing or not numbered 0, 1, …")
-    states = [_state(out / STATE.format(k), need) for k in numbers]
-    need(all(a.time < b.time for a, b in zip(states, states[1:])), "its times do not increase")
+    states = STATES.read(out, need)
     statistics = data.get("statistics")
     return (TimePath(states, SolverStatistics(**statistics) if statistics else SolverStatistics()),
             bool(statistics))
