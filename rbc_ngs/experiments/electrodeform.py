@@ -34,6 +34,10 @@ is interrupted. A folder holding the outputs of an earlier run is refused unless
 same inputs; the solver controls ``--max-splits``, ``--max-iterations``, ``--acceleration``, ``--coupling`` may
 change, e.g. to get through the step that failed) or ``--overwrite`` (removes them, and only them).
 After a resume the wall times and counts cover the whole run (``resumed``: the part before it).
+A time-dependent run (:mod:`~rbc_ngs.experiments.electrodeform_time`) checkpoints every accepted
+time state instead (``electrodeform_state.json``, ``electrodeform_state_NNN.npz``,
+``electrodeform_electric_NNN.npz``; :mod:`~rbc_ngs.experiments.electrodeform_files`), which
+``--resume`` continues in the same way.
 
 Python: ``simulate(Settings(...), *, stops=None, on_step=None, out=None, progress=False,
 resume=False, overwrite=False) -> Result``; ``Result.to_dict()`` is the JSON of ``rbc-ngs
@@ -53,6 +57,7 @@ import numpy as np
 from .. import checks, coupling, registry
 from ..geometry import CellShape, check_rotation, diameters
 from ..loading import Loading
+from ..mechanics.dynamics import TimeState
 from ..params import ElectricalParameters, MembraneParameters, electrical_at
 from ..units import option
 from . import electrodeform_files as files
@@ -203,10 +208,11 @@ def schedule(settings: Settings, stops=None) -> np.ndarray:
 
 class _Run:
     """The state of one run of :func:`simulate`: the problem, the converged steps (resumed ones
-    first), the checkpoint last written, the wall times and counts of the run so far."""
+    first), the checkpoint last written, the wall times and counts of the run so far; of a
+    resumed time-dependent run the accepted time states it continues (`path`)."""
 
-    def __init__(self, settings: Settings, inputs: dict, out: Path | None, checkpoint,
-                 on_step=None):
+    def __init__(self, settings: Settings, inputs: dict, out: Path | None,
+                 checkpoint: files.Checkpoint | None, on_step=None):
         self.wall = time.perf_counter()
         self.settings, self.inputs, self.out, self.on_step = settings, inputs, out, on_step
         if out is not None:
@@ -216,14 +222,18 @@ class _Run:
         self.steps, self.state = [], State(0.0, zero, zero)
         self.earlier, self.written = None, {}  # the run before this resume; the last checkpoint
         self.attempt, self.bar = {}, None       # the potential step being solved; progress
+        self.path = None
         if checkpoint is not None:
-            self._resume(*checkpoint)
+            self._resume(checkpoint)
 
-    def _resume(self, written: dict, state: State) -> None:
-        problem = self.problem
-        self.written, self.state, self.steps = written, state, list(written["steps"])
-        files.restore(self.out, written, state, problem)
-        self.earlier = {"converged_steps": len(self.steps), "voltage_V": state.voltage,
+    def _resume(self, checkpoint: files.Checkpoint) -> None:
+        problem, written = self.problem, checkpoint.data
+        self.written, self.state, self.steps = written, checkpoint.state, list(written["steps"])
+        self.path = checkpoint.path
+        files.restore(self.out, checkpoint, problem)
+        last = self.steps[-1]
+        self.earlier = {"converged_steps": len(self.steps), "voltage_V": self.state.voltage,
+                        **({"time_s": last["time_s"]} if "time_s" in last else {}),
                         "wall_times_s": written["wall_times_s"], "counts": written["counts"]}
         for key, value in self.earlier["counts"].items():
             problem.counts[key] = problem.counts.get(key, 0) + value
@@ -243,19 +253,29 @@ class _Run:
         self.attempt.update(start=current.voltage, voltage=voltage)
         return self.problem.step(current, voltage, self.bar)
 
-    def converged(self, new: State, scheduled: bool) -> None:
+    def converged(self, new: State, scheduled: bool, accepted: TimeState | None = None) -> None:
+        """Record the converged `new` (of a time-dependent run: the electric State of the
+        accepted TimeState `accepted`) and write it and its checkpoint to `out`."""
         record = new.record
         record["scheduled"] = scheduled
         if self.out is not None:
             record["vtk"] = files.write_vtk(self.out, self.problem, new, len(self.steps))
         self.steps.append(record)
-        if self.out is not None and not self.settings.loading.time_dependent:
-            self.written.update(files.write_checkpoint(self.out, self.inputs, self.steps, new,
-                                                       self.problem, self.wall_times()))
+        if self.out is not None:
+            self.written.update(self._checkpoint(new, accepted))
         if scheduled and self.bar is not None:
             self.bar.update()
         if self.on_step is not None:
             self.on_step(dict(record))  # a copy: the run keeps its own records
+
+    def _checkpoint(self, new: State, accepted) -> dict:
+        """Write the checkpoint of the converged `new`: a static run's, or with the TimeState
+        `accepted`, a time-dependent run's. Returns its JSON's data."""
+        if accepted is None:
+            return files.write_checkpoint(self.out, self.inputs, self.steps, new, self.problem,
+                                          self.wall_times())
+        return files.write_time_checkpoint(self.out, self.inputs, self.steps, accepted, new,
+                                           self.problem, self.wall_times())
 
     def finish(self) -> Result | None:
         """The Result of the converged steps (None if none), written to `out`; the checkpoint's
@@ -268,27 +288,33 @@ class _Run:
         result = Result(_result(self.problem, config.echo(self.settings), self.steps,
                                 self.wall_times(), self.earlier), self.problem)
         if self.out is not None:
+            name = (files.TIME_CHECKPOINT if self.settings.loading.time_dependent
+                    else files.CHECKPOINT)
             if self.written:  # (an interrupt may come between a step and its checkpoint)
-                write_json(self.out / files.CHECKPOINT, dict(
+                write_json(self.out / name, dict(
                     self.written, inputs=self.inputs, wall_times_s=result.data["wall_times_s"],
                     counts=result.data["counts"]))
             files.write_outputs(self.out, result.data)
         return result
 
-    def interruption(self, scheduled: int) -> str:
-        """How far an interrupted run got, and what was kept."""
+    def interruption(self, scheduled: int = 0) -> str:
+        """How far an interrupted run got (of `scheduled` potential steps, or in time), and what
+        was kept."""
         if not self.steps:
             return "interrupted before the first step converged"
-        return (f"interrupted after step {self.scheduled_done} of {scheduled} (Ψ = "
-                f"{self.steps[-1]['voltage_V']:.4g} V); "
-                + ("continue with --resume" if self.out is not None
-                   else "nothing was saved (no --out)"))
+        last = self.steps[-1]
+        where = (f"t = {last['time_s']:.4g} s of {self.settings.loading.duration:.4g} s"
+                 if "time_s" in last else
+                 f"step {self.scheduled_done} of {scheduled} (Ψ = {last['voltage_V']:.4g} V)")
+        return (f"interrupted after {where}; " + ("continue with --resume" if self.out is not None
+                                                  else "nothing was saved (no --out)"))
 
 
 def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress: bool = False,
              resume: bool = False, overwrite: bool = False, error_estimate: bool = False) -> Result:
-    """Run the experiment; with `out`, checkpoint every converged step to ``out/state.json``;
-    with `error_estimate`, then the run one level coarser (:func:`estimate_error`).
+    """Run the experiment; with `out`, checkpoint every converged step to ``out/state.json``
+    (a time-dependent run: every accepted time state, :func:`_simulate_in_time`); with
+    `error_estimate`, then the run one level coarser (:func:`estimate_error`).
 
     The scheduled potentials are :func:`schedule` (`stops`: potentials, V, at which states are
     wanted besides the quadratic schedule); `on_step(record)` is called with the record of every
@@ -301,7 +327,7 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     before any computation. After a resume the wall times and counts cover the whole run;
     ``resumed`` tells the part before it.
 
-    A time-dependent ``loading`` runs in time instead (:func:`_simulate_in_time`).
+    A time-dependent ``loading`` runs in time instead (:func:`_simulate_in_time`, `stops` in s).
 
     A step that still fails after ``max_splits`` splits raises its error
     (:class:`~rbc_ngs.coupling.FixedPointError`, :class:`~rbc_ngs.coupling.MeshQualityError`,
@@ -374,39 +400,43 @@ def _simulate_in_time(settings: Settings, stops, on_step, out, progress: bool, r
                       overwrite: bool) -> Result:
     """:func:`simulate` of a time-dependent loading: every accepted time state of
     :func:`~rbc_ngs.experiments.electrodeform_time.evolve` is a converged step of the run (its
-    record, carrying ``time_s``, and VTK file), the outputs written at the end (also of a failed
-    or interrupted run). `stops` are times (s); no checkpoint is written (`resume` is refused); a
-    step rejected too often raises ConvergenceError with ``.solution``, as :func:`simulate`."""
+    record, carrying ``time_s``, and VTK file) and, with `out`, is checkpointed as it is accepted
+    (:func:`~rbc_ngs.experiments.electrodeform_files.write_time_checkpoint`); the outputs are
+    written at the end (also of a failed or interrupted run). `stops` are times (s), part of the
+    inputs a resume must match. `resume` continues the checkpoint's time path from its last
+    state; the electric solver starts cold there (the uninterrupted run warm starts it from the
+    step before within a phase of constant Ψ), so the resumed path agrees with the uninterrupted
+    one to the coupling and solver tolerances, not bit for bit. A step rejected too often raises
+    ConvergenceError with ``.solution``, as :func:`simulate`."""
     from tqdm.auto import tqdm
 
     from ..mechanics.newton import ConvergenceError
 
-    if resume:
-        raise ValueError(f"--resume: a time-dependent run (loading.kind {settings.loading.kind!r}) "
-                         "writes no checkpoint; start it again with --overwrite")
     stops = timed.check_stops(settings.loading, stops)
-    inputs = files.checkpoint_inputs(settings)
+    inputs = files.checkpoint_inputs(settings, times=stops)
     out = None if out is None else Path(out)
-    files.prepare_folder(out, inputs, False, overwrite)
-    run = _Run(settings, inputs, out, None, on_step)
+    checkpoint = files.prepare_folder(out, inputs, resume, overwrite, timed=True)
+    run = _Run(settings, inputs, out, checkpoint, on_step)
+    earlier = None if run.path is None else (run.state, run.path)
     try:
-        with tqdm(total=settings.loading.duration, desc="time (s)", disable=not progress) as bar:
+        with tqdm(total=settings.loading.duration, desc="time (s)", disable=not progress,
+                  initial=0.0 if earlier is None else run.path.steps[-1].time) as bar:
             run.bar = bar
-            timed.evolve(run.problem, settings, stops=stops, bar=bar,
-                         on_state=lambda state: run.converged(state, True))
+            timed.evolve(run.problem, settings, stops=stops, bar=bar, resume=earlier,
+                         on_state=lambda state, accepted: run.converged(state, True, accepted))
     except ConvergenceError as exc:
         partial = run.finish()
         reached = exc.path.steps[-1].time
+        kept = ("" if out is None else f"; the accepted steps are kept in {out}: continue with "
+                "--resume, e.g. with a larger --max-iterations")
         error = ConvergenceError(f"no time step beyond t = {reached:.6g} s of "
                                  f"{settings.loading.duration:g} s: {' '.join(str(exc).split())}"
-                                 + ("" if out is None else f"; the accepted steps are in {out}"),
-                                 exc.path, exc.load_factor)
+                                 + kept, exc.path, exc.load_factor)
         error.solution = partial
         raise error from exc
     except KeyboardInterrupt as exc:
         run.finish()
-        exc.add_note(f"interrupted after t = {run.steps[-1]['time_s']:.4g} s" if run.steps
-                     else "interrupted before the first time step")
+        exc.add_note(run.interruption())
         raise
     return run.finish()
 
@@ -534,8 +564,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "default for the unrotated cell); netgen: the whole chamber meshed "
                              "by netgen (the default for a rotated cell)")
     parser.add_argument("--resume", action="store_true",
-                        help="continue from the last converged step in --out (the same inputs; "
-                             "--max-splits, --max-iterations, --acceleration, --coupling may change)")
+                        help="continue from the checkpoint in --out: the last converged step, "
+                             "of a time-dependent loading the last accepted time state (the same "
+                             "inputs; --max-splits, --max-iterations, --acceleration, --coupling "
+                             "may change)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace the outputs of an earlier run in --out (removes them first)")
     parser.add_argument("--error-estimate", action="store_true",
@@ -601,7 +633,8 @@ def summary(result: dict) -> str:
         lines.append(_error_line(result["error_estimate"]))
     if result["resumed"] is not None:
         r = result["resumed"]
-        lines.append(f"resumed after {r['converged_steps']} converged steps (Ψ = "
+        at = f"t = {r['time_s']:.4g} s, " if "time_s" in r else ""
+        lines.append(f"resumed after {r['converged_steps']} converged steps ({at}Ψ = "
                      f"{r['voltage_V']:.4g} V): the wall times and counts include the "
                      f"{r['wall_times_s']['total']:.1f} s before")
     return "\n".join(lines)

@@ -33,6 +33,15 @@ mesh still follows the cell, so that the next loaded step starts from a nearby b
 coupled solve fails (fixed point not converged, mesh degraded beyond a remesh, Newton) is rejected
 and retried a quarter as long.
 
+With ``--out`` every accepted time state is checkpointed as it is accepted
+(:func:`~rbc_ngs.experiments.electrodeform_files.write_time_checkpoint`: its TimeState, the
+electric State, the mesh motion's base, the remeshed electric mesh, the step records), and a
+resume (:func:`evolve` with `resume`, :meth:`CoupledTimeStep.resume`) continues the path from
+the last one as the uninterrupted run would, but for the electric solver's warm start: the
+resumed run's first solves start cold with a fresh preconditioner, so its states agree with the
+uninterrupted run's within the solvers' tolerances (CG's residual, the coupling tolerance
+above), not bit for bit.
+
 A time-dependent loading needs ``membrane.shear_viscosity > 0``: without viscosity the jumps of
 an ASK envelope would be static solves from zero to Ψ_max in one step (the static path
 `steps` exists for that).
@@ -91,6 +100,13 @@ class CoupledTimeStep:
         self.state = State(0.0, zero, zero)  # of the last accepted time state
         self.attempt = None
 
+    def resume(self, state: State, path: TimePath) -> None:
+        """Continue after the accepted states `path` (from a checkpoint), `state` the electric
+        State of the last: the coupling tolerance's scale from the stored displacements, as the
+        uninterrupted run has it."""
+        self.state = state
+        self.scale = max(float(np.abs(s.u).max()) for s in path.steps)
+
     def __call__(self, model, t: float, states):
         voltage = amplitude(self.loading, self.voltage_max, t)
         if voltage == 0.0:
@@ -125,27 +141,33 @@ def time_options(settings) -> TimeOptions:
                        measure=loading.error_measure)
 
 
-def evolve(problem: ElectroDeformation, settings, *, stops=(), on_state=None,
-           bar=None) -> TimePath:
+def evolve(problem: ElectroDeformation, settings, *, stops=(), on_state=None, bar=None,
+           resume: tuple[State, TimePath] | None = None) -> TimePath:
     """The time evolution of `problem` under the settings' loading (module docstring), landing
-    on the times `stops` (s); `on_state(state)` is called with the electric :class:`State` of
-    every accepted time state (the start first), its record carrying ``time_s``. Raises
-    ConvergenceError (its ``path`` the accepted states) when a step is rejected too often."""
+    on the times `stops` (s); `on_state(state, accepted)` is called with the electric
+    :class:`State` (its record carrying ``time_s``) and the
+    :class:`~rbc_ngs.mechanics.dynamics.TimeState` of every accepted time state (the start
+    first, unless resumed). `resume`: (the electric State of the last accepted state, the
+    accepted states) of a checkpoint, `problem` restored to it; the path continues as the
+    uninterrupted run's. Raises ConvergenceError (its ``path`` the accepted states) when a step
+    is rejected too often."""
     membrane, loading = settings.membrane, settings.loading
     dissipation = MembraneDissipation(problem.surface.vertices, problem.surface.triangles,
                                       membrane.shear_viscosity, membrane.dilatational_viscosity)
     step = CoupledTimeStep(problem, settings, bar)
+    if resume is not None:
+        step.resume(*resume)
 
     def report(accepted):
         state = step.accept(accepted)
         if bar is not None:
             bar.update(accepted.time - bar.n)
         if on_state is not None:
-            on_state(state)
+            on_state(state, accepted)
 
     return integrate(problem.model, dissipation, None, loading.envelope, loading.breakpoints(),
                      problem.constraints, time_options(settings), stops=stops, on_step=report,
-                     step=step, failures=FAILURES)
+                     step=step, failures=FAILURES, resume=None if resume is None else resume[1])
 
 
 def check_stops(loading, stops) -> np.ndarray:
