@@ -25,7 +25,7 @@ before any computation, and an unusable checkpoint on ``--resume``. A solver fai
 input (Newton, fixed point, mesh quality, CG, netgen meshing, or an NGSolve/netgen
 ``NgException``) is one line ``rbc-ngs: failed: ...`` with exit status 1, as is a ``--json``
 that cannot be written after the run (the run's other outputs are kept); an interrupt (Ctrl-C,
-SIGINT) one line ``rbc-ngs: interrupted ...`` (electrodeform: after which step, and whether
+SIGINT) one line ``rbc-ngs: interrupted ...`` (electrodeform: after which step or time, and whether
 ``--resume`` can continue; tweezers: how far it got, its converged steps written, and for a
 time-dependent run that ``--resume`` can continue) with exit
 status 130. ``rbc-ngs`` alone

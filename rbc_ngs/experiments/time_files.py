@@ -41,7 +41,7 @@ class StateFiles:
         tmp.replace(out / self.name(index))
 
     def read(self, out: Path, need, count: int | None = None) -> list[TimeState]:
-        """The states in `out`, checked by `need(ok, why)` (:func:`rbc_ngs.io.checkpoint_check`):
+        """The states in `out`, checked by ``need(ok, why)`` (:func:`rbc_ngs.io.checkpoint_check`):
         numbered 0, 1, … without a gap (`count` given: the first `count` of them, later ones
         being those of a write the checkpoint does not yet record), readable, finite
         displacements, increasing times."""
