@@ -80,14 +80,15 @@ def table(levels, results) -> list[str]:
                     f"{r['mesh']['electric_ndof']:,} | {r['wall_times_s']['total']:.1f} | "
                     + (f"{rss / 2**30:.2f}" if rss else "") + " | "
                     + " | ".join(f"{values[k] * s:.4f}" for k, _, s in QUANTITIES) + " |")
-    rows += ["", "| number | order, levels 1–3 | order, levels 2–4 | Richardson f* | finest "
-             "value ± estimate | estimate / value |", "|---|---|---|---|---|---|"]
+    n = len(results)
+    rows += ["", f"| number | order, levels 1–3 | order, levels {n - 2}–{n} | Richardson f* | "
+             "finest value ± estimate | estimate / value |", "|---|---|---|---|---|---|"]
     for key, label, scale in QUANTITIES:
         f = [end_point(r)[key] * scale for r in results]
         coarse = convergence.observed_order(h[:3], f[:3]) if len(f) >= 4 else None
         e = convergence.estimate(h, f)
-        order = "oscillatory" if e.order is None else f"{e.order:.2f}"
-        rows.append(f"| {label} | {'oscillatory' if coarse is None else f'{coarse:.2f}'} | "
+        order = "none" if e.order is None else f"{e.order:.2f}"
+        rows.append(f"| {label} | {'none' if coarse is None else f'{coarse:.2f}'} | "
                     f"{order} | {'—' if e.extrapolated is None else f'{e.extrapolated:.4f}'} | "
                     f"{e.value:.4f} ± {e.error:.4f} | {e.error / abs(e.value):.2e} |")
     return rows
@@ -110,10 +111,11 @@ def main(argv=None) -> None:
                "p = 2, default coupling); the runs in `benchmarks/electrodeform_convergence/`. "
                "Sizes N^(−1/2) (N membrane triangles: netgen grades the coarse meshes by "
                "curvature). Observed orders (`rbc_ngs.convergence.observed_order`) on the "
-               "coarser and the finer three levels; Richardson from the two finest; the estimate "
-               "is Roache's grid convergence index of the finest level, 1.25 ‖f₄ − f₃‖/(r^p − 1), "
-               "or 1.25 × the largest change of the finest three where they change sign "
-               "(oscillatory).", "",
+               "coarsest and the finest three levels (none: the two changes differ in sign, or "
+               "do not shrink as any order in 0.05–20 asks); Richardson from the two finest; the "
+               "estimate is Roache's grid convergence index of the finest level, "
+               "1.25 ‖f_n − f_(n−1)‖/(r^p − 1), or, without an order, 1.25 × the largest change of "
+               "the finest three.", "",
                *table(levels, results)]
     write_results_section(RESULTS, section)
     print("\n".join(section))

@@ -18,9 +18,10 @@ Validation in Computational Science and Engineering*, 1998; ASME V&V 20):
 
 a band around f₃ meant to contain f* (:func:`estimate`). Two levels and an assumed order are
 what ``rbc-ngs electrodeform --error-estimate`` has (the run and one coarser run). Differences
-that change sign between the levels (oscillatory convergence) have no observed order: then
-:func:`observed_order` returns None and :func:`estimate` the largest change between the levels
-times F_s, without extrapolation. A mesh sequence is described by a representative size per level
+that change sign between the levels (oscillatory convergence), or that do not shrink as any
+order in :data:`ORDER_RANGE` asks, have no observed order: then :func:`observed_order` returns
+None and :func:`estimate` the largest change between the levels times F_s, without
+extrapolation. A mesh sequence is described by a representative size per level
 (the membrane's maximum element size ``membrane_h``, which sets the triangles' size).
 """
 from __future__ import annotations
@@ -38,7 +39,7 @@ ORDER_RANGE = (0.05, 20.0)
 @dataclasses.dataclass(frozen=True)
 class Estimate:
     """The error estimate of the finest level's `value`: the extrapolated value (None without an
-    order), the error band ±`error`, the order used (None: oscillatory), whether it was observed,
+    order), the error band ±`error`, the order used (None: no order observed), whether it was observed,
     and the levels' sizes and values."""
 
     value: float
@@ -98,7 +99,7 @@ def estimate(sizes: Sequence[float], values: Sequence[float],
     p = observed_order(h, f) if observed else float(order)
     if p is not None and p <= 0:
         raise ValueError(f"convergence: the order must be positive, got {p}")
-    if p is None:  # oscillatory: the largest change between the levels used, no extrapolation
+    if p is None:  # no order: the largest change between the levels used, no extrapolation
         change = max(abs(f[-3] - f[-2]), abs(f[-2] - f[-1]))
         return Estimate(f[-1], None, SAFETY_OBSERVED * change, None, True, tuple(h), tuple(f))
     denominator = (h[-2] / h[-1]) ** p - 1.0

@@ -51,6 +51,15 @@ def test_oscillatory_changes_have_no_order_and_a_band_of_the_largest_change():
     assert e.order is None and e.extrapolated is None and e.error == pytest.approx(1.25)
 
 
+def test_changes_that_grow_under_refinement_have_no_order():
+    """Same sign but growing as the mesh is refined (the axial diameter on 0.26, 0.18, 0.13 µm):
+    no positive order fits, and the band is 1.25 × the larger change."""
+    sizes, values = (1.48 * 1.35, 1.35, 1.0), (14.1707, 14.1951, 14.2281)
+    assert convergence.observed_order(sizes, values) is None
+    e = convergence.estimate(sizes, values)
+    assert e.order is None and e.error == pytest.approx(1.25 * 0.0330, rel=1e-9)
+
+
 @pytest.mark.parametrize("sizes, values, match", [
     ((1.0, 1.0, 0.5), (1, 2, 3), "decrease"), ((1.0, -0.5, 0.2), (1, 2, 3), "positive"),
     ((1.0, 0.5), (1, 2, 3), "levels"), ((1.0, 0.5, 0.2), (1, float("nan"), 3), "finite")])

@@ -73,14 +73,14 @@ RESOLUTIONS = {
     "fine": dict(membrane_h=0.13e-6, far_h=2.5e-6, order=2),
 }
 #: --error-estimate: the membrane mesh size of the coarser run, relative to the run's (the
-#: presets' ratio), the end-point numbers estimated and their orders, assumed: those observed on
-#: the finest three levels (0.5, 0.26, 0.18 µm) of the mesh convergence study
-#: (benchmarks/electrodeform_convergence.py --tolerance 1e-5, RESULTS_electrodeform.md): 2.53 for
-#: the axial, 1.77 for the transverse diameter; the force and the polar extent change sign
-#: between those levels (no order), for them the conservative p = 1.
+#: presets' ratio), the end-point numbers estimated and their orders, assumed: the conservative
+#: p = 1 for all. The mesh convergence study (benchmarks/electrodeform_convergence.py
+#: --tolerance 1e-5, RESULTS_electrodeform.md) observed 2.53 (axial) and 1.77 (transverse) on
+#: 0.5, 0.26, 0.18 µm, but on 0.26, 0.18, 0.13 µm no order: the axial change grew (+0.024, then
+#: +0.033 µm), the force and the other diameters changed sign.
 COARSER = 2.0
 ESTIMATED = ("half_force_x_N", "axial_m", "transverse_m", "polar_m")
-ORDERS = {"half_force_x_N": 1.0, "axial_m": 2.5, "transverse_m": 1.8, "polar_m": 1.0}
+ORDERS = {"half_force_x_N": 1.0, "axial_m": 1.0, "transverse_m": 1.0, "polar_m": 1.0}
 CHAMBER_MESHES = ("mirrored", "netgen")
 COUPLINGS = ("fixed-point", "newton")  # the solve of a potential step (electrodeform_step)
 PAPER = {"half_force_x_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
