@@ -17,6 +17,7 @@ Writes its section ``## Mesh convergence of the 2.5 V end point`` of
 ``benchmarks/RESULTS_electrodeform.md`` (the rest of the page is kept) and prints it.
 
     python benchmarks/electrodeform_convergence.py [--levels 1e-6 5e-7 2.6e-7 1.8e-7] [--rerun]
+        [--tolerance DELTA] [--remesh-quality Q]
 """
 from __future__ import annotations
 
@@ -39,19 +40,31 @@ QUANTITIES = (("half_force_x_N", "F½,x (pN)", 1e12), ("axial_m", "axial (µm)",
               ("transverse_m", "transverse (µm)", 1e6), ("polar_m", "polar (µm)", 1e6))
 
 
-def run_level(membrane_h: float, rerun: bool, tolerance: float | None) -> dict:
-    """The stored result of the level `membrane_h` (at `tolerance`), else its run (stored)."""
-    name = f"h_{membrane_h:.3g}" + ("" if tolerance is None else f"_tol_{tolerance:.0e}")
-    path = RUNS / f"{name}.json"
+def _path(membrane_h: float, tolerance: float | None, remesh: float | None = None) -> Path:
+    return RUNS / (f"h_{membrane_h:.3g}" + ("" if tolerance is None else f"_tol_{tolerance:.0e}")
+                   + ("" if remesh is None else f"_remesh_{remesh:g}") + ".json")
+
+
+def run_level(membrane_h: float, rerun: bool, tolerance: float | None,
+              remesh: float | None = None) -> dict:
+    """The stored result of the level `membrane_h` (at `tolerance`; with `remesh`, the remesh
+    threshold ``electrodeform_step.REMESH_QUALITY`` set to it), else its run (stored)."""
+    path = _path(membrane_h, tolerance, remesh)
     if path.exists() and not rerun:
         return json.loads(path.read_text())
     print(f"membrane_h = {membrane_h:.3g} m ...", flush=True)
+    if remesh is not None:
+        from rbc_ngs.experiments import electrodeform_step
+
+        electrodeform_step.REMESH_QUALITY = remesh
     t0 = time.perf_counter()
     options = {} if tolerance is None else {"tolerance": tolerance}
     result = config.run("electrodeform", dict(BASE, membrane_h=membrane_h, **options), out=None,
                         progress=False)
     result = config.plain(result)
     result["benchmark_seconds"] = time.perf_counter() - t0
+    if remesh is not None:
+        result["remesh_quality"] = remesh
     write_json(path, result)
     return result
 
@@ -94,6 +107,22 @@ def table(levels, results) -> list[str]:
     return rows
 
 
+def remesh_lines(levels, results, tolerance) -> list[str]:
+    """The levels also run with another remesh threshold (``--remesh-quality``, stored): their
+    end points against the default's."""
+    lines = []
+    for level, result in zip(levels, results):
+        for other in sorted(RUNS.glob(_path(level, tolerance).stem + "_remesh_*.json")):
+            run = json.loads(other.read_text())
+            a, b = end_point(result), end_point(run)
+            change = max(abs(b[k] - a[k]) / abs(a[k]) for k, _, _ in QUANTITIES)
+            lines.append(f"- {level * 1e6:.3g} µm with the remesh threshold "
+                         f"{run['remesh_quality']:g} ({run['counts']['remeshes']} remeshes, the "
+                         f"default run {result['counts']['remeshes']}): end point changed by at "
+                         f"most {change:.1e} relative (`{other.name}`).")
+    return [""] + lines if lines else []
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--levels", type=float, nargs="+", default=list(LEVELS),
@@ -101,8 +130,15 @@ def main(argv=None) -> None:
     parser.add_argument("--rerun", action="store_true", help="run the stored levels again")
     parser.add_argument("--tolerance", type=float,
                         help="the fixed-point tolerance δ (default: the experiment's)")
+    parser.add_argument("--remesh-quality", type=float,
+                        help="run the levels with this remesh threshold instead (a diagnostic: "
+                             "stored beside, listed under the table)")
     args = parser.parse_args(argv)
     levels = sorted(args.levels, reverse=True)
+    if args.remesh_quality is not None:
+        for h in levels:
+            run_level(h, args.rerun, args.tolerance, args.remesh_quality)
+        return
     results = [run_level(h, args.rerun, args.tolerance) for h in levels]
     tol = "" if args.tolerance is None else f" --tolerance {args.tolerance:g}"
     section = [HEADING, "", "`python benchmarks/electrodeform_convergence.py --levels "
@@ -116,7 +152,7 @@ def main(argv=None) -> None:
                "estimate is Roache's grid convergence index of the finest level, "
                "1.25 ‖f_n − f_(n−1)‖/(r^p − 1), or, without an order, 1.25 × the largest change of "
                "the finest three.", "",
-               *table(levels, results)]
+               *table(levels, results), *remesh_lines(levels, results, args.tolerance)]
     write_results_section(RESULTS, section)
     print("\n".join(section))
 
