@@ -18,7 +18,13 @@ stated data scale S = rms of the observations (m reference rows), and σ² is es
 Termination. The residuals are dimensionless (in σ, or in S), the variables are scaled by the
 Jacobian's columns (``x_scale="jac"``) and the tolerances (:data:`TOLERANCES`, 1e-10) are
 relative: χ² no longer falls (ftol), the step is negligible against ϑ (xtol; in log variables a
-relative change), or the scaled gradient vanishes (gtol). The result says which one stopped it
+relative change), or the scaled gradient vanishes (gtol); with a finite-difference Jacobian
+(forward runs computed to solver tolerances: the coupled and the time-dependent runs) also where
+the Gauss–Newton step left at an accepted point is below :data:`STEP_IN_SE` of every parameter's
+standard error (step): the estimate can then move by nothing a measurement could tell, while
+the inexact Jacobian makes the iterates approach the optimum only linearly, and the relative
+tolerances may take tens of iterations of coupled runs more (or never be met, χ² fluctuating
+at the solvers' level). The result says which one stopped it
 (:data:`CRITERIA`), with ``nfev``, ``njev``, the optimality and the Gauss–Newton step left at the
 optimum (in the fitted variables and in standard errors). The Jacobian is evaluated only at
 accepted points (``forward.jacobian`` after ``forward.predict`` at the same point); a rejected
@@ -511,8 +517,13 @@ TOLERANCES = {"ftol": 1e-10, "xtol": 1e-10, "gtol": 1e-10}
 #: A singular value of the column-equilibrated whitened Jacobian below RANK_RTOL × the largest
 #: counts as zero (JᵀJ's condition number above 1e12: the parameters are not identifiable).
 RANK_RTOL = 1e-6
-#: What each ``least_squares`` status means (`scipy.optimize.least_squares`).
-CRITERIA = {0: "max_nfev: the evaluation budget is exhausted",
+#: The fit stops where the Gauss–Newton step left is below this many standard errors of every
+#: parameter (module docstring).
+STEP_IN_SE = 1e-3
+#: What each ``least_squares`` status means (`scipy.optimize.least_squares`; −2: its callback,
+#: here the step test, stopped it).
+CRITERIA = {-2: f"step: the Gauss–Newton step left is below {STEP_IN_SE:g} standard errors",
+            0: "max_nfev: the evaluation budget is exhausted",
             1: "gtol: the scaled gradient ‖Jᵀr‖∞ fell below gtol",
             2: "ftol: the last step lowered χ² by less than ftol × χ²",
             3: "xtol: the last step was shorter than xtol (xtol + ‖ϑ‖)",
@@ -578,9 +589,12 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
     t0 = time.perf_counter()
     check_observations(measurement.observations.size, len(parameters))
     whitened = Whitened(measurement)
-    sol, pred, bounds = _optimise(forward, whitened, parameters, max_nfev)
+    sigma_given = measurement.sigma is not None
+    step_test = forward.jacobian_method.startswith("finite differences")
+    sol, pred, bounds = _optimise(forward, whitened, parameters, max_nfev,
+                                  sigma_given if step_test else None)
     r = whitened.residuals(pred)
-    stats = _statistics(parameters, sol.x, r, sol.jac, measurement.sigma is not None)
+    stats = _statistics(parameters, sol.x, r, sol.jac, sigma_given)
     result = _report(forward, measurement, parameters, sol, stats, pred, r)
     if profile and len(parameters) == 1 and stats["se_fitted"] is not None:
         grid = sol.x[0] + np.linspace(-3.0, 3.0, PROFILE_POINTS) * stats["se_fitted"][0]
@@ -596,11 +610,13 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
     return FitResult(plain(result))
 
 
-def _optimise(forward, whitened: Whitened, parameters, max_nfev):
+def _optimise(forward, whitened: Whitened, parameters, max_nfev, step_test: bool | None):
     """``scipy.optimize.least_squares`` (trust-region reflective, bounds, variables scaled by the
     Jacobian's columns) of the whitened residuals in the fitted variables, the Jacobian evaluated
-    only at accepted points (``least_squares`` calls `jac` only there, right after `fun`); returns
-    (its solution, the prediction at its optimum, (lower, upper) bounds)."""
+    only at accepted points (``least_squares`` calls `jac` only there, right after `fun`), stopped
+    also by the step test (:data:`STEP_IN_SE`, after each iteration) unless `step_test` is None
+    (else: whether σ is given); returns (its solution, the prediction at its optimum, (lower,
+    upper) bounds)."""
     from scipy.optimize import least_squares
 
     x0 = np.array([p.to_fitted(p.start) for p in parameters])
@@ -612,9 +628,26 @@ def _optimise(forward, whitened: Whitened, parameters, max_nfev):
         predictions[np.asarray(x, dtype=float).tobytes()] = pred = forward.predict(x)
         return whitened.residuals(pred)
 
-    sol = least_squares(residuals, x0, jac=lambda x: whitened.jacobian(forward.jacobian(x)),
-                        bounds=(lb, ub), method="trf", x_scale="jac", max_nfev=max_nfev,
-                        **TOLERANCES)
+    jacobians = {}
+
+    def jacobian(x):
+        jacobians[np.asarray(x, dtype=float).tobytes()] = J = whitened.jacobian(forward.jacobian(x))
+        return J
+
+    def settled(intermediate_result):  # the step test; scipy passes the iterate by this name
+        x, r = intermediate_result.x, intermediate_result.fun
+        J = jacobians.get(np.asarray(x, dtype=float).tobytes())
+        if J is None:
+            return
+        stats = _statistics(parameters, x, r, J, step_test)
+        se = stats["se_fitted"]
+        if se is not None and np.all(se > 0) and np.max(
+                np.abs(stats["gauss_newton_step"]) / se) < STEP_IN_SE:
+            raise StopIteration  # least_squares' way to be stopped by its callback (status −2)
+
+    sol = least_squares(residuals, x0, jac=jacobian, bounds=(lb, ub), method="trf",
+                        x_scale="jac", max_nfev=max_nfev,
+                        callback=None if step_test is None else settled, **TOLERANCES)
     return sol, predictions[np.asarray(sol.x, dtype=float).tobytes()], (lb, ub)
 
 
@@ -657,15 +690,20 @@ def _statistics(parameters, x, r, Jw, sigma_given: bool) -> dict:
         "gauss_newton_step": -(Vt.T @ ((U.T @ r) / sv)) / norms}
 
 
+def converged(sol) -> bool:
+    """Stopped by a convergence test (:data:`CRITERIA`: not by the evaluation budget)."""
+    return sol.status > 0 or sol.status == -2
+
+
 def _convergence(sol, stats: dict, parameters) -> dict:
     """Why the optimiser stopped, its counts and how far the optimum is from Jᵀr = 0: the
     Gauss–Newton step left (fitted variables: relative for log parameters) and that step in
     standard errors (None for an exact fit without errors, whose standard errors are zero)."""
     step = stats["gauss_newton_step"]
-    return {"converged": bool(sol.status > 0), "status": int(sol.status),
+    return {"converged": converged(sol), "status": int(sol.status),
             "criterion": CRITERIA.get(sol.status, sol.message), "message": sol.message,
             "nfev": int(sol.nfev), "njev": int(sol.njev), "optimality": float(sol.optimality),
-            "tolerances": dict(TOLERANCES),
+            "tolerances": dict(TOLERANCES, step_in_se=STEP_IN_SE),
             "gauss_newton_step": None if step is None else
             {p.name: float(s) for p, s in zip(parameters, step)},
             "gauss_newton_step_in_se": None if step is None or stats["sigma_scale"] == 0 else
@@ -703,7 +741,7 @@ def _report(forward, measurement: Measurement, parameters, sol, stats: dict, pre
         "sigma_from": "data" if given else "residual variance",
         "residual_scale_m": None if given else measurement.scale,
         "sigma_estimate_m": None if given else measurement.scale * stats["sigma_scale"],
-        "converged": bool(sol.status > 0), "convergence": _convergence(sol, stats, parameters),
+        "converged": converged(sol), "convergence": _convergence(sol, stats, parameters),
         "jacobian": forward.jacobian_method,
         "data": {"load": measurement.load, "timed": measurement.timed,
                  "reference": measurement.reference,

@@ -164,7 +164,7 @@ def test_noise_free_data_without_errors_give_the_truth(tmp_path, truth):
     data = synthetic_data(tmp_path / "d.csv", membrane, errors=False)
     r = inverse.run_fit("tweezers", data, list(truth), config=dict(OPTIONS),
                         profile=False).to_dict()
-    assert r["converged"] and r["convergence"]["status"] in (1, 2, 3, 4), r["convergence"]
+    assert r["converged"] and r["convergence"]["status"] != 0, r["convergence"]
     assert r["sigma_from"] == "residual variance"
     for p, value in zip(pars, values):
         assert abs(r["estimates"][p.name] / value - 1) <= 1e-4, (p.name, r["convergence"])
@@ -277,6 +277,37 @@ class ProductForward:
         return np.outer(self.power * np.exp(self.power * np.sum(x)) * self.f, np.ones(len(x)))
 
 
+class InexactJacobian(ProductForward):
+    """ProductForward whose Jacobian is twice the true one, as a finite-difference Jacobian of a
+    coupled run is off by its truncation and solver errors: the Gauss–Newton steps are half as
+    long as they should be, and the iterates approach the optimum only linearly."""
+
+    jacobian_method = "finite differences (test: twice the true Jacobian)"
+
+    def jacobian(self, x):
+        return 2.0 * super().jacobian(x)
+
+
+def test_a_fit_with_an_inexact_jacobian_stops_by_the_step_test():
+    """With error columns and an inexact Jacobian the relative tolerances (1e-10) would take
+    many more iterations; the fit stops where the Gauss–Newton step left is below STEP_IN_SE
+    standard errors, within a thousandth of a standard error of the exact optimum."""
+    f = np.array([1.0, 2.5, 4.0, -0.4, -0.9, -1.5]) * 1e-6
+    noise = 0.02e-6 * np.array([1.0, -0.5, 0.3, 0.8, -1.2, 0.4])
+    sigma = {"axial": np.full(3, 0.05e-6), "transverse": np.full(3, 0.05e-6)}
+    m = inverse.Measurement("tweezers", FORCES, None, {"axial": 0.7 * f[:3] + noise[:3],
+                            "transverse": 0.7 * f[3:] + noise[3:]}, sigma,
+                            {"axial": 0.0, "transverse": 0.0},
+                            {"axial": 0.05e-6, "transverse": 0.05e-6}, 1)
+    slow = inverse.fit(InexactJacobian(f), m, [shear(1.0, 0.1, 10.0)], profile=False).to_dict()
+    exact = inverse.fit(ProductForward(f), m, [shear(1.0, 0.1, 10.0)], profile=False).to_dict()
+    c = slow["convergence"]
+    assert slow["converged"] and c["status"] == -2 and c["criterion"].startswith("step")
+    assert c["criterion"] in inverse.summary(slow)
+    se = exact["standard_errors"]["shear_modulus"]
+    assert abs(slow["estimates"]["shear_modulus"] - exact["estimates"]["shear_modulus"]) < 1e-3 * se
+
+
 def shear(start=6e-6, lower=6e-7, upper=6e-5):
     return inverse.Parameter("shear_modulus", "shear", start, True, lower, upper)
 
@@ -354,7 +385,7 @@ def test_termination_is_scale_free():
     assert b["estimates"]["shear_modulus"] == pytest.approx(0.7, rel=1e-10)
     assert a["convergence"]["nfev"] == b["convergence"]["nfev"]
     assert a["convergence"]["criterion"] == b["convergence"]["criterion"]
-    assert a["converged"] and a["convergence"]["status"] in (1, 2, 3, 4)
+    assert a["converged"] and a["convergence"]["status"] != 0
     assert a["convergence"]["criterion"] in inverse.summary(a)
 
 
