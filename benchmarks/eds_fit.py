@@ -169,7 +169,16 @@ def _quality(label: str, result) -> str:
             f"χ² {result['reduced_chi2']:.3g}{p}; stopped by {c['criterion']} "
             f"({c['nfev']} evaluations, {c['njev']} Jacobians, optimality {c['optimality']:.2e}); "
             f"{result['forward_solves']} forward solves, {result['wall_time_s']:.1f} s "
-            f"(one process)")
+            f"(one process)" + _cached(result))
+
+
+def _cached(result) -> str:
+    """The forward runs the fit replayed from its cache (made by earlier, stopped invocations)."""
+    cached = result.get("forward_runs_from_cache", 0)
+    return "" if not cached else (
+        f", and {cached} coupled runs replayed from `{RUNS.relative_to(HERE.parent)}`, made by "
+        "earlier invocations of the same fit that were stopped (4–25 s each, by the load of the "
+        "machine)")
 
 
 def diagnosis(truth_data: dict) -> list:
