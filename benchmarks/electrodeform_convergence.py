@@ -35,6 +35,10 @@ RESULTS = HERE / "RESULTS_electrodeform.md"
 HEADING = "## Mesh convergence of the 2.5 V end point"
 LEVELS = (1.0e-6, 0.5e-6, 0.26e-6, 0.18e-6)
 BASE = {"resolution": "paper"}
+#: The observed orders are limited to this (convergence.estimate's max_order): no part of the
+#: coupled discretisation is of a higher order — the potential is P2, the shell's element strains
+#: and curvatures at most second order on smooth meshes.
+FORMAL_ORDER = 2.0
 #: (result key of the last step, label, scale to the printed unit)
 QUANTITIES = (("half_force_x_N", "F½,x (pN)", 1e12), ("axial_m", "axial (µm)", 1e6),
               ("transverse_m", "transverse (µm)", 1e6), ("polar_m", "polar (µm)", 1e6))
@@ -99,8 +103,10 @@ def table(levels, results) -> list[str]:
     for key, label, scale in QUANTITIES:
         f = [end_point(r)[key] * scale for r in results]
         coarse = convergence.observed_order(h[:3], f[:3]) if len(f) >= 4 else None
-        e = convergence.estimate(h, f)
-        order = "none" if e.order is None else f"{e.order:.2f}"
+        e = convergence.estimate(h, f, max_order=FORMAL_ORDER)
+        seen = convergence.observed_order(h, f)
+        order = ("none" if seen is None else f"{seen:.2f}"
+                 + ("" if seen <= FORMAL_ORDER else f" (used: {FORMAL_ORDER:g})"))
         rows.append(f"| {label} | {'none' if coarse is None else f'{coarse:.2f}'} | "
                     f"{order} | {'—' if e.extrapolated is None else f'{e.extrapolated:.4f}'} | "
                     f"{e.value:.4f} ± {e.error:.4f} | {e.error / abs(e.value):.2e} |")
@@ -148,7 +154,8 @@ def main(argv=None) -> None:
                "Sizes N^(−1/2) (N membrane triangles: netgen grades the coarse meshes by "
                "curvature). Observed orders (`rbc_ngs.convergence.observed_order`) on the "
                "coarsest and the finest three levels (none: the two changes differ in sign, or "
-               "do not shrink as any order in 0.05–20 asks); Richardson from the two finest; the "
+               "do not shrink as any order in 0.05–20 asks; an order above the formal 2 is used as "
+               "2); Richardson from the two finest; the "
                "estimate is Roache's grid convergence index of the finest level, "
                "1.25 ‖f_n − f_(n−1)‖/(r^p − 1), or, without an order, 1.25 × the largest change of "
                "the finest three.", "",

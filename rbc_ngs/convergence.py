@@ -88,15 +88,19 @@ def observed_order(sizes: Sequence[float], values: Sequence[float]) -> float | N
 
 
 def estimate(sizes: Sequence[float], values: Sequence[float],
-             order: float | None = None) -> Estimate:
+             order: float | None = None, max_order: float | None = None) -> Estimate:
     """The error estimate of the finest level (module docstring): with three or more levels and
-    no `order`, the order observed on the last three; with two levels (or an `order` given), that
-    order, assumed."""
+    no `order`, the order observed on the last three, limited to `max_order` (the method's formal
+    order: an observed order above it comes from changes that happen to shrink fast, and would
+    make the band too narrow — the practice of ASME V&V 20); with two levels (or an `order`
+    given), that order, assumed."""
     h, f = _checked(sizes, values, 2)
     if order is None and len(h) < 3:
         raise ValueError("convergence: two levels need an assumed order")
     observed = order is None
     p = observed_order(h, f) if observed else float(order)
+    if p is not None and max_order is not None:
+        p = min(p, float(max_order))
     if p is not None and p <= 0:
         raise ValueError(f"convergence: the order must be positive, got {p}")
     if p is None:  # no order: the largest change between the levels used, no extrapolation

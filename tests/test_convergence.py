@@ -60,6 +60,17 @@ def test_changes_that_grow_under_refinement_have_no_order():
     assert e.order is None and e.error == pytest.approx(1.25 * 0.0330, rel=1e-9)
 
 
+def test_an_order_above_the_formal_one_is_limited_to_it():
+    """Changes that shrink faster than the method's order (p = 4 observed): max_order = 2 makes
+    the band and the extrapolation those of p = 2."""
+    h = (4.0, 2.0, 1.0)
+    values = tuple(3.0 + 0.5 * x**4 for x in h)
+    assert convergence.observed_order(h, values) == pytest.approx(4.0, rel=1e-9)
+    e = convergence.estimate(h, values, max_order=2.0)
+    assert e.order == 2.0 and e.observed
+    assert e.error == pytest.approx(1.25 * abs(values[2] - values[1]) / 3.0, rel=1e-12)
+
+
 @pytest.mark.parametrize("sizes, values, match", [
     ((1.0, 1.0, 0.5), (1, 2, 3), "decrease"), ((1.0, -0.5, 0.2), (1, 2, 3), "positive"),
     ((1.0, 0.5), (1, 2, 3), "levels"), ((1.0, 0.5, 0.2), (1, float("nan"), 3), "finite")])
