@@ -23,3 +23,16 @@ def docs_build():
     return subprocess.run([sys.executable, "-m", "sphinx", "-E", "-W", "--keep-going", "-q",
                            "-b", "html", str(DOCS), str(HTML)], cwd=ROOT, capture_output=True,
                           text=True, env=dict(os.environ, PYTHONPATH=path))
+
+
+def interrupt_after(n: int):
+    """An ``on_step`` callback that interrupts the run (KeyboardInterrupt, as Ctrl-C) when the
+    n-th record arrives."""
+    seen = []
+
+    def on_step(record):
+        seen.append(record)
+        if len(seen) == n:
+            raise KeyboardInterrupt
+
+    return on_step

@@ -23,6 +23,8 @@ from rbc_ngs.loading import Loading
 from rbc_ngs.mechanics.constitutive import small_strain_moduli
 from rbc_ngs.params import MembraneParameters
 
+from conftest import interrupt_after
+
 # the tiny mesh of test_electrodeform: 1.5 µm membrane triangles, p = 1, coarse far field
 TINY = dict(voltage_max=1.0, steps=2, membrane_h=1.5e-6, far_h=8e-6, order=1)
 MU = small_strain_moduli(MembraneParameters())["shear_modulus"]
@@ -223,12 +225,7 @@ def test_a_resumed_time_run_takes_the_uninterrupted_path(creep, tmp_path):
     are compared too (a resume given only the start and the last state, its BDF2 history lost,
     took 15 states instead of 14)."""
     whole, reference_out = creep
-    seen = []
-
-    def interrupt(record):
-        seen.append(record)
-        if len(seen) == 4:  # the start and three steps
-            raise KeyboardInterrupt
+    interrupt = interrupt_after(4)  # the start and three steps
 
     with pytest.raises(KeyboardInterrupt) as info:
         simulate(CREEP, out=tmp_path, on_step=interrupt)

@@ -11,6 +11,8 @@ from rbc_ngs.io import DISPLACEMENT, PRINCIPAL_STRETCHES, TENSION
 from rbc_ngs.mechanics import ShellModel
 from rbc_ngs.geometry import RBC_RADIUS, MembraneSurface, biconcave_profile, cell_surface
 
+from conftest import interrupt_after
+
 
 def symmetric_cell(n_meridian=12, n_azimuth=32):
     """Biconcave surface (eq. 58) meshed on a grid of the meridian angle t (r = R sin t) and the
@@ -285,12 +287,7 @@ def test_out_with_earlier_outputs_is_refused_unless_overwrite(tmp_path, capsys):
 def test_interrupt_writes_the_converged_steps(tmp_path):
     """An interrupt during the third load step: the two converged states are written to --out
     and the note says how far the run got (the CLI prints it and exits with status 130)."""
-    seen = []
-
-    def interrupt(record):
-        seen.append(record)
-        if len(seen) == 3:  # the start and two load steps have converged
-            raise KeyboardInterrupt
+    interrupt = interrupt_after(3)  # the start and two load steps have converged
 
     with pytest.raises(KeyboardInterrupt) as info:
         tweezers.simulate(tweezers.Settings(force_max=40e-12, steps=4, resolution="coarse"),
@@ -385,12 +382,7 @@ def test_a_resumed_time_run_takes_the_uninterrupted_path(tmp_path):
     lengths carry it on; 1e-9 (as in test_electrodeform) is far below the time tolerance."""
     settings = config.make_settings("tweezers", TIMED)
     whole = tweezers.simulate(settings)
-    seen = []
-
-    def interrupt(record):
-        seen.append(record)
-        if len(seen) == 6:  # the start and five steps
-            raise KeyboardInterrupt
+    interrupt = interrupt_after(6)  # the start and five steps
 
     with pytest.raises(KeyboardInterrupt) as info:
         tweezers.simulate(settings, out=tmp_path, on_step=interrupt)
