@@ -591,8 +591,8 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
     whitened = Whitened(measurement)
     sigma_given = measurement.sigma is not None
     step_test = forward.jacobian_method.startswith("finite differences")
-    sol, pred, bounds = _optimise(forward, whitened, parameters, max_nfev,
-                                  sigma_given if step_test else None)
+    sol, pred, bounds = _optimise(forward, whitened, parameters, max_nfev, step_test,
+                                  sigma_given)
     r = whitened.residuals(pred)
     stats = _statistics(parameters, sol.x, r, sol.jac, sigma_given)
     result = _report(forward, measurement, parameters, sol, stats, pred, r)
@@ -610,13 +610,13 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
     return FitResult(plain(result))
 
 
-def _optimise(forward, whitened: Whitened, parameters, max_nfev, step_test: bool | None):
+def _optimise(forward, whitened: Whitened, parameters, max_nfev, step_test: bool,
+              sigma_given: bool):
     """``scipy.optimize.least_squares`` (trust-region reflective, bounds, variables scaled by the
     Jacobian's columns) of the whitened residuals in the fitted variables, the Jacobian evaluated
     only at accepted points (``least_squares`` calls `jac` only there, right after `fun`), stopped
-    also by the step test (:data:`STEP_IN_SE`, after each iteration) unless `step_test` is None
-    (else: whether σ is given); returns (its solution, the prediction at its optimum, (lower,
-    upper) bounds)."""
+    also by the step test (:data:`STEP_IN_SE`, after each iteration) if `step_test`; returns (its
+    solution, the prediction at its optimum, (lower, upper) bounds)."""
     from scipy.optimize import least_squares
 
     x0 = np.array([p.to_fitted(p.start) for p in parameters])
@@ -639,7 +639,7 @@ def _optimise(forward, whitened: Whitened, parameters, max_nfev, step_test: bool
         J = jacobians.get(np.asarray(x, dtype=float).tobytes())
         if J is None:
             return
-        stats = _statistics(parameters, x, r, J, step_test)
+        stats = _statistics(parameters, x, r, J, sigma_given)
         se = stats["se_fitted"]
         if se is not None and np.all(se > 0) and np.max(
                 np.abs(stats["gauss_newton_step"]) / se) < STEP_IN_SE:
@@ -647,7 +647,7 @@ def _optimise(forward, whitened: Whitened, parameters, max_nfev, step_test: bool
 
     sol = least_squares(residuals, x0, jac=jacobian, bounds=(lb, ub), method="trf",
                         x_scale="jac", max_nfev=max_nfev,
-                        callback=None if step_test is None else settled, **TOLERANCES)
+                        callback=settled if step_test else None, **TOLERANCES)
     return sol, predictions[np.asarray(sol.x, dtype=float).tobytes()], (lb, ub)
 
 
