@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -48,7 +47,7 @@ def worker(level: str, path: Path) -> None:
     from rbc_ngs import config
     from rbc_ngs.experiments import electrodeform
     from rbc_ngs.experiments.electrodeform_step import ElectroDeformation, State
-    from rbc_ngs.io import write_json
+    from rbc_ngs.io import peak_rss_bytes, write_json
 
     flat = config.layered("electrodeform", file=ROOT / "rbc_ngs/data/electrodeform_default.toml")
     flat.update(resolution="paper", membrane_h=float(level) * 1e-6)
@@ -68,7 +67,7 @@ def worker(level: str, path: Path) -> None:
         "electric_ndof": state.record["electric_ndof"],
         "fixed_point_iterations": state.record["fixed_point_iterations"],
         "newton_iterations": state.record["newton_iterations"],
-        "peak_rss_bytes": 1024 * resource.getrusage(resource.RUSAGE_SELF).ru_maxrss})
+        "peak_rss_bytes": peak_rss_bytes()})
 
 
 def run_level(level: str, from_json: bool) -> dict:

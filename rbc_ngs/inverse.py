@@ -520,9 +520,10 @@ RANK_RTOL = 1e-6
 #: The fit stops where the Gauss–Newton step left is below this many standard errors of every
 #: parameter (module docstring).
 STEP_IN_SE = 1e-3
-#: What each ``least_squares`` status means (`scipy.optimize.least_squares`; −2: its callback,
-#: here the step test, stopped it).
-CRITERIA = {-2: f"step: the Gauss–Newton step left is below {STEP_IN_SE:g} standard errors",
+#: ``least_squares``' status when its callback, here the step test, stopped it.
+STEP_STATUS = -2
+#: What each ``least_squares`` status means (`scipy.optimize.least_squares`).
+CRITERIA = {STEP_STATUS: f"step: the Gauss–Newton step left is below {STEP_IN_SE:g} standard errors",
             0: "max_nfev: the evaluation budget is exhausted",
             1: "gtol: the scaled gradient ‖Jᵀr‖∞ fell below gtol",
             2: "ftol: the last step lowered χ² by less than ftol × χ²",
@@ -643,7 +644,7 @@ def _optimise(forward, whitened: Whitened, parameters, max_nfev, step_test: bool
         se = stats["se_fitted"]
         if se is not None and np.all(se > 0) and np.max(
                 np.abs(stats["gauss_newton_step"]) / se) < STEP_IN_SE:
-            raise StopIteration  # least_squares' way to be stopped by its callback (status −2)
+            raise StopIteration  # least_squares' way to be stopped by its callback: STEP_STATUS
 
     sol = least_squares(residuals, x0, jac=jacobian, bounds=(lb, ub), method="trf",
                         x_scale="jac", max_nfev=max_nfev,
@@ -692,7 +693,7 @@ def _statistics(parameters, x, r, Jw, sigma_given: bool) -> dict:
 
 def converged(sol) -> bool:
     """Stopped by a convergence test (:data:`CRITERIA`: not by the evaluation budget)."""
-    return sol.status > 0 or sol.status == -2
+    return sol.status > 0 or sol.status == STEP_STATUS
 
 
 def _convergence(sol, stats: dict, parameters) -> dict:

@@ -39,6 +39,28 @@ def write_json(path, data) -> None:
         raise
 
 
+def write_npz(path, **arrays) -> None:
+    """Write `arrays` as an uncompressed ``.npz``, atomically (as :func:`write_json`: a temporary
+    ``NAME.tmp.npz`` beside it, removed on any failure or interrupt)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    try:
+        np.savez(tmp, **arrays)
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def peak_rss_bytes() -> int:
+    """The process's peak resident memory so far (bytes; Linux reports kB, macOS bytes)."""
+    import resource
+    import sys
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(peak if sys.platform == "darwin" else 1024 * peak)
+
+
 def _exists(path: Path, name: str) -> bool:
     try:
         return path.exists()

@@ -474,18 +474,10 @@ def _failed(exc: RuntimeError, settings: Settings, attempt: dict, schedule, step
     return type(exc)(message)
 
 
-def _peak_rss() -> int:
-    """The process's peak resident memory so far (bytes; Linux reports kB, macOS bytes)."""
-    import resource
-    import sys
-
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return int(peak if sys.platform == "darwin" else 1024 * peak)
-
-
 def _result(problem: ElectroDeformation, echo: dict, steps: list, wall_times: dict,
             earlier: dict | None) -> dict:
     from ..electric import CoatedEllipsoid
+    from ..io import peak_rss_bytes
 
     last = steps[-1]
     in_time = problem.settings.loading.time_dependent
@@ -510,7 +502,7 @@ def _result(problem: ElectroDeformation, echo: dict, steps: list, wall_times: di
         "converged_steps": len(steps),
         # of the whole run, also the part before a resume (`resumed`: that part; None: no resume)
         "wall_times_s": wall_times, "counts": dict(problem.counts), "coupling_overhead": overhead,
-        "peak_rss_bytes": _peak_rss(),
+        "peak_rss_bytes": peak_rss_bytes(),
         "resumed": earlier,
         "paper": PAPER,
         **(timed.time_numbers(steps, problem.settings) if in_time else {}),

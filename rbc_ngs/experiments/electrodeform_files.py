@@ -96,14 +96,12 @@ def write_time_checkpoint(out: Path, inputs: dict, steps: list, accepted: TimeSt
     """Write the checkpoint of the accepted time state `accepted` (the last of `steps`), its
     electric `state` (module docstring), the JSON last; the wall times and counts are those of
     the whole run so far. Returns the JSON's data."""
-    from ..io import write_json
+    from ..io import write_json, write_npz
 
     index = len(steps) - 1
     TIME_STATES.write(out, index, accepted)
     electric = ELECTRIC.format(index)
-    tmp = out / (electric + ".tmp.npz")
-    np.savez(tmp, u_m=state.u, load_N=state.load, **problem.motion.state())
-    tmp.replace(out / electric)
+    write_npz(out / electric, u_m=state.u, load_N=state.load, **problem.motion.state())
     data = {"inputs": inputs, "steps": list(steps),
             "state": {"voltage_V": state.voltage, "electric": electric,
                       "remeshed": _saved_mesh(out, problem, index)},

@@ -35,10 +35,11 @@ class StateFiles:
 
     def write(self, out: Path, index: int, state: TimeState) -> None:
         """The `index`-th accepted state (written atomically)."""
-        tmp = out / (self.name(index) + ".tmp.npz")
-        np.savez(tmp, u=state.u, error=np.nan if state.error is None else state.error,
-                 **{name: getattr(state, name) for name in _SCALARS})
-        tmp.replace(out / self.name(index))
+        from ..io import write_npz
+
+        write_npz(out / self.name(index), u=state.u,
+                  error=np.nan if state.error is None else state.error,
+                  **{name: getattr(state, name) for name in _SCALARS})
 
     def read(self, out: Path, need, count: int | None = None) -> list[TimeState]:
         """The states in `out`, checked by ``need(ok, why)`` (:func:`rbc_ngs.io.checkpoint_check`):
