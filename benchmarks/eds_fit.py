@@ -177,8 +177,7 @@ def _cached(result) -> str:
     cached = result.get("forward_runs_from_cache", 0)
     return "" if not cached else (
         f", and {cached} coupled runs replayed from `{RUNS.relative_to(HERE.parent)}`, made by "
-        "earlier invocations of the same fit that were stopped (4–25 s each, by the load of the "
-        "machine)")
+        "earlier invocations of the same fit that were stopped")
 
 
 def diagnosis(truth_data: dict) -> list:
