@@ -18,8 +18,13 @@ demo: $(STAMP)
 	$(BIN)/rbc-ngs electrodeform --config rbc_ngs/data/electrodeform_default.toml \
 		--out results/demo --overwrite --json results/demo/electrodeform.json
 
+# the suite in one single-threaded process per core (pytest-xdist, whole test files per worker):
+# the cores share the work instead of the threads of NGSolve, OpenBLAS and numba contending
+ONE_THREAD := NGS_NUM_THREADS=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \
+	NUMBA_NUM_THREADS=1
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(ONE_THREAD) $(BIN)/python -m pytest -q -n auto --dist loadfile
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow

@@ -1,8 +1,11 @@
-"""The documentation builds with warnings as errors, and a real browser renders it.
+"""The documentation builds with warnings as errors, every tutorial executes, and a real browser
+renders the site.
 
 The build (fixture `docs_build`, `make docs` from scratch) imports every module for the API pages,
-so a broken docstring or reference fails here; it also executes the tutorials, which
-`test_tutorials.py` checks in the build's notebook cache, so each notebook runs once.
+so a broken docstring or reference fails here; it also executes the tutorials (myst-nb), which
+are checked in the build's notebook cache, so each notebook runs once per test session. The
+tests that use the build are in this one file so that a parallel run (`make test`, one file per
+worker) builds it once.
 """
 import base64
 import json
@@ -12,11 +15,14 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+import nbformat
 import pytest
+from jupyter_cache import get_cache
 
-from conftest import HTML
+from conftest import DOCS, HTML, NOTEBOOK_CACHE, ROOT
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+TUTORIALS = sorted((ROOT / "tutorials").glob("*.ipynb"))
 
 
 def test_docs_build_without_warnings(docs_build):
@@ -37,6 +43,23 @@ def test_every_module_and_sub_command_has_a_page(docs_build):
     cli_page = (HTML / "cli.html").read_text()
     for name in COMMANDS:
         assert f'id="rbc-ngs-{name}"' in cli_page, name  # a section per sub-command
+
+
+@pytest.mark.parametrize("path", TUTORIALS, ids=[p.name for p in TUTORIALS])
+def test_tutorial_executes(path, docs_build):
+    """Quick settings inside each notebook keep it short."""
+    cache = get_cache(NOTEBOOK_CACHE)
+    try:  # only a notebook that ran without error is cached (by the hash of its code cells)
+        record = cache.match_cache_notebook(nbformat.read(path, as_version=4))
+    except KeyError:
+        try:
+            traceback = cache.get_project_record(str(DOCS / "tutorials" / path.name)).traceback
+        except KeyError:
+            traceback = "not executed by the documentation build"
+        pytest.fail(f"{path.name} failed:\n{traceback}\n{docs_build.stderr[-3000:]}")
+    code = [c for c in cache.get_cache_bundle(record.pk).nb.cells if c.cell_type == "code"]
+    assert code and all(cell.execution_count for cell in code)
+    assert not [o for cell in code for o in cell.outputs if o.output_type == "error"]
 
 
 def _cdp_session(pages: list[Path], screenshots: Path) -> list[dict]:
