@@ -19,12 +19,13 @@ demo: $(STAMP)
 		--out results/demo --overwrite --json results/demo/electrodeform.json
 
 # the suite in one single-threaded process per core (pytest-xdist, whole test files per worker):
-# the cores share the work instead of the threads of NGSolve, OpenBLAS and numba contending
+# the cores share the work instead of the threads of NGSolve, OpenBLAS and numba contending; at
+# most 4, since beyond that the documentation build (one file, about 100 s) is the critical path
 ONE_THREAD := NGS_NUM_THREADS=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \
 	NUMBA_NUM_THREADS=1
 
 test: $(STAMP)
-	$(ONE_THREAD) $(BIN)/python -m pytest -q -n auto --dist loadfile
+	$(ONE_THREAD) $(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist loadfile
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
