@@ -1,6 +1,6 @@
 """Viscoelastic membrane (issue 20): the exact creep check, the order of the time schemes, and the
-Hochmuth-type recovery of a tweezers-stretched cell. Writes benchmarks/RESULTS_dynamics.md (the
-parts run) and benchmarks/dynamics_<part>.json.
+Hochmuth-type recovery of a tweezers-stretched cell. Writes the sections of the parts run in
+benchmarks/RESULTS_dynamics.md (the rest of the page kept) and benchmarks/dynamics_<part>.json.
 
 - ``patch``: the flat patch in uniform shear (rbc_ngs.mechanics.planar), Table 3 law, eta_s = 0.5
   uN s/m (t_c = eta_s/mu0 = 0.080 s), shear strain 1e-3: t_c fitted to creep and recovery
@@ -32,7 +32,7 @@ for _name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from rbc_ngs import config  # noqa: E402
-from rbc_ngs.io import write_json  # noqa: E402
+from rbc_ngs.io import write_json, write_results_section  # noqa: E402
 from rbc_ngs.mechanics.constitutive import small_strain_moduli  # noqa: E402
 from rbc_ngs.mechanics.dynamics import TimeOptions, integrate  # noqa: E402
 from rbc_ngs.mechanics.newton import NewtonOptions, solve_load_steps  # noqa: E402
@@ -211,22 +211,22 @@ def main() -> None:
     parser.add_argument("--parts", nargs="+", default=["patch", "hochmuth"],
                         choices=["patch", "hochmuth"])
     parser.add_argument("--from-json", action="store_true",
-                        help="rewrite RESULTS_dynamics.md from the stored JSON")
+                        help="rewrite the sections of RESULTS_dynamics.md from the stored JSON")
     args = parser.parse_args()
     parts = {"patch": (patch, patch_lines), "hochmuth": (hochmuth, hochmuth_lines)}
-    lines = ["# Viscoelastic membrane: creep, order of the time schemes, recovery", "",
-             "Made by `.venv/bin/python benchmarks/dynamics.py --parts patch` and "
-             "`... --parts hochmuth` (single-threaded, see its docstring; wall times on a 2-core "
-             "machine shared with two other jobs); `--from-json` rewrites this page from "
-             "`benchmarks/dynamics_*.json`.", ""]
+    head = ["# Viscoelastic membrane: creep, order of the time schemes, recovery", "",
+            "Made by `.venv/bin/python benchmarks/dynamics.py --parts patch` and "
+            "`... --parts hochmuth` (single-threaded, see its docstring; wall times on a 2-core "
+            "machine shared with two other jobs); `--from-json` rewrites their sections from "
+            "`benchmarks/dynamics_*.json`."]
     for name in ("patch", "hochmuth"):
         path = HERE / f"dynamics_{name}.json"
         if name in args.parts and not args.from_json:
             write_json(path, parts[name][0]())
         if path.exists():
-            lines += parts[name][1](json.loads(path.read_text())) + [""]
-    (HERE / "RESULTS_dynamics.md").write_text("\n".join(lines))
-    print("\n".join(lines))
+            section = parts[name][1](json.loads(path.read_text()))
+            write_results_section(HERE / "RESULTS_dynamics.md", section, head)
+            print("\n".join(section))
 
 
 if __name__ == "__main__":

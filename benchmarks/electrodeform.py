@@ -17,14 +17,15 @@ vertex-averaged traction integrated over the flat facets), with the consistent l
 
 Every run is stored as ``benchmarks/electrodeform_runs/<resolution>_<acceleration>_p<order>_h<far h µm>[_tension].json`` (the JSON of
 ``rbc-ngs electrodeform --json``); ``--from-json`` rebuilds the tables from those files. The tables
-are printed and written to ``benchmarks/RESULTS_electrodeform.md``.
+are printed and replace their sections of ``benchmarks/RESULTS_electrodeform.md`` (the other
+sections kept; ``--default`` and ``--fidelity`` only print theirs, whose sections hold discussion written by hand).
 
     .venv/bin/python benchmarks/electrodeform.py [--resolutions coarse medium paper]
         [--accelerations none aitken anderson] [--refine] [--end-point] [--from-json]
         [--compare REVISION [--repeat N]]
 
 ``--compare b63133d`` runs that commit's code (``git archive``) and this code side by side and
-writes ``benchmarks/RESULTS_speed.md``.
+writes its section ``## Against b63133d`` of ``benchmarks/RESULTS_speed.md``.
 """
 from __future__ import annotations
 
@@ -36,11 +37,16 @@ from pathlib import Path
 
 from rbc_ngs import coupling
 from rbc_ngs.experiments.electrodeform import RESOLUTIONS, Settings, simulate
-from rbc_ngs.io import write_json
+from rbc_ngs.io import write_json, write_results_section
 from rbc_ngs.mechanics.newton import ConvergenceError
 
 HERE = Path(__file__).resolve().parent
 RUNS = HERE / "electrodeform_runs"
+RESULTS = HERE / "RESULTS_electrodeform.md"
+HEAD = ["# Electro-deformation (paper §5.3): cost, fixed-point iterations, electric refinement", "",
+        "Produced by `benchmarks/electrodeform.py`; 8 quadratic potential steps to 2.5 V at 500 kHz, "
+        "δ = 1e-3, Table 1 and Table 3 parameters. Overhead = (mesh update + traction transfer) / "
+        "total."]
 # electric discretisations of the refinement study: (order p, far-field mesh size in m)
 REFINEMENTS = [(2, 2.5e-6), (2, 1.5e-6), (3, 2.5e-6), (3, 1.5e-6)]
 
@@ -75,6 +81,9 @@ def coupled_table(results: dict) -> list[str]:
              "| area / volume change |",
              "|---" * 15 + "|"]
     for (resolution, acceleration), r in results.items():
+        if "failed" in r:  # or not run (--from-json)
+            lines.append(f"| {resolution} | {acceleration} | {r['failed']} |" + " |" * 12)
+            continue
         t, c, last = r["wall_times_s"], r["counts"], r["steps"][-1]
         iterations = sum(s["fixed_point_iterations"] for s in r["steps"])
         lines.append(
@@ -264,7 +273,7 @@ def compare(revision: str, resolutions, repeat: int, pause: float) -> list[str]:
                 "motion": t["motion"] / c["mesh_updates"],
                 "newton": sum(s["newton_iterations"] for s in r["steps"])}
 
-    lines = [f"| resolution | code | electric solve (s) × calls | mechanical solve (s) × calls "
+    lines = ["| resolution | code | electric solve (s) × calls | mechanical solve (s) × calls "
              "(Newton iterations) | mesh update (s) × calls | remeshes | total (s) | F½ (pN) | "
              "axial / transverse / polar (µm) |", "|---" * 9 + "|"]
     for res in resolutions:
@@ -333,13 +342,15 @@ def main() -> None:
         parser.error("--repeat must be ≥ 1 and --pause ≥ 0")
     RUNS.mkdir(exist_ok=True)
     if args.compare:
-        text = [f"# The coupled experiment against {args.compare}: cost at the same answer", "",
+        text = [f"## Against {args.compare}", "",
                 " ".join(compare.__doc__.split()), f"Machine: {os.cpu_count()} cores.", "",
                 *compare(args.compare, args.resolutions, args.repeat, args.pause), "",
                 f"Produced by `benchmarks/electrodeform.py --compare {args.compare} "
                 f"--resolutions {' '.join(args.resolutions)} --repeat {args.repeat} "
                 f"--pause {args.pause:g}`."]
-        (HERE / "RESULTS_speed.md").write_text("\n".join(text) + "\n")
+        write_results_section(HERE / "RESULTS_speed.md", text,
+                              ["# The coupled experiment against earlier revisions: cost at the "
+                               "same answer"])
         print("\n".join(text))
         return
     if args.default:
@@ -353,35 +364,25 @@ def main() -> None:
                 *fidelity_table(args.resolutions, args.from_json)]
         print("\n".join(text))
         return
-    text = ["# Electro-deformation (paper §5.3): cost, fixed-point iterations, electric refinement",
-            "", f"Produced by `benchmarks/electrodeform.py` on a machine with {os.cpu_count()} "
-            "cores; 8 quadratic potential steps to 2.5 V at 500 kHz, δ = 1e-3, Table 1 and "
-            "Table 3 parameters. Overhead = (mesh update + traction transfer) / total.", "",
-            "## Coupled experiment per resolution and acceleration", ""]
     if args.end_point:
-        text[-2:] = ["## §5.3 end point (2.5 V, Aitken): load transfer and electrostatic tension",
-                     ""]
-        section = end_point_table(args.resolutions, args.from_json)
+        sections = [["## §5.3 end point (2.5 V, Aitken): load transfer and electrostatic tension",
+                     "", *end_point_table(args.resolutions, args.from_json), "",
+                     "Produced by `benchmarks/electrodeform.py --end-point --resolutions "
+                     f"{' '.join(args.resolutions)}`."]]
+    else:
+        coupled = {(res, acc): run(Settings(resolution=res, acceleration=acc), args.from_json)
+                   for res in args.resolutions for acc in args.accelerations}
+        sections = [["## Coupled experiment per resolution and acceleration", "",
+                     f"Machine: {os.cpu_count()} cores.", "", *coupled_table(coupled)]]
+        if args.refine:
+            refined = {(p, h): run(Settings(resolution="paper", acceleration="aitken", order=p,
+                                            far_h=h), args.from_json)
+                       for p, h in REFINEMENTS}
+            sections.append(["## Electric refinement at the paper's membrane resolution (Aitken)",
+                             "", *refinement_table(refined)])
+    for section in sections:  # the page's other sections (several by hand) are kept
+        write_results_section(RESULTS, section, HEAD)
         print("\n".join(section))
-        # replace this section of the results file, keep the other tables
-        path = HERE / "RESULTS_electrodeform.md"
-        head = path.read_text().split("\n## §5.3 end point")[0].rstrip("\n")
-        path.write_text(head + "\n\n" + "\n".join(text[-2:] + section) + "\n\nProduced by "
-                        f"`benchmarks/electrodeform.py --end-point --resolutions "
-                        f"{' '.join(args.resolutions)}`.\n")
-        return
-    coupled = {(res, acc): run(Settings(resolution=res, acceleration=acc), args.from_json)
-               for res in args.resolutions for acc in args.accelerations}
-    text += coupled_table(coupled)
-    if args.refine:
-        refined = {(p, h): run(Settings(resolution="paper", acceleration="aitken", order=p,
-                                        far_h=h), args.from_json)
-                   for p, h in REFINEMENTS}
-        text += ["", "## Electric refinement at the paper's membrane resolution (Aitken)", "",
-                 *refinement_table(refined)]
-    (HERE / "RESULTS_electrodeform.md").write_text("\n".join(text) + "\n")
-    print("\n".join(text))
-
 
 if __name__ == "__main__":
     main()

@@ -127,7 +127,7 @@ def cold(args, spec) -> str:
                                   for k in (*PHASES, "rest")) + " |")
     ratios = [a["wall"] / b["wall"] for a, b in zip(
         [r for r in rows if r["workers"] == 1], [r for r in rows if r["workers"] == 2])]
-    lines += ["", f"- wall 1 worker / 2 workers per pair: "
+    lines += ["", "- wall 1 worker / 2 workers per pair: "
               + ", ".join(f"{x:.2f}" for x in ratios)
               + f" (median {float(np.median(ratios)):.2f})",
               f"- resume: {resumed['wall']:.1f} s = "

@@ -5,7 +5,6 @@ Solvers never import this module; experiments and the CLI do.
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 
@@ -147,15 +146,16 @@ def check_output_file(path, name: str) -> Path:
     return path
 
 
-def write_results_section(page, lines: list[str]) -> None:
+def write_results_section(page, lines: list[str], head: list[str] = ()) -> None:
     """Replace the section of the Markdown `page` whose heading line is ``lines[0]`` (up to the
     next level-2 heading) by `lines`, or append it: a benchmark's part of a shared results page,
-    the other sections kept."""
+    the other sections (and the page's text before them) kept. `head`, the page's title and
+    introduction, starts a page that does not exist yet."""
     page = Path(page)
-    text = page.read_text().rstrip("\n").split("\n") if page.exists() else []
+    text = page.read_text().rstrip("\n").split("\n") if page.exists() else list(head)
     start = next((i for i, line in enumerate(text) if line.rstrip() == lines[0]), None)
     if start is None:
-        text += [""] + list(lines)
+        text += [""] * bool(text) + list(lines)
     else:
         end = next((i for i in range(start + 1, len(text)) if text[i].startswith("## ")),
                    len(text))

@@ -552,7 +552,6 @@ def assemble(study: dict, points: list, records: list):
 def write_csv(dataset, path) -> None:
     """``study.csv``: one row per point (and load step): grid keys, outputs (vectors as NAME_x,
     NAME_y, NAME_z), status, error, seconds (``Dataset.to_dataframe``)."""
-    e = registry.experiment(dataset.attrs["experiment"])
     flat = dataset.copy()
     outputs = [n for n in dataset.data_vars if n not in ("status", "error", "seconds")]
     columns = []

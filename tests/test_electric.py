@@ -13,9 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from rbc_ngs.electric import (MembraneFields, evaluate, half_cell_force, membrane_points,
-                              membrane_quadrature, nodal_loads, outward_normal, resultant,
-                              solve_potential, vertex_values)
+from rbc_ngs.electric import (evaluate, half_cell_force, membrane_points, membrane_quadrature,
+                              nodal_loads, outward_normal, solve_potential, vertex_values)
 from rbc_ngs.electric.analytic import CoatedEllipsoid
 from rbc_ngs.experiments.ellipsoid import (PAPER_FIELD, PAPER_SEMI_AXES, Settings,
                                           analytic_potential_cf, simulate)

@@ -302,8 +302,6 @@ def vertex_values(cf, mesh, surface: MembraneSurface | None = None) -> np.ndarra
     elements, like a surface gradient, has no single vertex value). Rows follow
     ``surface.vertices`` (default: :func:`rbc_ngs.geometry.membrane_surface` of `mesh`).
     """
-    from ngsolve import BND
-
     surface = membrane_surface(mesh) if surface is None else surface
     elements = membrane_elements(mesh.ngmesh)[0]
     corners, xyz = _corner_points(mesh, elements)
