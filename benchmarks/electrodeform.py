@@ -315,6 +315,27 @@ def compare(revision: str, resolutions, repeat: int, pause: float) -> list[str]:
     return lines
 
 
+def page_sections(args) -> list[list[str]]:
+    """The sections of RESULTS_electrodeform.md that this run writes: the end point
+    (``--end-point``), else the coupled table and with ``--refine`` the refinement table."""
+    if args.end_point:
+        return [["## §5.3 end point (2.5 V, Aitken): load transfer and electrostatic tension", "",
+                 *end_point_table(args.resolutions, args.from_json), "",
+                 "Produced by `benchmarks/electrodeform.py --end-point --resolutions "
+                 f"{' '.join(args.resolutions)}`."]]
+    coupled = {(res, acc): run(Settings(resolution=res, acceleration=acc), args.from_json)
+               for res in args.resolutions for acc in args.accelerations}
+    sections = [["## Coupled experiment per resolution and acceleration", "",
+                 f"Machine: {os.cpu_count()} cores.", "", *coupled_table(coupled)]]
+    if args.refine:
+        refined = {(p, h): run(Settings(resolution="paper", acceleration="aitken", order=p,
+                                        far_h=h), args.from_json)
+                   for p, h in REFINEMENTS}
+        sections.append(["## Electric refinement at the paper's membrane resolution (Aitken)", "",
+                         *refinement_table(refined)])
+    return sections
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resolutions", nargs="*", default=list(RESOLUTIONS))
@@ -364,25 +385,10 @@ def main() -> None:
                 *fidelity_table(args.resolutions, args.from_json)]
         print("\n".join(text))
         return
-    if args.end_point:
-        sections = [["## §5.3 end point (2.5 V, Aitken): load transfer and electrostatic tension",
-                     "", *end_point_table(args.resolutions, args.from_json), "",
-                     "Produced by `benchmarks/electrodeform.py --end-point --resolutions "
-                     f"{' '.join(args.resolutions)}`."]]
-    else:
-        coupled = {(res, acc): run(Settings(resolution=res, acceleration=acc), args.from_json)
-                   for res in args.resolutions for acc in args.accelerations}
-        sections = [["## Coupled experiment per resolution and acceleration", "",
-                     f"Machine: {os.cpu_count()} cores.", "", *coupled_table(coupled)]]
-        if args.refine:
-            refined = {(p, h): run(Settings(resolution="paper", acceleration="aitken", order=p,
-                                            far_h=h), args.from_json)
-                       for p, h in REFINEMENTS}
-            sections.append(["## Electric refinement at the paper's membrane resolution (Aitken)",
-                             "", *refinement_table(refined)])
-    for section in sections:  # the page's other sections (several by hand) are kept
+    for section in page_sections(args):  # the page's other sections (several by hand) are kept
         write_results_section(RESULTS, section, HEAD)
         print("\n".join(section))
+
 
 if __name__ == "__main__":
     main()

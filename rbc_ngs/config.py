@@ -229,6 +229,17 @@ def echo(settings) -> dict:
     return out
 
 
+def resume_inputs(settings) -> dict:
+    """What a checkpoint records of `settings` and a resumed run must match: :func:`echo` as one
+    plain-JSON table, the options under their unit-suffixed keys and the sections' fields as
+    dotted keys (``electrical.sigma_cell``)."""
+    table = json.loads(json.dumps(plain(echo(settings))))
+    flat = table.pop("inputs")
+    for section, values in table.items():
+        flat.update({f"{section}.{k}": v for k, v in values.items()})
+    return flat
+
+
 def flatten(table: Mapping, prefix: str = "") -> dict:
     """Nested tables → dotted keys (``{"electrical": {"sigma_medium": v}}`` →
     ``{"electrical.sigma_medium": v}``); a key reached twice is a ValueError."""

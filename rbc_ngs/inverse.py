@@ -582,7 +582,9 @@ def _quantile(dof: int | None) -> float:
 def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profile: bool = True,
         max_nfev: int = 40) -> FitResult:
     """Generalised least squares of `forward` (``predict(ϑ)``, ``jacobian(ϑ)`` at the last
-    prediction's point) against `measurement` for `parameters`: the optimiser
+    prediction's point, ``jacobian_method``: how it is computed, reported, and one that starts
+    with "finite differences" adds the step test, ``solves``) against `measurement` for
+    `parameters`: the optimiser
     (:func:`_optimise`), the linearised statistics (:func:`_statistics`), the report
     (:func:`_report`) and, for one parameter, the misfit profile."""
     from .config import plain

@@ -129,6 +129,16 @@ def checkpoint_check(path: Path):
     return need
 
 
+def check_resume_inputs(path: Path, inputs: dict, written: dict, may_change=()) -> None:
+    """ValueError if the checkpoint `path` was `written` with other inputs than `inputs` (plain
+    JSON, as a checkpoint holds them), but for the keys `may_change`."""
+    changed = sorted(k for k in inputs.keys() | written.keys()
+                     if written.get(k) != inputs.get(k) and k not in may_change)
+    if changed:
+        raise ValueError(f"--resume: {path} was written with other inputs ({', '.join(changed)}); "
+                         "use the same options or another --out")
+
+
 def check_output_file(path, name: str) -> Path:
     """`path` as a file that can be written, checked before any computation: not a folder, in an
     existing writable folder, not a read-only file. ValueError naming `name` otherwise."""
@@ -155,7 +165,7 @@ def write_results_section(page, lines: list[str], head: list[str] = ()) -> None:
     text = page.read_text().rstrip("\n").split("\n") if page.exists() else list(head)
     start = next((i for i, line in enumerate(text) if line.rstrip() == lines[0]), None)
     if start is None:
-        text += [""] * bool(text) + list(lines)
+        text += ([""] if text else []) + list(lines)
     else:
         end = next((i for i in range(start + 1, len(text)) if text[i].startswith("## ")),
                    len(text))

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import checkpoint_check
+from ..io import check_resume_inputs, checkpoint_check
 from ..mechanics.dynamics import TimePath, TimeState
 from ..mechanics.newton import SolverStatistics
 from .electrodeform_step import ElectroDeformation, State
@@ -221,7 +221,7 @@ def read_checkpoint(out: Path, inputs: dict) -> Checkpoint:
     state = _state(data["state"], need)
     need(state.voltage == data["steps"][-1]["voltage_V"],
          "state.voltage_V is not the last step's potential")
-    _check_inputs(path, inputs, data["inputs"])
+    check_resume_inputs(path, inputs, data["inputs"], SOLVER_CONTROLS)
     _check_remeshed(out, path, data["state"]["remeshed"], state.u.shape, need)
     return Checkpoint(path, data, state, data["state"]["mesh_motion"])
 
@@ -236,7 +236,7 @@ def read_time_checkpoint(out: Path, inputs: dict) -> Checkpoint:
     need = checkpoint_check(path)
     data = _read_json(path, need)
     _check_tables(data, need, TIME_COLUMNS, TIME_STATE_KEYS)
-    _check_inputs(path, inputs, data["inputs"])
+    check_resume_inputs(path, inputs, data["inputs"], SOLVER_CONTROLS)
     steps = data["steps"]
     states = TIME_STATES.read(out, need, count=len(steps))
     need([s.time for s in states] == [r["time_s"] for r in steps],
@@ -265,19 +265,6 @@ def _electric_state(out: Path, s: dict, need) -> tuple[State, dict]:
          and all(np.all(np.isfinite(a)) for a in (u, load, deformation, displacement)),
          f"{name}: its arrays are not finite (vertices, 3) arrays")
     return State(voltage, u, load), {"deformation": deformation, "displacement": displacement}
-
-
-def _check_inputs(path: Path, inputs: dict, written: dict) -> None:
-    """ValueError if the checkpoint `path` was `written` with other inputs than `inputs` (but for
-    :data:`SOLVER_CONTROLS`)."""
-    from ..config import plain
-
-    inputs = json.loads(json.dumps(plain(inputs)))
-    changed = sorted(k for k in inputs.keys() | written.keys()
-                     if written.get(k) != inputs.get(k) and k not in SOLVER_CONTROLS)
-    if changed:
-        raise ValueError(f"--resume: {path} was written with other inputs ({', '.join(changed)}); "
-                         "use the same options or another --out")
 
 
 def _check_remeshed(out: Path, path: Path, remeshed, shape: tuple, need) -> None:
@@ -333,12 +320,9 @@ def checkpoint_inputs(settings, voltages=None, *, times=None) -> dict:
     options (unit-suffixed keys), the sections' fields as dotted keys (``electrical.sigma_cell``)
     and, for a schedule with stops, its potentials `voltages` (``stops_V``); of a time-dependent
     run the times it lands on, `times` (``stops_s``)."""
-    from .. import config
+    from ..config import resume_inputs
 
-    echo = config.echo(settings)
-    flat = dict(echo.pop("inputs"))
-    for section, values in echo.items():
-        flat.update({f"{section}.{k}": v for k, v in values.items()})
+    flat = resume_inputs(settings)
     if voltages is not None:
         flat["stops_V"] = [float(v) for v in voltages]
     if times is not None:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import checkpoint_check
+from ..io import check_resume_inputs, checkpoint_check
 from ..mechanics.dynamics import TimePath, TimeState
 from ..mechanics.newton import SolverStatistics
 from .time_files import StateFiles
@@ -38,13 +38,9 @@ def checkpoint_inputs(settings, stops, grid) -> dict:
     """What a resumed run must share with the run it continues: every setting (the options'
     unit-suffixed keys and the sections' fields as dotted keys, ``loading.hold_s``; plain JSON)
     and the stops and grid (s) of the time path."""
-    from .. import config
+    from ..config import resume_inputs
 
-    echo = json.loads(json.dumps(config.plain(config.echo(settings))))
-    flat = echo.pop("inputs")
-    for section, values in echo.items():
-        flat.update({f"{section}.{k}": v for k, v in values.items()})
-    return flat | {name: None if t is None else [float(v) for v in np.atleast_1d(t)]
+    return resume_inputs(settings) | {name: None if t is None else [float(v) for v in np.atleast_1d(t)]
                    for name, t in (("stops_s", stops), ("grid_s", grid))}
 
 
@@ -127,11 +123,7 @@ def read_checkpoint(out: Path, inputs: dict) -> tuple[TimePath, bool]:
     except (OSError, ValueError) as exc:
         need(False, f"not readable JSON: {exc}")
     need(isinstance(data, dict) and "inputs" in data, "no inputs")
-    changed = sorted(k for k in inputs.keys() | data["inputs"].keys()
-                     if data["inputs"].get(k) != inputs.get(k))
-    if changed:
-        raise ValueError(f"--resume: {path} was written with other inputs ({', '.join(changed)}); "
-                         "use the same options or another --out")
+    check_resume_inputs(path, inputs, data["inputs"])
     states = STATES.read(out, need)
     statistics = data.get("statistics")
     return (TimePath(states, SolverStatistics(**statistics) if statistics else SolverStatistics()),
