@@ -25,17 +25,15 @@ experiment.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
-import math
 import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 
-import numpy as np
 
 from . import registry
+from .canonical import identity, plain  # re-exported: the canonical form lives on floor 1
 from .geometry import CellShape
 
 SECTIONS = tuple(registry.SECTIONS)
@@ -268,40 +266,6 @@ def nest(flat: Mapping) -> dict:
             table = table.setdefault(section, {})
         table[last] = value
     return nested
-
-
-def plain(value):
-    """The canonical plain form of settings, results and configurations: JSON-ready data (dicts
-    with string keys, lists for tuples and arrays, Python numbers, a non-finite float as its
-    text ``"inf"``, a complex number as ``{"re", "im"}``, a path as text, a dataclass as the
-    dict of its fields). The JSON output, the point hash and the checkpoint identity use it."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, Mapping):
-        return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return plain(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(value, (complex, np.complexfloating)):
-        return {"re": float(value.real), "im": float(value.imag)}
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-def identity(*values) -> str:
-    """16 hex digits of the SHA-256 of the canonical form of `values` (keys sorted): equal for
-    equal settings however they were spelled."""
-    text = json.dumps(plain(values), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def _layer(experiment_name: str, source: Mapping, base: Path | None = None,

@@ -16,10 +16,10 @@ import math
 
 import numpy as np
 
+from .canonical import identity
 from .checks import choice, is_real, real, reals
-from .units import option
+from .units import LENGTH_UNIT, option
 
-LENGTH_UNIT = 1e-6  # metres per mesh unit (meshes are in µm)
 
 # Table 2: meridional section of the RBC (Evans–Fung)
 RBC_RADIUS = 3.91e-6
@@ -363,7 +363,6 @@ def _reusable(build):
     def cached(*args, **kwargs):
         if _reuse["size"] == 0:
             return build(*args, **kwargs)
-        from .config import identity  # config imports this module: a late import
 
         key = identity(build.__name__, args, kwargs)
         domains = _reuse["domains"]

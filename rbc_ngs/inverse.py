@@ -1032,7 +1032,8 @@ def write_outputs(result: dict, out) -> None:
     """``fit.png`` (data with error bars against the fit, residuals, misfit profile) and
     ``fit.csv`` (load or time, observation, prediction, σ of the row, residual per fitted number and
     the whitened residual whose squares sum to χ²)."""
-    from .io import plot_fit, write_csv
+    from .io import write_csv
+    from .plot import plot_fit
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -35,6 +35,21 @@ SECTIONS = {"electrical": ElectricalParameters, "membrane": MembraneParameters, 
             "loading": Loading}
 
 
+def check_sections(settings) -> None:
+    """ValueError unless every field of `settings` named after a section (``membrane``, ``cell``,
+    ...) holds an instance of that section's class: one rule for every experiment's Settings."""
+    for f in dataclasses.fields(settings):
+        cls = SECTIONS.get(f.name)
+        value = getattr(settings, f.name)
+        if cls is not None and not isinstance(value, cls):
+            raise ValueError(f"{f.name} must be {_article(cls.__name__)}{cls.__name__}, "
+                             f"got {value!r}")
+
+
+def _article(name: str) -> str:
+    return "" if name.endswith("Parameters") else "an " if name[0] in "AEIOU" else "a "
+
+
 @dataclasses.dataclass(frozen=True)
 class Output(Quantity):
     """A reported number of an experiment: its name, unit, label and whether it is a vector

@@ -36,7 +36,7 @@ its error message and the study goes on. Results:
 - ``OUT/study.csv``: one row per point (per point and load step for tweezers): the grid keys, the
   outputs (vectors as ``NAME_x``, ``NAME_y``, ``NAME_z``), ``status``, ``error``, ``seconds``;
 - ``OUT/figures/NAME[_c]__vs__KEY[__KEY2].png``: each output against a 1-D grid, or against the
-  first key of a 2-D grid with one line per value of the second (:func:`rbc_ngs.io.plot_study`).
+  first key of a 2-D grid with one line per value of the second (:func:`rbc_ngs.plot.plot_study`).
 
 Command line: ``rbc-ngs study STUDY.toml --out DIR [--workers N] [--threads-per-worker T]
 [--scheduler ADDRESS] [--timeout SECONDS]``; exit status 1 if a point failed (a point past
@@ -575,11 +575,11 @@ def write_csv(dataset, path) -> None:
 def outputs_current(dataset, out) -> bool:
     """Whether `out` already holds the outputs of `dataset`: ``study.nc`` with the same data
     (values, coordinates and their attributes; the Dataset's own attributes, the timings of the
-    run that wrote it, aside), ``study.csv`` and every figure (:func:`rbc_ngs.io.study_figures`)
+    run that wrote it, aside), ``study.csv`` and every figure (:func:`rbc_ngs.plot.study_figures`)
     — then a resume that ran no point rewrites nothing."""
     import xarray as xr
 
-    from .io import study_figures
+    from .plot import study_figures
 
     out = Path(out)
     needed = [out / "study.nc", out / "study.csv"] + \
@@ -595,7 +595,7 @@ def outputs_current(dataset, out) -> bool:
 
 def write_outputs(dataset, out) -> dict:
     """``study.nc``, ``study.csv`` and the figures in `out`; returns their paths."""
-    from .io import plot_study
+    from .plot import plot_study
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 
+#: Metres per internal length unit: meshes and the shell solver work in µm for conditioning; every
+#: public input and output stays in m.
+LENGTH_UNIT = 1e-6
+
 
 @dataclasses.dataclass(frozen=True)
 class Quantity:

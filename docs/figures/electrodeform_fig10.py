@@ -3,7 +3,7 @@ benchmark run at the paper's resolution (written by benchmarks/electrodeform.py)
 import json
 from pathlib import Path
 
-from rbc_ngs.io import plot_fig10
+from rbc_ngs.plot import plot_fig10
 
 RUN = (Path(__file__).resolve().parents[2] / "benchmarks" / "electrodeform_runs"
        / "paper_aitken_p2_h2.5.json")

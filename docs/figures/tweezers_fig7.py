@@ -4,7 +4,7 @@ import json
 from pathlib import Path
 
 from rbc_ngs.experiments.tweezers import load_mills2004
-from rbc_ngs.io import plot_fig7_diameters
+from rbc_ngs.plot import plot_fig7_diameters
 
 RUN = Path(__file__).resolve().parents[2] / "benchmarks" / "tweezers_medium.json"
 

@@ -142,12 +142,7 @@ class Settings:
         electrical = electrical_at(self.frequency, self.electrical, ElectricalParameters())
         put("electrical", electrical)
         put("frequency", electrical.frequency)
-        if not isinstance(self.membrane, MembraneParameters):
-            raise ValueError(f"membrane must be MembraneParameters, got {self.membrane!r}")
-        if not isinstance(self.cell, CellShape):
-            raise ValueError(f"cell must be a CellShape, got {self.cell!r}")
-        if not isinstance(self.loading, Loading):
-            raise ValueError(f"loading must be a Loading, got {self.loading!r}")
+        registry.check_sections(self)
         if self.loading.time_dependent and self.membrane.shear_viscosity == 0.0:
             raise ValueError(f"loading.kind {self.loading.kind!r} needs membrane.shear_viscosity "
                              "> 0 (N s/m; t_c = η_s/µ0 of 0.1–0.3 s is the accepted range): an "

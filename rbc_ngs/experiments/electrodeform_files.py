@@ -334,7 +334,8 @@ def write_outputs(out: Path, result: dict) -> None:
     """The step table (CSV), Fig. 10 (PNG) and the VTK series (.pvd, its steps the potentials) of
     the converged steps; of a time-dependent run: the table with ``time_s`` (TIME_COLUMNS), the
     diameters and Ψ against time (``fig10.png``) and the .pvd at the real times."""
-    from ..io import plot_diameters_in_time, plot_fig10, write_csv, write_pvd
+    from ..io import write_csv, write_pvd
+    from ..plot import plot_diameters_in_time, plot_fig10
 
     steps = result["steps"]
     key, columns = ("time_s", TIME_COLUMNS) if "time_s" in steps[0] else ("voltage_V", CSV_COLUMNS)

@@ -94,12 +94,7 @@ class Settings:
         def put(name, value):
             object.__setattr__(self, name, value)
 
-        if not isinstance(self.membrane, MembraneParameters):
-            raise ValueError(f"membrane must be MembraneParameters, got {self.membrane!r}")
-        if not isinstance(self.cell, CellShape):
-            raise ValueError(f"cell must be a CellShape, got {self.cell!r}")
-        if not isinstance(self.loading, Loading):
-            raise ValueError(f"loading must be a Loading, got {self.loading!r}")
+        registry.check_sections(self)
         diameter = self.cell.diameter
         put("force_max", checks.real("force_max", self.force_max, 0.0, low_open=True))
         put("steps", checks.integer("steps", self.steps, 1))
@@ -577,8 +572,9 @@ def write_outputs(solution: Result, out) -> None:
     """VTK series of the deformed membrane (+ .pvd: its steps are the bead forces, or the times
     of a time-dependent run), CSV of the diameters table, PNG of Fig. 7 (or of the diameters
     against time). The tensions are the elastic ones (eq. 32)."""
-    from ..io import (DISPLACEMENT, PRINCIPAL_STRETCHES, TENSION, plot_diameters_in_time,
-                      plot_fig7_diameters, write_csv, write_pvd, write_surface_vtk)
+    from ..io import (DISPLACEMENT, PRINCIPAL_STRETCHES, TENSION, write_csv, write_pvd,
+                      write_surface_vtk)
+    from ..plot import plot_diameters_in_time, plot_fig7_diameters
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -25,13 +25,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..params import MembraneParameters
+from ..units import LENGTH_UNIT
 from . import shell
 from .constitutive import C_HYDR, C_WLC, K_SURF, N_COEFFS, Q, X0, in_plane_response, law_coefficients
 
-LENGTH = 1e-6        # m per internal length unit (um)
 ENERGY = 1e-18       # J per internal energy unit (aJ = pN um)
-FORCE = ENERGY / LENGTH
-STIFFNESS = FORCE / LENGTH
+FORCE = ENERGY / LENGTH_UNIT
+STIFFNESS = FORCE / LENGTH_UNIT
 
 
 # Material vector (:func:`material_vector`): the law coefficients, then these slots.
@@ -55,9 +55,9 @@ def material_vector(params: MembraneParameters) -> np.ndarray:
     z = np.zeros(N_MATERIAL)
     z[:N_COEFFS] = law_coefficients(params)
     z[MAT_KC] = params.bending_modulus / ENERGY
-    z[MAT_KVOL] = params.volume_penalty * LENGTH**3 / ENERGY
+    z[MAT_KVOL] = params.volume_penalty * LENGTH_UNIT**3 / ENERGY
     if params.spontaneous_curvature != "reference":
-        z[MAT_J0] = float(params.spontaneous_curvature) * LENGTH
+        z[MAT_J0] = float(params.spontaneous_curvature) * LENGTH_UNIT
     return z
 
 
@@ -418,7 +418,7 @@ class ShellModel:
         self.patches = _patches(tri, n)
         self.n_vertices = n
         self.euler_characteristic = n - (3 * len(tri)) // 2 + len(tri)
-        self._X = X / LENGTH
+        self._X = X / LENGTH_UNIT
         self._setup_reference()
         self._setup_pattern()
         self._factorisation = SparseLDLT()  # the tangents share one sparsity pattern
@@ -427,7 +427,7 @@ class ShellModel:
         if not self.reference_volume > 0.0:
             raise ValueError("triangles: the enclosed volume is not positive (orientation must be outward)")
         self.reference_area = self.area(np.zeros_like(X))
-        self._V0 = self.reference_volume / LENGTH**3
+        self._V0 = self.reference_volume / LENGTH_UNIT**3
         self._kvol = self._material[MAT_KVOL]
         self._J0 = np.zeros(len(tri))
         J_ref = self._run(self._X, 0)[1]
@@ -437,7 +437,7 @@ class ShellModel:
         if params.spontaneous_curvature == "reference":
             self._J0 = J_ref
         else:
-            self._J0 = np.full(len(tri), float(params.spontaneous_curvature) * LENGTH)
+            self._J0 = np.full(len(tri), float(params.spontaneous_curvature) * LENGTH_UNIT)
 
     # ----------------------------------------------------------------------------- set-up
     def _setup_reference(self):
@@ -445,7 +445,7 @@ class ShellModel:
         self._M, self._A0 = cst_reference(self._X, self.triangles)
         self._material = material_vector(self.params)
         self._coeffs = self._material[:N_COEFFS]
-        self._w_scale = LENGTH**2 / ENERGY          # J/m^2 -> aJ/um^2
+        self._w_scale = LENGTH_UNIT**2 / ENERGY          # J/m^2 -> aJ/um^2
         self._kc = self._material[MAT_KC]
 
     def _setup_pattern(self):
@@ -468,7 +468,7 @@ class ShellModel:
             raise ValueError(f"u: expected shape ({self.n_vertices}, 3), got {u.shape}")
         if not np.all(np.isfinite(u)):
             raise ValueError("u: must be finite")
-        return self._X + u / LENGTH
+        return self._X + u / LENGTH_UNIT
 
     def _run(self, x, order, pressure=0.0, material=None):
         """Element loop; `material` (a material vector) replaces the model's own constants."""
@@ -587,12 +587,12 @@ class ShellModel:
         shell.scatter_add(self._csr_map, Ke.ravel(), data)
         ndof = 3 * self.n_vertices
         K = sp.csr_matrix((data * STIFFNESS, self._indices, self._indptr), shape=(ndof, ndof))
-        return ShellTangent(K, self._kvol / self._V0 * ENERGY / LENGTH**6, gV * LENGTH**2,
+        return ShellTangent(K, self._kvol / self._V0 * ENERGY / LENGTH_UNIT**6, gV * LENGTH_UNIT**2,
                             self._factorisation)
 
     def volume(self, u):
         """Enclosed volume (m^3)."""
-        return self._volume(self._positions(u))[0] * LENGTH**3
+        return self._volume(self._positions(u))[0] * LENGTH_UNIT**3
 
     def _element_areas(self, x):
         t = x[self.triangles]
@@ -600,7 +600,7 @@ class ShellModel:
 
     def area(self, u):
         """Surface area (m^2)."""
-        return self._element_areas(self._positions(u)).sum() * LENGTH**2
+        return self._element_areas(self._positions(u)).sum() * LENGTH_UNIT**2
 
     def element_areal_stretch(self, u):
         """alpha = A/A0 per element (eq. 26/30)."""
@@ -630,7 +630,7 @@ class ShellModel:
 
     def element_curvature(self, u):
         """Total curvature J (1/m) per element (eq. 57; J = -2/R on an outward sphere)."""
-        return self._run(self._positions(u), 0)[1] / LENGTH
+        return self._run(self._positions(u), 0)[1] / LENGTH_UNIT
 
 
 def compile_kernels() -> float:

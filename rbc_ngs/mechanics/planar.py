@@ -15,9 +15,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..params import MembraneParameters
+from ..units import LENGTH_UNIT
 from .constitutive import in_plane_response, law_coefficients
 from .newton import LinearConstraints
-from .model import ENERGY, FORCE, LENGTH, STIFFNESS, ShellTangent, cst_reference, cst_strain
+from .model import ENERGY, FORCE, STIFFNESS, ShellTangent, cst_reference, cst_strain
 from .viscosity import strain_terms
 
 
@@ -46,7 +47,7 @@ class PlanarMembrane:
     def __init__(self, vertices, triangles, params: MembraneParameters | None = None):
         self.vertices = np.asarray(vertices, dtype=float)
         self.triangles = np.asarray(triangles, dtype=np.int64)
-        self._X = self.vertices / LENGTH
+        self._X = self.vertices / LENGTH_UNIT
         self._M, self._A0 = cst_reference(self._X, self.triangles)
         self._coeffs = law_coefficients(MembraneParameters() if params is None else params)
         m, n = len(self.triangles), len(self.vertices)
@@ -58,8 +59,8 @@ class PlanarMembrane:
 
     def _response(self, u):
         """(positions, energies (m,), A0 S (m, 3), A0 D (m, 3, 3)) in internal units."""
-        x = self._X + np.asarray(u, dtype=float).reshape(-1, 3) / LENGTH
-        w_scale = LENGTH**2 / ENERGY
+        x = self._X + np.asarray(u, dtype=float).reshape(-1, 3) / LENGTH_UNIT
+        w_scale = LENGTH_UNIT**2 / ENERGY
         laws = [in_plane_response(E, self._coeffs) for E in cst_strain(x, self.triangles, self._M)]
         A0 = self._A0 * w_scale
         return (x, A0 * np.array([w for w, _, _ in laws]),

@@ -40,7 +40,8 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
-from .model import (ENERGY, FORCE, LENGTH, STIFFNESS, ShellTangent, SparseLDLT, cst_reference,
+from ..units import LENGTH_UNIT
+from .model import (ENERGY, FORCE, STIFFNESS, ShellTangent, SparseLDLT, cst_reference,
                     cst_strain)
 
 
@@ -110,10 +111,10 @@ class MembraneDissipation:
     def __init__(self, vertices, triangles, shear_viscosity: float,
                  dilatational_viscosity: float = 0.0, factorisation=None):
         self.triangles = np.asarray(triangles, dtype=np.int64)
-        self._X = np.asarray(vertices, dtype=float) / LENGTH
+        self._X = np.asarray(vertices, dtype=float) / LENGTH_UNIT
         self.n_vertices = len(self._X)
         self._M, self._A0 = cst_reference(self._X, self.triangles)
-        self._V = viscosity_matrix(shear_viscosity, dilatational_viscosity) * LENGTH**2 / ENERGY
+        self._V = viscosity_matrix(shear_viscosity, dilatational_viscosity) * LENGTH_UNIT**2 / ENERGY
         self.active = bool(np.any(self._V))
         m = len(self.triangles)
         self._dofs = (3 * self.triangles[:, :, None] + np.arange(3)).reshape(m, 9)
@@ -124,7 +125,7 @@ class MembraneDissipation:
 
     def strain(self, u) -> np.ndarray:
         """Green–Lagrange strain per triangle (m, 3), Voigt, at the displacements u (n, 3) m."""
-        return cst_strain(self._X + np.asarray(u, dtype=float) / LENGTH, self.triangles, self._M)
+        return cst_strain(self._X + np.asarray(u, dtype=float) / LENGTH_UNIT, self.triangles, self._M)
 
     def rate_power(self, rate) -> float:
         """Dissipation rate 2 phi(Ė) integrated over the membrane (W) for element strain rates
@@ -134,7 +135,7 @@ class MembraneDissipation:
     def evaluate(self, u, target, h, order):
         """(energy J, force (3n,) N, element Hessians (m, 9, 9) internal units or None) of the term
         sum_e A0/(2h) d^T V d, d = E_e(u) - target_e (module docstring), for order 0, 1, 2."""
-        x = self._X + np.asarray(u, dtype=float).reshape(-1, 3) / LENGTH
+        x = self._X + np.asarray(u, dtype=float).reshape(-1, 3) / LENGTH_UNIT
         d = cst_strain(x, self.triangles, self._M) - target
         Vd = d @ self._V
         scale = self._A0 / h
