@@ -40,9 +40,9 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
+from ..la import SparseLDLT
 from ..units import LENGTH_UNIT
-from .model import (ENERGY, FORCE, STIFFNESS, ShellTangent, SparseLDLT, cst_reference,
-                    cst_strain)
+from .model import ENERGY, FORCE, STIFFNESS, ShellTangent, cst_reference, cst_strain
 
 
 def viscosity_matrix(shear_viscosity: float, dilatational_viscosity: float = 0.0) -> np.ndarray:
