@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from rbc_ngs import cli, coupling
+from rbc_ngs.coupling import mesh as coupling_mesh
 from rbc_ngs.experiments import electrodeform, electrodeform_files, electrodeform_step
 from rbc_ngs.experiments.electrodeform import Settings, simulate
 
@@ -144,7 +145,7 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
     # netgen's volume mesh of a mirror-symmetric surface is decided by round-off ties, so a
     # crashed run's remesh and the uninterrupted one's differ (the steps then agree to the
     # discretisation, 5e-5 relative, not to round-off)
-    monkeypatch.setattr(electrodeform_step, "REMESH_QUALITY", 1.0)
+    monkeypatch.setattr(coupling_mesh, "REMESH_QUALITY", 1.0)
     netgen = dict(TINY, chamber_mesh="netgen", steps=3)
     uninterrupted = run(Settings(**netgen))
     assert uninterrupted["counts"]["remeshes"] == 2
@@ -198,8 +199,8 @@ def test_a_failed_remesh_after_a_converged_step_keeps_the_step(monkeypatch):
     def no_mesh(*args, **kwargs):
         raise coupling.MeshQualityError("remeshing made an inverted curved element")
 
-    monkeypatch.setattr(electrodeform_step, "REMESH_QUALITY", 1.0)
-    monkeypatch.setattr(coupling, "remesh", no_mesh)
+    monkeypatch.setattr(coupling_mesh, "REMESH_QUALITY", 1.0)
+    monkeypatch.setattr(coupling_mesh, "remesh", no_mesh)
     problem = electrodeform_step.ElectroDeformation(Settings(**TINY))
     zero = np.zeros_like(problem.surface.vertices)
     first = problem.step(electrodeform_step.State(0.0, zero, zero), 0.5)

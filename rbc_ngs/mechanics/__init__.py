@@ -1,4 +1,7 @@
-"""Membrane mechanics: constitutive law (eqs 21-34), shell element, assembly, volume penalty, Newton solver."""
+"""Membrane mechanics: constitutive law (eqs 21-34), shell element, assembly, volume penalty,
+membrane loads (eq. 42) and the frozen membrane stress (eq. 5), Newton solver."""
+from .loads import MembraneTension, consistent_nodal_loads, tension_nodal_loads
 from .model import InadmissibleState, ShellModel, ShellTangent
 
-__all__ = ["InadmissibleState", "ShellModel", "ShellTangent"]
+__all__ = ["InadmissibleState", "MembraneTension", "ShellModel", "ShellTangent",
+           "consistent_nodal_loads", "tension_nodal_loads"]
