@@ -1,10 +1,13 @@
-"""The electric domain of a run, kept fit for the membrane it follows (paper §4.3, Fig. 4).
+"""The electric side of the coupled problem: the domain that follows the membrane (paper §4.3,
+Fig. 4).
 
 :class:`MovingDomain` holds the electric domain, its mesh motion
-(:class:`~rbc_ngs.coupling.motion.MeshMotion`) and the electric solver on its current mesh, and
-decides, when a potential step starts, whether the converged configuration becomes the motion's
-new base (a rebase) or the volume is meshed anew (:func:`~rbc_ngs.coupling.remeshing.remesh`).
-The membrane triangulation (the shell's) is the same on every mesh.
+(:class:`~rbc_ngs.coupling.motion.MeshMotion`) and the electric solver on its current mesh. For a
+membrane displacement it moves the mesh, solves the electric problem (16) and turns the Maxwell
+tractions (7)₂, (10) into the consistent nodal loads (42); when a potential step starts it decides
+whether the converged configuration becomes the motion's new base (a rebase) or the volume is
+meshed anew (:func:`~rbc_ngs.coupling.remeshing.remesh`). The membrane triangulation (the
+shell's) is the same on every mesh.
 """
 from __future__ import annotations
 
@@ -27,7 +30,8 @@ REBASE_QUALITY = 0.9
 
 
 class MovingDomain:
-    """The electric `domain` (:class:`rbc_ngs.geometry.ElectricDomain`) that follows the membrane.
+    """The electric `domain` (:class:`rbc_ngs.geometry.ElectricDomain`) that follows the membrane,
+    its electric solve and the membrane loads of that solve (:meth:`loads`).
 
     Attributes: `surface` (the shared membrane triangulation, the shell's reference), `membrane`
     (its vertices in the current mesh), `curvature` (the membrane's order-p geometry, carried onto
@@ -35,9 +39,10 @@ class MovingDomain:
     electric solver of the current mesh, ``solver(domain)``), `remeshed` (the last remesh:
     {"displacement": u, "file": its .vol once saved}, or None) and `rebase_quality` (None: the
     motion is rebased when every step starts; a number: only when the moved mesh's quality falls
-    below it, REBASE_QUALITY on the time-dependent path). `maxh` (m): a remesh's far-field size.
-    The mesh motion's seconds add up in ``timings["motion"]``, the remeshes in
-    ``counts["remeshes"]`` (the coupled problem's dictionaries).
+    below it, REBASE_QUALITY on the time-dependent path), `last` (the fields of the last electric
+    solve). `maxh` (m): a remesh's far-field size; `tension`: the loads include the membrane
+    stress of eq. (5). Wall times and counts add up in `timings` and `counts` (the coupled
+    problem's dictionaries).
     """
 
     def __init__(self, domain, solver, *, maxh: float, tension: bool, timings: dict,
@@ -118,7 +123,7 @@ class MovingDomain:
 
         t0 = time.perf_counter()
         fields, mesh = self.last["fields"], self.domain.mesh
-        if fields is None:  # an unloaded step (:meth:`ElectroDeformation.unloaded`)
+        if fields is None:  # an unloaded step (ElectroDeformation.unloaded)
             n = len(self.surface.vertices)
             return np.zeros((n, 3)), np.zeros(n, dtype=complex)
         with TaskManager():

@@ -7,7 +7,8 @@ on the current geometry → Maxwell tractions (7)₂, (10) → consistent nodal 
 equilibrium (40) → new geometry. The run loop, the checkpoints and the outputs are in
 :mod:`rbc_ngs.experiments.electrodeform` and :mod:`rbc_ngs.experiments.electrodeform_files`: a
 coupled Newton solve, or a time step, replaces this module's :meth:`ElectroDeformation.step`.
-The electric domain's upkeep between steps (rebase, remesh) is :class:`~rbc_ngs.coupling.mesh.MovingDomain`'s.
+The electric side — the domain's upkeep between steps (rebase, remesh), the electric solve and the
+membrane loads — is :class:`~rbc_ngs.coupling.mesh.MovingDomain`'s.
 """
 from __future__ import annotations
 
@@ -109,17 +110,18 @@ class _OfMesh:
 class ElectroDeformation:
     """The coupled problem of §5.3 on one chamber mesh (Fig. 4); SI in and out.
 
-    Attributes: `mesh` (:class:`~rbc_ngs.coupling.mesh.MovingDomain`: the electric domain and its
-    upkeep between steps; its `domain`, `potential`, `membrane`, `motion`, `curvature`, `remeshed`
-    and `rebase_quality` are also the problem's), `surface` (the shared membrane triangulation),
-    `model` (:class:`rbc_ngs.mechanics.model.ShellModel`), `timings` (accumulated wall times, s)
-    and `counts`.
+    Attributes: `mesh` (:class:`~rbc_ngs.coupling.mesh.MovingDomain`: the electric side — the
+    domain, its upkeep between steps, the electric solve and the membrane loads), `surface` (the
+    shared membrane triangulation), `model` (:class:`rbc_ngs.mechanics.model.ShellModel`),
+    `constraints`, `timings` (accumulated wall times, s) and `counts`. The moving domain's
+    `domain`, `potential`, `membrane`, `motion`, `curvature`, `remeshed`, `rebase_quality`,
+    `last`, `loads`, `vertex_fields`, `remesh` and `load` (as `load_mesh`) are also the problem's.
     """
 
-    domain, potential, membrane, motion, curvature, remeshed, rebase_quality = (
-        _OfMesh() for _ in range(7))
-    remesh, load_mesh, _prepare_mesh = _OfMesh(), _OfMesh("load"), _OfMesh("prepare")
-    loads, vertex_fields, last = _OfMesh(), _OfMesh(), _OfMesh()
+    domain, potential, membrane, motion, curvature, remeshed, rebase_quality, last = (
+        _OfMesh() for _ in range(8))
+    loads, vertex_fields, remesh = _OfMesh(), _OfMesh(), _OfMesh()
+    load_mesh, _prepare_mesh = _OfMesh("load"), _OfMesh("prepare")
 
     def __init__(self, settings):
         from ..electric import PotentialSolver
@@ -187,10 +189,10 @@ class ElectroDeformation:
         time-dependent run), to the relative change `tolerance` (default the settings' δ).
 
         The first geometry is `predicted`, by default the prediction from the last converged
-        states (:func:`~rbc_ngs.coupling.continuation.extrapolate`, PREDICTOR_DEGREE); if the iteration from it degrades the
-        electric mesh, it is restarted from the converged state itself, and if that degrades it
-        too, the electric volume is remeshed at the converged state and the step retried (a split
-        follows only if the fresh mesh fails as well)."""
+        states (:func:`~rbc_ngs.coupling.continuation.extrapolate`, PREDICTOR_DEGREE); if the
+        iteration from it degrades the electric mesh, it is restarted from the converged state
+        itself, and if that degrades it too, the electric volume is remeshed at the converged
+        state and the step retried (a split follows only if the fresh mesh fails as well)."""
         from ..mechanics.newton import ConvergenceError
 
         self._prepare_mesh(state.u)
@@ -223,7 +225,7 @@ class ElectroDeformation:
             # in it): remesh there and retry, unless the mesh is already fresh (then: split)
             if self.motion.quality() > 1.0 - 1e-12:
                 raise
-            self.remesh(state.u)
+            self.mesh.remesh(state.u)
             solved = solve()
         u, load, report = solved
         new = State(float(voltage), u, load, history=tuple(known[-PREDICTOR_DEGREE:]))
@@ -266,9 +268,9 @@ class ElectroDeformation:
             newton_iterations=mech["newton"], stability=None)
 
     def _newton(self, state: State, voltage: float, start, bar, mechanics, tolerance):
-        """Newton on the coupled residual from the geometry `start` (:func:`rbc_ngs.coupling.newton.solve`
-        on the map of Fig. 4, its derivative :meth:`map_derivative`). A Newton correction counts
-        as one coupled iteration."""
+        """Newton on the coupled residual from the geometry `start`
+        (:func:`rbc_ngs.coupling.newton.solve` on the map of Fig. 4, its derivative
+        :meth:`map_derivative`). A Newton correction counts as one coupled iteration."""
         from ..mechanics.newton import ConvergenceError
 
         G, mech = self.fixed_point_map(state, voltage, bar, mechanics,
