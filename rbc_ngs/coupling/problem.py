@@ -89,10 +89,10 @@ def chamber(settings):
                           gap=settings.gap, rotation=settings.rotation, split_axis=0, **mesh)
 
 
-class _OfMesh:
-    """An attribute of :class:`ElectroDeformation` that its moving domain
-    (:class:`~rbc_ngs.coupling.mesh.MovingDomain`, ``problem.mesh``) holds, read and set there;
-    `name`: its name there (default: the same)."""
+class _OfElectric:
+    """An attribute of :class:`ElectroDeformation` that its electric side
+    (:class:`~rbc_ngs.coupling.mesh.MovingDomain`, ``problem.electric``) holds, read and set
+    there; `name`: its name there (default: the same)."""
 
     def __init__(self, name: str | None = None):
         self.name = name
@@ -101,16 +101,16 @@ class _OfMesh:
         self.name = self.name or name
 
     def __get__(self, problem, owner=None):
-        return self if problem is None else getattr(problem.mesh, self.name)
+        return self if problem is None else getattr(problem.electric, self.name)
 
     def __set__(self, problem, value):
-        setattr(problem.mesh, self.name, value)
+        setattr(problem.electric, self.name, value)
 
 
 class ElectroDeformation:
     """The coupled problem of §5.3 on one chamber mesh (Fig. 4); SI in and out.
 
-    Attributes: `mesh` (:class:`~rbc_ngs.coupling.mesh.MovingDomain`: the electric side — the
+    Attributes: `electric` (:class:`~rbc_ngs.coupling.mesh.MovingDomain`: the electric side — the
     domain, its upkeep between steps, the electric solve and the membrane loads), `surface` (the
     shared membrane triangulation), `model` (:class:`rbc_ngs.mechanics.model.ShellModel`),
     `constraints`, `timings` (accumulated wall times, s) and `counts`. The moving domain's
@@ -119,9 +119,9 @@ class ElectroDeformation:
     """
 
     domain, potential, membrane, motion, curvature, remeshed, rebase_quality, last = (
-        _OfMesh() for _ in range(8))
-    loads, vertex_fields, remesh = _OfMesh(), _OfMesh(), _OfMesh()
-    load_mesh, _prepare_mesh = _OfMesh("load"), _OfMesh("prepare")
+        _OfElectric() for _ in range(8))
+    loads, vertex_fields, remesh = _OfElectric(), _OfElectric(), _OfElectric()
+    load_mesh, _prepare_mesh = _OfElectric("load"), _OfElectric("prepare")
 
     def __init__(self, settings):
         from ..electric import PotentialSolver
@@ -136,14 +136,14 @@ class ElectroDeformation:
         # part of electric_solves
         self.counts = {"electric_solves": 0, "mechanical_solves": 0, "mesh_updates": 0,
                        "remeshes": 0, "load_derivatives": 0}
-        self.mesh = MovingDomain(
+        self.electric = MovingDomain(
             chamber(settings), lambda domain: PotentialSolver(domain, self.electrical,
                                                               **ELECTRIC_SOLVER),
             maxh=settings.mesh["far_h"], tension=settings.electrostatic_tension,
             timings=self.timings, counts=self.counts)
         rotation = np.eye(3) if settings.rotation is None else np.asarray(settings.rotation, float)
         self.polar_axis = rotation[:, 2]  # the cell's symmetry axis
-        self.surface = self.mesh.surface
+        self.surface = self.electric.surface
         self.model = ShellModel(self.surface.vertices, self.surface.triangles,
                                 settings.membrane)
         self.constraints = minimal_constraints(self.surface.vertices, self.domain.field_axis)
@@ -225,11 +225,11 @@ class ElectroDeformation:
             # in it): remesh there and retry, unless the mesh is already fresh (then: split)
             if self.motion.quality() > 1.0 - 1e-12:
                 raise
-            self.mesh.remesh(state.u)
+            self.electric.remesh(state.u)
             solved = solve()
         u, load, report = solved
         new = State(float(voltage), u, load, history=tuple(known[-PREDICTOR_DEGREE:]))
-        self.mesh.report_fields()
+        self.electric.report_fields()
         new.record = record(self, new, **report)
         return new
 
