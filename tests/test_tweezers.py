@@ -153,7 +153,7 @@ def test_newton_counts_include_rejected_substeps(monkeypatch):
     counts still add up to every Newton correction computed (one linear solve each)."""
     from rbc_ngs.mechanics.newton import NewtonOptions
 
-    monkeypatch.setattr(tweezers, "NewtonOptions",
+    monkeypatch.setattr(tweezers.simulation, "NewtonOptions",
                         lambda **options: NewtonOptions(max_iterations=6, **options))
     r = tweezers.simulate(tweezers.Settings(force_max=20e-12, steps=1, resolution="coarse")).to_dict()
     assert r["solver"]["rejected_substeps"] > 0
@@ -255,7 +255,7 @@ def test_residual_tol_reaches_newton_and_is_checked(monkeypatch):
     from rbc_ngs.mechanics.newton import NewtonOptions
 
     used = []
-    monkeypatch.setattr(tweezers, "NewtonOptions",
+    monkeypatch.setattr(tweezers.simulation, "NewtonOptions",
                         lambda **options: used.append(options) or NewtonOptions(**options))
     r = tweezers.simulate(tweezers.Settings(force_max=20e-12, steps=1, resolution="coarse",
                                             residual_tol=1e-10)).to_dict()

@@ -43,6 +43,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ..params import MembraneParameters
+from .constitutive import small_strain_moduli
 from .newton import ConvergenceError, LinearConstraints, NewtonOptions, SolverStatistics, \
     solve_load_steps
 from .viscosity import IncrementalPotential, MembraneDissipation
@@ -102,6 +104,11 @@ class TimePath:
 
     steps: list[TimeState]
     statistics: SolverStatistics
+
+
+def relaxation_time(membrane: MembraneParameters) -> float:
+    """t_c = eta_s / mu0 (s), the membrane's small-strain creep and recovery time."""
+    return membrane.shear_viscosity / small_strain_moduli(membrane)["shear_modulus"]
 
 
 def _divided_difference(times, values):
