@@ -39,21 +39,19 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     The membrane mesh has the size `maxh` (from `resolution` unless given): the mirrored eighth
     (:func:`~rbc_ngs.experiments.tweezers.eighth_cell_surface`) for ``symmetry="eighth"``,
     ``cell_surface(cell, maxh)`` for ``"none"``; or it is `surface` (a closed triangulation of
-    ``settings.cell`` with symmetry axis z, in m; mirror symmetric if ``symmetry="eighth"``).
-    With `out`, writes the outputs of :func:`~rbc_ngs.experiments.tweezers.write_outputs` there
-    (also of the converged steps when a step fails or an interrupt comes: KeyboardInterrupt, its
-    note saying how far it got). Raises :class:`~rbc_ngs.mechanics.newton.ConvergenceError` if a
-    load step cannot be completed, its ``solution`` (a
-    :class:`~rbc_ngs.experiments.tweezers.Result`) the converged steps. The load path also stops
-    at the `stops` (N, a measurement's forces; default: Mills 2004's). `on_step(record)` gets the
-    record (:func:`~rbc_ngs.experiments.tweezers.step_record`) of every converged state (the
-    start, the steps, the stops). A folder `out` holding an earlier run's
-    :data:`~rbc_ngs.experiments.tweezers.files.OUTPUT_FILES` is refused (ValueError, before any
-    computation) unless `overwrite`.
-
-    A time-dependent run lands on the `stops` as times (s), steps to the `grid` (s) without
-    error control if given (:class:`~rbc_ngs.inverse.RecoveryForward`) and with `out`
-    checkpoints every state (:mod:`~rbc_ngs.experiments.tweezers.files`) for `resume`.
+    ``settings.cell``, symmetry axis z, in m; mirror symmetric for ``"eighth"``). With `out`,
+    writes the outputs of :func:`~rbc_ngs.experiments.tweezers.write_outputs` there (also of the
+    converged steps when a step fails or an interrupt comes, its note saying how far it got).
+    Raises :class:`~rbc_ngs.mechanics.newton.ConvergenceError` if a load step cannot be
+    completed, its ``solution`` (a :class:`~rbc_ngs.experiments.tweezers.Result`) the converged
+    steps. The load path also stops at the `stops` (N, a measurement's forces; default: Mills
+    2004's). `on_step(record)` gets the record (:func:`~rbc_ngs.experiments.tweezers.step_record`)
+    of every converged state (the start, the steps, the stops). A folder `out` holding an earlier
+    run's outputs (:data:`~rbc_ngs.experiments.tweezers.files.OUTPUT_FILES`) is refused
+    (ValueError, before any computation) unless `overwrite`. A time-dependent run lands on the
+    `stops` as times (s), steps to the `grid` (s) without error control if given
+    (:class:`~rbc_ngs.inverse.RecoveryForward`) and with `out` checkpoints every state
+    (:mod:`~rbc_ngs.experiments.tweezers.files`) for `resume`.
     """
     from ... import config
 
