@@ -14,10 +14,11 @@ def chamber_domain(*, cell: CellShape | None = None, electrode_size: float = 50e
     """The electro-deformation chamber of §5.3 (Fig. 8) with the cell at its centre.
 
     Two facing square electrodes (side `electrode_size`, m) `gap` apart along `field_axis`, lateral
-    walls insulated. `cell` is a :class:`~rbc_ngs.geometry.CellShape` (default: the biconcave cell of eq. (58)).
-    Unrotated, the biconcave cell's symmetry axis is z and its disc plane contains the field
-    axis x, so the axial diameter grows along the field. `rotation` (3×3) turns the cell about its
-    centre; remaining keyword arguments go to :func:`~rbc_ngs.geometry.electric_domain`.
+    walls insulated. `cell` is a :class:`~rbc_ngs.geometry.CellShape` (default: the biconcave
+    cell of eq. (58)). Unrotated, the biconcave cell's symmetry axis is z and its disc plane
+    contains the field axis x, so the axial diameter grows along the field. `rotation` (3×3)
+    turns the cell about its centre; remaining keyword arguments go to
+    :func:`~rbc_ngs.geometry.electric_domain`.
     """
     cell = cell or CellShape()
     electrode_size = float(_positive("electrode_size", electrode_size))

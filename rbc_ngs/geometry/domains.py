@@ -94,8 +94,8 @@ def electric_domain(cell, half_lengths, *, field_axis: int = 0, symmetric: bool 
     the origin normal to that axis, so that no membrane element straddles it (half-cell resultants
     are then integrated exactly); the cut is the interior boundary ``cell_interior``.
     `refinements` uniform refinements (each splits every tetrahedron into 8, new boundary points on
-    the geometry) follow the generation — an exact h-family for convergence studies. Raises
-    :class:`~rbc_ngs.geometry.MeshingError` if netgen fails, its message naming `shape` (words) and the sizes.
+    the geometry) follow the generation — an exact h-family for convergence studies. Raises a
+    :class:`~rbc_ngs.geometry.MeshingError` if netgen fails, naming `shape` (words) and the sizes.
     """
     from netgen.occ import Box, Glue, OCCGeometry, Pnt
     from ngsolve import Mesh
@@ -168,8 +168,9 @@ _reuse = {"size": 0, "domains": collections.OrderedDict()}
 
 
 def reuse_meshes(size: int = 4) -> None:
-    """Keep the last `size` domains built by :func:`ellipsoid_domain` and :func:`~rbc_ngs.geometry.chamber_domain`
-    in this process and return them again for identical arguments, undeformed
+    """Keep the last `size` domains built by :func:`ellipsoid_domain` and
+    :func:`~rbc_ngs.geometry.chamber_domain` in this process and return them again for identical
+    arguments, undeformed
     (``UnsetDeformation``: a caller may have moved the mesh). ``size = 0`` turns reuse off and
     empties the cache (the default: every call meshes anew). A reused domain shares its mesh
     with earlier callers: they must not keep using it, as a parameter-study worker does not."""

@@ -108,17 +108,18 @@ def _mirror_faces(new, ngmesh, signs, ids, merged, materials, field_axis: int) -
 
 def mirrored_chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6,
                             field_axis: int = 0, order: int = 2, **kwargs) -> ElectricDomain:
-    """The chamber of :func:`~rbc_ngs.geometry.chamber_domain` (unrotated cell) with a mirror-symmetric mesh.
+    """The chamber of :func:`~rbc_ngs.geometry.chamber_domain` (unrotated cell) with a
+    mirror-symmetric mesh.
 
-    The octant x, y, z ≥ 0 is meshed by netgen (`kwargs`: :func:`~rbc_ngs.geometry.electric_domain`'s mesh sizes)
-    and reflected about the three coordinate planes: every tetrahedron, membrane triangle and
-    outer face has its mirror images in the mesh, so a mirror-symmetric problem stays
-    mirror-symmetric to solver tolerance (a netgen mesh of the whole chamber is not symmetric).
-    The cell is split by the plane normal to the field axis (``cell_interior``), as with
-    ``split_axis=field_axis``. Mirrored triangles list their vertices so that the first edge
-    (the shell's lattice axis, eq. 48) is the mirror image of the original's. The membrane is
-    curved to `order` by the octant's curved geometry, reflected (:func:`~rbc_ngs.geometry.curve_membrane`;
-    order ≤ 3).
+    The octant x, y, z ≥ 0 is meshed by netgen (`kwargs`: the mesh sizes of
+    :func:`~rbc_ngs.geometry.electric_domain`) and reflected about the three coordinate planes
+    (:func:`mirror_octant`): every tetrahedron, membrane triangle and outer face has its mirror
+    images in the mesh, so a mirror-symmetric problem stays mirror-symmetric to solver tolerance
+    (a netgen mesh of the whole chamber is not symmetric). The cell is split by the plane normal
+    to the field axis (``cell_interior``), as with ``split_axis=field_axis``. Mirrored triangles
+    list their vertices so that the first edge (the shell's lattice axis, eq. 48) is the mirror
+    image of the original's. The membrane is curved to `order` by the octant's curved geometry,
+    reflected (:func:`~rbc_ngs.geometry.curve_membrane`; order ≤ 3).
     """
     import netgen.meshing as nm
     from ngsolve import Mesh

@@ -73,8 +73,8 @@ def membrane_surface(mesh, bcname: str = "membrane", unit: float = LENGTH_UNIT) 
 def cell_surface(cell: CellShape | str | None = None, *, maxh: float = 0.27e-6) -> MembraneSurface:
     """Closed surface triangulation of a cell alone (for the mechanics), vertices in m, outward.
 
-    `cell`: a :class:`~rbc_ngs.geometry.CellShape` or a shape name with its default size (default: the biconcave
-    cell of eq. (58)).
+    `cell`: a :class:`~rbc_ngs.geometry.CellShape` or a shape name with its default size
+    (default: the biconcave cell of eq. (58)).
     """
     import netgen.meshing as nm
     from netgen.occ import OCCGeometry

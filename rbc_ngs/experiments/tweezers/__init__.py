@@ -38,15 +38,18 @@ Python: ``simulate(Settings(...), *, stops=None, on_step=None, out=None, progres
 overwrite=False) -> Result``; ``Result.to_dict()`` is the JSON of ``rbc-ngs tweezers --json``.
 
 The modules, each re-exported here (``from rbc_ngs.experiments.tweezers import simulate``):
-:mod:`~rbc_ngs.experiments.tweezers.settings` (:class:`~rbc_ngs.experiments.tweezers.Settings`, :class:`~rbc_ngs.experiments.tweezers.Result`, the
-resolutions), :mod:`~rbc_ngs.experiments.tweezers.surface` (the mirrored eighth),
-:mod:`~rbc_ngs.experiments.tweezers.beads` (contact nodes, constraints, the load pattern),
-:mod:`~rbc_ngs.experiments.tweezers.simulation` (:func:`~rbc_ngs.experiments.tweezers.simulate` and the load or time path),
-:mod:`~rbc_ngs.experiments.tweezers.records` (the reported numbers),
-:mod:`~rbc_ngs.experiments.tweezers.mills` (the measurements of Mills et al. 2004),
-:mod:`~rbc_ngs.experiments.tweezers.files` (outputs and checkpoints) and
-:mod:`~rbc_ngs.experiments.tweezers.command` (the command's flags and summary). The relaxation
-time η_s/µ0 is :func:`rbc_ngs.mechanics.dynamics.relaxation_time`.
+
+- :mod:`~rbc_ngs.experiments.tweezers.settings`: the inputs (``Settings``), the resolutions and
+  ``Result``;
+- :mod:`~rbc_ngs.experiments.tweezers.surface`: the membrane mesh (the mirrored eighth);
+- :mod:`~rbc_ngs.experiments.tweezers.beads`: contact nodes, constraints, the load pattern;
+- :mod:`~rbc_ngs.experiments.tweezers.simulation`: ``simulate`` and its load or time path;
+- :mod:`~rbc_ngs.experiments.tweezers.records`: the reported numbers;
+- :mod:`~rbc_ngs.experiments.tweezers.mills`: the measurements of Mills et al. (2004);
+- :mod:`~rbc_ngs.experiments.tweezers.files`: the outputs and the checkpoint;
+- :mod:`~rbc_ngs.experiments.tweezers.command`: the command's flags and summary.
+
+The relaxation time η_s/µ0 is :func:`rbc_ngs.mechanics.dynamics.relaxation_time`.
 """
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The ``rbc-ngs tweezers`` command: its flags (:func:`add_arguments`) and the summary of a result."""
+"""The ``rbc-ngs tweezers`` command: its flags (:func:`add_arguments`) and the summary of a
+result (:func:`summary`)."""
 from __future__ import annotations
 
 from .settings import RESOLUTIONS, SYMMETRIES, Settings
