@@ -121,16 +121,16 @@ def test_small_voltages_converge_and_deform_as_the_square_of_the_voltage():
 
 
 def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, monkeypatch):
-    original = electrodeform_files.write_checkpoint
+    original = electrodeform.files.write_checkpoint
 
     def crash_after_first(*args):
         original(*args)
         raise KeyboardInterrupt  # the run dies right after writing its first step
 
-    monkeypatch.setattr(electrodeform_files, "write_checkpoint", crash_after_first)
+    monkeypatch.setattr(electrodeform.files, "write_checkpoint", crash_after_first)
     with pytest.raises(KeyboardInterrupt):
         run(Settings(**TINY), out=tmp_path)
-    monkeypatch.setattr(electrodeform_files, "write_checkpoint", original)
+    monkeypatch.setattr(electrodeform.files, "write_checkpoint", original)
     assert len(json.loads((tmp_path / "state.json").read_text())["steps"]) == 1
     resumed = run(Settings(**TINY), out=tmp_path, resume=True)
     assert _same(_table(resumed["steps"]), _table(tiny[0]["steps"]))
@@ -151,7 +151,7 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
     # the same mechanics on another electric mesh: same physics up to the electric discretisation
     assert uninterrupted["steps"][-1]["axial_m"] == pytest.approx(tiny[0]["steps"][-1]["axial_m"],
                                                                   rel=1e-2)
-    original = electrodeform_files.write_checkpoint
+    original = electrodeform.files.write_checkpoint
     checkpoints = []
 
     def crash_after_second(*args):
@@ -160,10 +160,10 @@ def test_remeshing_keeps_the_membrane_and_resumes(tiny, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return checkpoints[-1]
 
-    monkeypatch.setattr(electrodeform_files, "write_checkpoint", crash_after_second)
+    monkeypatch.setattr(electrodeform.files, "write_checkpoint", crash_after_second)
     with pytest.raises(KeyboardInterrupt):
         run(Settings(**netgen), out=tmp_path)
-    monkeypatch.setattr(electrodeform_files, "write_checkpoint", original)
+    monkeypatch.setattr(electrodeform.files, "write_checkpoint", original)
     assert (tmp_path / "electric_mesh_001.vol").exists()
     resumed = run(Settings(**netgen), out=tmp_path, resume=True)
     assert _same(_table(resumed["steps"]), _table(uninterrupted["steps"]))
@@ -332,7 +332,7 @@ def no_computation(monkeypatch):
     def start(settings):
         raise _Started
 
-    monkeypatch.setattr(electrodeform, "ElectroDeformation", start)
+    monkeypatch.setattr(electrodeform.run, "ElectroDeformation", start)  # where the run builds it
 
 
 def _one_line(capsys) -> str:
