@@ -155,9 +155,10 @@ def curvature_ratio(target, meshed) -> float:
 
 @dataclasses.dataclass
 class Result(registry.Reported):
-    """A finished benchmark: `data` (every reported number, :meth:`to_dict`) and the live objects
+    """A finished benchmark: `data` (every reported number, :meth:`to_dict`), the live objects
     (`domain`, `solution`, `fields`: :class:`~rbc_ngs.electric.MembraneFields`, `exact`:
-    :class:`~rbc_ngs.electric.CoatedEllipsoid`) for plots and further evaluation."""
+    :class:`~rbc_ngs.electric.CoatedEllipsoid`) for plots and further evaluation, and the
+    `settings` it ran (their exports, :func:`write_outputs`)."""
 
     EXPERIMENT = "ellipsoid"
     data: dict
@@ -165,6 +166,7 @@ class Result(registry.Reported):
     solution: object
     fields: object
     exact: object
+    settings: Settings
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -406,19 +408,22 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None,
         **errors, **_forces(force, analytic_force),
         "mesh_quality": quality,
     }
-    result = Result(data, domain, solution, fields, exact)
+    result = Result(data, domain, solution, fields, exact, s)
     if s.export_traction or s.export_loads or out is not None:
-        _write_outputs(result, s, out)
+        write_outputs(result, out)
     return result
 
 
-def _write_outputs(result: Result, settings: Settings, out) -> None:
+def write_outputs(result: Result, out) -> None:
+    """The files of `result`: the CSVs of its settings' ``export_loads`` (consistent nodal loads)
+    and ``export_traction`` (vertex tractions), and with `out` (None: none)
+    ``ellipsoid_membrane.vtp``; their paths are added to ``result.data``."""
     from ..electric.fields import nodal_loads, vertex_values
     from ..geometry import membrane_surface
     from ..io import (ELECTRIC_FIELD_CELL, ELECTRIC_FIELD_MEDIUM, TRACTION, TRACTION_ANALYTIC,
                       TRANSMEMBRANE_POTENTIAL, write_csv, write_surface_vtk)
 
-    mesh, fields = result.domain.mesh, result.fields
+    mesh, fields, settings = result.domain.mesh, result.fields, result.settings
     surface = membrane_surface(mesh)
     if settings.export_loads:
         loads = nodal_loads(fields.traction(), mesh, surface, order=2 * result.domain.order + 2)
