@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+import rbc_ngs
 from rbc_ngs import cli, geometry, study, timelimit
 from rbc_ngs import config as configuration
 from rbc_ngs.electric.analytic import CoatedEllipsoid
@@ -461,8 +462,8 @@ def test_cli_outputs_that_cannot_be_written_are_one_line_and_exit_1(tmp_path, mo
     def full_disk(dataset, out):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(study, "write_outputs", full_disk)
-    monkeypatch.setattr(study, "run_config", dipole_runner)
+    monkeypatch.setattr(study.runner, "write_outputs", full_disk)  # where run() looks them up
+    monkeypatch.setattr(study.runner, "run_config", dipole_runner)
     path = tmp_path / "s.toml"
     path.write_text('experiment = "ellipsoid"\n[grid]\nfrequency = [1e6]\n')
     from distributed import LocalCluster
@@ -511,7 +512,7 @@ def test_a_resume_that_runs_nothing_rewrites_nothing(client, tmp_path):
 
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in (
-    Path(study.__file__).parent / "data" / "studies").glob("*.toml")))
+    Path(rbc_ngs.__file__).parent / "data" / "studies").glob("*.toml")))
 def test_every_shipped_study_loads_and_its_points_validate(name):
     spec = study.load(study.shipped(name))
     for point in study.expand(spec):
