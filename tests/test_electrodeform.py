@@ -332,7 +332,7 @@ def no_computation(monkeypatch):
     def start(settings):
         raise _Started
 
-    monkeypatch.setattr(electrodeform.run, "ElectroDeformation", start)  # where the run builds it
+    monkeypatch.setattr(electrodeform.simulation, "ElectroDeformation", start)  # the run builds it
 
 
 def _one_line(capsys) -> str:

@@ -179,7 +179,7 @@ def test_a_time_run_checkpoints_every_accepted_state(creep, tmp_path, monkeypatc
     def start(settings):
         raise Started
 
-    monkeypatch.setattr(electrodeform.run, "ElectroDeformation", start)  # where the run builds it
+    monkeypatch.setattr(electrodeform.simulation, "ElectroDeformation", start)  # the run builds it
     copy = shutil.copytree(out, tmp_path / "run")
     (copy / "notes.txt").write_text("not an output")
     with pytest.raises(Started):

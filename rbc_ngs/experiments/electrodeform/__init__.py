@@ -42,8 +42,9 @@ time state instead (``electrodeform_state.json``, ``electrodeform_state_NNN.npz`
 Python: ``simulate(Settings(...), *, stops=None, on_step=None, out=None, progress=False,
 resume=False, overwrite=False) -> Result``; ``Result.to_dict()`` is the JSON of ``rbc-ngs
 electrodeform --json``. The package's modules: :mod:`~rbc_ngs.experiments.electrodeform.settings`
-(the settings, the result and the schedule), :mod:`~rbc_ngs.experiments.electrodeform.run` (the
-run loop, :func:`~rbc_ngs.experiments.electrodeform.run.simulate`),
+(the settings, the result and the schedule),
+:mod:`~rbc_ngs.experiments.electrodeform.simulation` (the run loop,
+:func:`~rbc_ngs.experiments.electrodeform.simulation.simulate`),
 :mod:`~rbc_ngs.experiments.electrodeform.files` (the checkpoints and output files),
 :mod:`~rbc_ngs.experiments.electrodeform.in_time` (the time-dependent path) and
 :mod:`~rbc_ngs.experiments.electrodeform.cli` (options and summary); the coupled physics of a
@@ -52,8 +53,8 @@ potential step is :mod:`rbc_ngs.experiments.electrodeform_step`.
 from ..electrodeform_step import ElectroDeformation, State
 from .cli import _error_line  # noqa: F401  (used by the tests)
 from .cli import add_arguments, summary
-from .run import _failed  # noqa: F401  (used by the tests)
-from .run import estimate_error, simulate
+from .simulation import _failed  # noqa: F401  (used by the tests)
+from .simulation import estimate_error, simulate
 from .settings import (CHAMBER_MESHES, COARSER, COUPLINGS, ESTIMATED, ORDERS, PAPER, RESOLUTIONS,
                        Result, Settings, schedule)
 

@@ -21,7 +21,7 @@ So the cost of a time checkpoint is one state's arrays and the JSON of the recor
 :func:`read_time_checkpoint` (checked before any computation), then :func:`restore`. Also here:
 the VTK series ``membrane_NNN.vtp`` / ``electrodeform.pvd``, ``electrodeform.csv`` and
 ``fig10.png``, and the folder checks of a new, resumed or overwritten run. The run loop is
-:func:`rbc_ngs.experiments.electrodeform.run.simulate`.
+:func:`rbc_ngs.experiments.electrodeform.simulation.simulate`.
 """
 from __future__ import annotations
 

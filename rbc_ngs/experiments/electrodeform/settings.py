@@ -1,7 +1,7 @@
 """Settings of the electro-deformation experiment (paper §5.3): the mesh presets, the validated
 :class:`Settings`, the :class:`Result` and the potential :func:`schedule` of the run
-(:mod:`~rbc_ngs.experiments.electrodeform.run`); also the paper's reference numbers and the
-assumptions of ``--error-estimate``.
+(:mod:`~rbc_ngs.experiments.electrodeform.simulation`); also the paper's reference numbers and
+the assumptions of ``--error-estimate``.
 """
 from __future__ import annotations
 
