@@ -37,6 +37,7 @@ from ...mechanics.dynamics import TimePath, TimeState
 from ...mechanics.newton import SolverStatistics
 from ..electrodeform_step import ElectroDeformation, State
 from ..time_files import StateFiles
+from .settings import Result
 
 
 CHECKPOINT = "state.json"
@@ -330,11 +331,11 @@ def checkpoint_inputs(settings, voltages=None, *, times=None) -> dict:
     return flat
 
 
-def write_outputs(result, out: Path) -> None:
+def write_outputs(result: Result, out: Path) -> None:
     """The step table (CSV), Fig. 10 (PNG) and the VTK series (.pvd, its steps the potentials) of
-    the converged steps of `result` (:class:`~rbc_ngs.experiments.electrodeform.settings.Result`);
-    of a time-dependent run: the table with ``time_s`` (TIME_COLUMNS), the diameters and Ψ against
-    time (``fig10.png``) and the .pvd at the real times."""
+    the converged steps of `result`; of a time-dependent run: the table with ``time_s``
+    (TIME_COLUMNS), the diameters and Ψ against time (``fig10.png``) and the .pvd at the real
+    times."""
     from ...io import write_csv, write_pvd
     from ...plot import plot_diameters_in_time, plot_fig10
 
