@@ -22,7 +22,7 @@ shell model needs a closed surface); the mesh is split by the plane x = 0 so tha
 resultant is integrated over whole elements (the faces of the half are fixed when the mesh is
 built, ``ElectricDomain.positive_faces``); ``applied_half_force_x_N`` is the x component of the sum
 of the Maxwell nodal loads of that half, which equals the resultant to round-off. Rigid-body
-motions are removed by six minimal constraints (:func:`~rbc_ngs.experiments.electrodeform_step.minimal_constraints`), which leave the
+motions are removed by six minimal constraints (:func:`~rbc_ngs.coupling.problem.minimal_constraints`), which leave the
 cell centred between the electrodes.
 
 Outputs (``--out DIR``): ``state.json`` (written after every converged step: inputs, the step table
@@ -48,9 +48,9 @@ electrodeform --json``. The package's modules: :mod:`~rbc_ngs.experiments.electr
 :mod:`~rbc_ngs.experiments.electrodeform.files` (the checkpoints and output files),
 :mod:`~rbc_ngs.experiments.electrodeform.in_time` (the time-dependent path) and
 :mod:`~rbc_ngs.experiments.electrodeform.cli` (options and summary); the coupled physics of a
-potential step is :mod:`rbc_ngs.experiments.electrodeform_step`.
+potential step is :mod:`rbc_ngs.coupling.problem`.
 """
-from ..electrodeform_step import ElectroDeformation, State
+from ...coupling.problem import ElectroDeformation, State
 from .cli import _error_line  # noqa: F401  (used by the tests)
 from .cli import add_arguments, summary
 from .simulation import _failed  # noqa: F401  (used by the tests)

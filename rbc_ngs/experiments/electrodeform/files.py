@@ -35,7 +35,7 @@ import numpy as np
 from ...io import check_resume_inputs, checkpoint_check
 from ...mechanics.dynamics import TimePath, TimeState
 from ...mechanics.newton import SolverStatistics
-from ..electrodeform_step import ElectroDeformation, State
+from ...coupling.problem import ElectroDeformation, State
 from ..time_files import StateFiles
 from .settings import Result
 

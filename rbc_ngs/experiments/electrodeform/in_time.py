@@ -12,7 +12,7 @@ for every experiment (``low``: the fraction of the maximum load in the off phase
 Each time step of :func:`rbc_ngs.mechanics.dynamics.integrate` (backward Euler or BDF2, adaptive,
 landing on the jumps of a(t)) is a coupled step of Fig. 4 at Ψ(t_{n+1}) whose mechanical solve is
 the step's incremental potential W(u) + h φ((E(u) − E*)/h) − q·u instead of the static
-equilibrium (40): :meth:`~rbc_ngs.experiments.electrodeform_step.ElectroDeformation.step` with
+equilibrium (40): :meth:`~rbc_ngs.coupling.problem.ElectroDeformation.step` with
 ``mechanics=`` the step's :class:`~rbc_ngs.mechanics.viscosity.IncrementalPotential`, by the
 settings' `coupling` (the fixed point to δ, or Newton). The electric problem (16) is re-solved on
 the current shape at every fixed-point iteration, warm started from the previous solve within a
@@ -28,7 +28,7 @@ extrapolation in time of the phase's last two states, and its Newton solves star
 mesh motion keeps its base while the moved mesh's quality stays above REBASE_QUALITY (a static
 potential step rebases it at every step). A step at Ψ = 0 (the off phase for
 ``low = 0``) needs no electric solve: the load is zero on every geometry
-(:meth:`~rbc_ngs.experiments.electrodeform_step.ElectroDeformation.unloaded`; the electric
+(:meth:`~rbc_ngs.coupling.problem.ElectroDeformation.unloaded`; the electric
 mesh still follows the cell, so that the next loaded step starts from a nearby base). A step whose
 coupled solve fails (fixed point not converged, mesh degraded beyond a remesh, Newton) is rejected
 and retried a quarter as long.
@@ -57,8 +57,9 @@ from ... import coupling
 from ...mechanics.dynamics import TimeOptions, TimePath, integrate
 from ...mechanics.newton import ConvergenceError
 from ...mechanics.viscosity import MembraneDissipation
-from ..electrodeform_step import REBASE_QUALITY, ElectroDeformation, State
-from ..tweezers import relaxation_time
+from ...coupling.mesh import REBASE_QUALITY
+from ...coupling.problem import ElectroDeformation, State
+from ...mechanics.dynamics import relaxation_time
 
 #: The share of the time step's error tolerance that the coupled solve may leave (below).
 COUPLING_SHARE = 0.2

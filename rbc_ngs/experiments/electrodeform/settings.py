@@ -14,7 +14,7 @@ from ...geometry import CellShape, check_rotation
 from ...loading import Loading
 from ...params import ElectricalParameters, MembraneParameters, electrical_at
 from ...units import option
-from ..electrodeform_step import ElectroDeformation
+from ...coupling.problem import ElectroDeformation
 
 # membrane and far-field mesh sizes (m) and order p of the electric discretisation
 RESOLUTIONS = {
@@ -35,7 +35,7 @@ COARSER = 2.0
 ESTIMATED = ("half_force_x_N", "axial_m", "transverse_m", "polar_m")
 ORDERS = {"half_force_x_N": 1.0, "axial_m": 1.0, "transverse_m": 1.0, "polar_m": 1.0}
 CHAMBER_MESHES = ("mirrored", "netgen")
-COUPLINGS = ("fixed-point", "newton")  # the solve of a potential step (electrodeform_step)
+COUPLINGS = ("fixed-point", "newton")  # the solve of a potential step (coupling.problem)
 PAPER = {"half_force_x_N": 252e-12, "diameters_m": (14.1e-6, 4.64e-6, 2.44e-6),
          "average_fixed_point_iterations": 3.4,
          # §5.1: the paper's COMSOL value for the ellipsoid of the 2.5 V diameters (this package's
@@ -132,7 +132,7 @@ class Settings:
 class Result(registry.Reported):
     """A finished (or, attached to a failed step's error as ``solution``, partial) run: `data`
     (every reported number, :meth:`to_dict`) and the coupled `problem`
-    (:class:`~rbc_ngs.experiments.electrodeform_step.ElectroDeformation`, on its last mesh)."""
+    (:class:`~rbc_ngs.coupling.problem.ElectroDeformation`, on its last mesh)."""
 
     EXPERIMENT = "electrodeform"
     data: dict

@@ -16,7 +16,7 @@ import numpy as np
 from ... import coupling
 from ...geometry import diameters
 from ...mechanics.dynamics import TimeState
-from ..electrodeform_step import ElectroDeformation, State
+from ...coupling.problem import ElectroDeformation, State
 from . import files
 from . import in_time as timed
 from .settings import COARSER, ESTIMATED, ORDERS, PAPER, Result, Settings, schedule
