@@ -1,8 +1,8 @@
 """`rbc-ngs` command line: one sub-command per experiment.
 
-A command that is not an experiment (``fit``, :mod:`rbc_ngs.inverse`) provides ``add_arguments``,
-``run(args) -> dict`` and ``summary``. Each experiment of :data:`rbc_ngs.registry.EXPERIMENTS`
-(the ``COMMANDS`` here) provides ``add_arguments(parser)`` (its option flags, destination = the
+A command that is not an experiment (``fit``, :mod:`rbc_ngs.inverse`) provides
+``add_arguments``, ``run_from_arguments(args) -> dict`` and ``summary``. Each experiment of
+:data:`rbc_ngs.registry.EXPERIMENTS` (the ``COMMANDS`` here) provides ``add_arguments(parser)`` (its option flags, destination = the
 option key), ``Settings``, ``simulate(settings, *, stops=None, on_step=None, out=None,
 progress=False, ...) -> Result`` and ``summary(result) -> str`` (a short human table of
 ``Result.to_dict()``). The CLI adds the common options:
@@ -168,10 +168,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command is None:
             parser.print_help(sys.stderr)
             return 2
-        if hasattr(module, "run"):  # not an experiment (`fit`): it reads --config/--set itself
+        if hasattr(module, "run_from_arguments"):  # `fit`: it reads --config/--set itself
             run = {"out": getattr(args, "out", None), "json": getattr(args, "json", None)}
             _check_outputs(run)
-            result = module.run(args)
+            result = module.run_from_arguments(args)
         else:
             settings, run = _configuration(command, subparsers[command], args)
             _check_outputs(run)

@@ -231,11 +231,9 @@ def test_cli_fit_bad_input(tmp_path, capsys):
 
 
 def test_electrodeform_forward_runs_stop_at_the_measured_voltages():
-    """The electrodeform forward runs are valid configurations carrying the fitted values, one per
+    """The electrodeform forward runs are Settings carrying the fitted values, one per
     frequency up to its own largest measured voltage and stopping at each measured one; the
     prediction is the step table at the measured voltages (no interpolation)."""
-    from rbc_ngs import config
-
     data = inverse.Measurement("electrodeform", np.array([1.0, 2.0, 1.5]),
                                np.array([1e5, 1e5, 1e6]), {"axial": np.zeros(3)}, None,
                                {"axial": 0.0})
@@ -245,7 +243,9 @@ def test_electrodeform_forward_runs_stop_at_the_measured_voltages():
     assert list(forward.frequencies) == [1e5, 1e6]
     runs = forward.runs(np.log([2e-2, 3e-6]))
     assert [list(stops) for _, stops in runs] == [[1.0, 2.0], [1.5]]
-    settings = [config.make_settings("electrodeform", c) for c, _ in runs]
+    settings = [s for s, _ in runs]
+    assert all(s.resolution == "coarse" and s.tolerance == 1e-6 and s.max_iterations == 40
+               for s in settings)
     assert settings[1].electrical.membrane_capacitance == pytest.approx(2e-2)
     assert [s.electrical.frequency for s in settings] == [1e5, 1e6]
     assert [s.voltage_max for s in settings] == [2.0, 1.5]
@@ -260,12 +260,13 @@ class ProductForward:
     """A forward map in closed form: observations exp(power Σ_j ϑ_j) f (for one log parameter
     θ^power f), its Jacobian analytic; it records the points of its calls."""
 
+    jacobian_kind = inverse.ANALYTIC
     jacobian_method = "analytic (test)"
 
     def __init__(self, f, power=1.0):
         self.f, self.power = np.asarray(f, dtype=float), power
         self.membrane, self.electrical = MembraneParameters(), ElectricalParameters()
-        self.solves, self.calls = 0, []
+        self.solves, self.cached, self.calls = 0, 0, []
 
     def predict(self, x):
         self.solves += 1
@@ -282,6 +283,7 @@ class InexactJacobian(ProductForward):
     coupled run is off by its truncation and solver errors: the Gauss–Newton steps are half as
     long as they should be, and the iterates approach the optimum only linearly."""
 
+    jacobian_kind = inverse.FORWARD_DIFFERENCES
     jacobian_method = "finite differences (test: twice the true Jacobian)"
 
     def jacobian(self, x):
@@ -306,6 +308,25 @@ def test_a_fit_with_an_inexact_jacobian_stops_by_the_step_test():
     assert c["criterion"] in inverse.summary(slow)
     se = exact["standard_errors"]["shear_modulus"]
     assert abs(slow["estimates"]["shear_modulus"] - exact["estimates"]["shear_modulus"]) < 1e-3 * se
+
+
+def test_every_finite_difference_jacobian_adds_the_step_test():
+    """The forward's declared jacobian_kind, not its description, decides the step test: forward
+    and central differences (the recovery, electrodeform and simplified EDS forwards) get it,
+    sensitivities and closed forms do not; a forward without a known kind is refused."""
+    assert inverse.uses_step_test(InexactJacobian([1.0]))
+    assert not inverse.uses_step_test(ProductForward([1.0]))
+    assert isinstance(ProductForward([1.0]), inverse.Forward)
+    kinds = {cls: cls.jacobian_kind for cls in (inverse.TweezersForward, inverse.RecoveryForward,
+                                                inverse.ElectrodeformForward,
+                                                inverse.SingleShellForward)}
+    assert kinds == {inverse.TweezersForward: inverse.SENSITIVITIES,
+                     inverse.RecoveryForward: inverse.FORWARD_DIFFERENCES,
+                     inverse.ElectrodeformForward: inverse.FORWARD_DIFFERENCES,
+                     inverse.SingleShellForward: inverse.CENTRAL_DIFFERENCES}
+    assert [inverse.uses_step_test(cls) for cls in kinds] == [False, True, True, True]
+    with pytest.raises(TypeError, match="jacobian_kind"):
+        inverse.uses_step_test(object())
 
 
 def shear(start=6e-6, lower=6e-7, upper=6e-5):
@@ -441,19 +462,19 @@ def test_as_many_parameters_as_observations_is_refused():
 
 def test_fit_electrodeform_with_set_frequency_and_a_frequency_column(tmp_path, monkeypatch):
     """`rbc-ngs fit electrodeform --set frequency=…` on data with a `frequency_Hz` column runs: each
-    forward run is a valid configuration (validated by config.make_settings) at its data
-    frequency, and the fit recovers C from a closed-form stand-in of the coupled run."""
-    from rbc_ngs import config
+    forward run's Settings are at its data frequency, and the fit recovers C from a closed-form
+    stand-in of the coupled run (electrodeform.simulate replaced)."""
+    from rbc_ngs.experiments import electrodeform
 
     seen = []
 
-    def run(name, cfg, stops=None, **kwargs):  # diameters ∝ C Ψ² (1 + f/MHz), the real settings
-        s = config.make_settings(name, cfg)
+    def run(s, *, stops=None, **kwargs):  # diameters ∝ C Ψ² (1 + f/MHz), the real settings
+        assert isinstance(s, electrodeform.Settings) and s.frequency == s.electrical.frequency
         seen.append(s.electrical.frequency)
         c = s.electrical.membrane_capacitance / 0.01 * (1 + s.electrical.frequency / 1e6)
-        return {"reference_diameters_m": [8e-6, 8e-6, 2.5e-6],
-                "steps": [{"voltage_V": v, "axial_m": 8e-6 + 1e-7 * c * v ** 2,
-                           "transverse_m": 8e-6 - 5e-8 * c * v ** 2} for v in stops]}
+        return electrodeform.Result({"reference_diameters_m": [8e-6, 8e-6, 2.5e-6], "steps": [
+            {"voltage_V": v, "axial_m": 8e-6 + 1e-7 * c * v ** 2,
+             "transverse_m": 8e-6 - 5e-8 * c * v ** 2} for v in stops]}, None)
 
     rows = [(0.0, 5e5, 8.0, 8.0)] + [(v, f, 8.0 + 0.1 * 1.2 * (1 + f / 1e6) * v ** 2,
                                       8.0 - 0.05 * 1.2 * (1 + f / 1e6) * v ** 2)
@@ -461,7 +482,7 @@ def test_fit_electrodeform_with_set_frequency_and_a_frequency_column(tmp_path, m
     data = tmp_path / "spectrum.csv"
     data.write_text("voltage_V,frequency_Hz,axial_um,transverse_um\n"
                     + "\n".join(",".join(f"{x:.15g}" for x in r) for r in rows) + "\n")
-    monkeypatch.setattr(config, "run", run)
+    monkeypatch.setattr(electrodeform, "simulate", run)
     out = tmp_path / "r.json"
     assert main(["fit", "electrodeform", "--data", str(data), "--parameters",
                  "membrane_capacitance", "--set", "frequency=1e6", "--json", str(out)]) == 0
@@ -510,7 +531,9 @@ def test_recovery_fit_recovers_the_viscosity(tmp_path, monkeypatch):
     """A noise-free synthetic recovery of the fit's own forward model (744 triangles, held
     20 ms at 20 pN, released 40 ms, a grid of 6 times per phase) gives η_s back to 1e-6 from a
     start a factor 2 off, with the Jacobian by finite differences."""
-    monkeypatch.setattr(inverse, "GRID_POINTS", 6)
+    from rbc_ngs.inverse.forwards import recovery
+
+    monkeypatch.setattr(recovery, "GRID_POINTS", 6)
     setup = {"maxh": 0.8e-6, "contact_diameter": 2e-6, "force_max": 20e-12, "loading.kind": "step",
              "loading.hold_s": 0.02, "loading.release_s": 0.04}
     eta, times = 0.1e-6, np.array([0.0, 0.02, 0.025, 0.03, 0.04, 0.06])
@@ -573,17 +596,17 @@ def test_recovery_fit_wiring_on_a_surrogate_run(tmp_path, monkeypatch):
 def test_electrodeform_forward_runs_are_kept_in_the_cache_and_reused(tmp_path, monkeypatch, capsys):
     """With a cache folder every finished forward run is stored and a second forward model (a fit
     run again) makes no run it finds there; a record of another package version is run again."""
-    from rbc_ngs import config
+    from rbc_ngs.experiments import electrodeform
 
     made = []
 
-    def fake_run(experiment, cfg, stops, **options):
-        made.append(cfg["electrical"]["frequency"])
-        c = cfg["electrical"]["membrane_capacitance"]
-        return {"reference_diameters_m": [8e-6, 8e-6, 2e-6],
-                "steps": [{"voltage_V": v, "axial_m": 8e-6 + c * 1e-5 * v**2} for v in stops]}
+    def fake_run(settings, *, stops, **options):
+        made.append(settings.electrical.frequency)
+        c = settings.electrical.membrane_capacitance
+        return electrodeform.Result({"reference_diameters_m": [8e-6, 8e-6, 2e-6], "steps": [
+            {"voltage_V": v, "axial_m": 8e-6 + c * 1e-5 * v**2} for v in stops]}, None)
 
-    monkeypatch.setattr(config, "run", fake_run)
+    monkeypatch.setattr(electrodeform, "simulate", fake_run)
     data = inverse.Measurement("electrodeform", np.array([1.0, 2.0, 1.5]),
                                np.array([1e5, 1e5, 1e6]), {"axial": np.zeros(3)}, None,
                                {"axial": 0.0})
@@ -618,6 +641,35 @@ def test_electrodeform_forward_runs_are_kept_in_the_cache_and_reused(tmp_path, m
     third = forward()
     third.predict(x), third.jacobian(x)
     assert (third.solves, third.cached) == (1, 3)
+
+
+def test_a_cache_of_the_earlier_record_format_is_read(tmp_path, monkeypatch):
+    """A cache folder written before the forwards took Settings (files named by the study's
+    point hash of a configuration, the configuration in the record) is read: a run is found
+    under the identity of the settings its configuration makes, and not made again."""
+    from rbc_ngs import config
+    from rbc_ngs.experiments import electrodeform
+
+    monkeypatch.setattr(electrodeform, "simulate", lambda *a, **k: pytest.fail("run"))
+    data = inverse.Measurement("electrodeform", np.array([1.0, 2.0]), None,
+                               {"axial": np.zeros(2)}, None, {"axial": 0.0})
+    P, E = MembraneParameters(), ElectricalParameters()
+    pars = inverse.make_parameters("electrodeform", ["membrane_capacitance"], P, E)
+    forward = inverse.ElectrodeformForward(data, pars, P, E, {"resolution": "coarse"},
+                                           cache=tmp_path)
+    x = np.log([2e-2])
+    (settings, stops), = forward.runs(x)
+    earlier = {"resolution": "coarse", "tolerance": 1e-6, "max_iterations": 40,
+               "membrane": dataclasses.asdict(settings.membrane),
+               "electrical": dataclasses.asdict(settings.electrical), "voltage_max": 2.0}
+    assert config.make_settings("electrodeform", earlier) == settings
+    result = {"reference_diameters_m": [8e-6, 8e-6, 2e-6],
+              "steps": [{"voltage_V": v, "axial_m": 8e-6 + 1e-7 * v} for v in (0.5, 1.0, 2.0)]}
+    (tmp_path / "0123456789abcdef.json").write_text(json.dumps(
+        {"version": inverse.__version__, "config": earlier, "stops": stops.tolist(),
+         "result": result}))
+    assert forward.predict(x) == pytest.approx([1e-7, 2e-7], rel=1e-12)
+    assert (forward.solves, forward.cached) == (0, 1)
 
 
 def test_workers_and_cache_are_electrodeform_options(tmp_path, capsys):

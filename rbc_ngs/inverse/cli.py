@@ -1,0 +1,131 @@
+"""``rbc-ngs fit``: the command (:func:`add_arguments`, :func:`run_from_arguments`) and its
+Python twin :func:`run_fit`, which reads the data, makes the experiment's settings, checks data
+and parameters against each other before any forward run, picks the forward model and fits."""
+from __future__ import annotations
+
+import contextlib
+
+from .. import config as configuration
+from ..canonical import plain
+from ..params import ElectricalParameters
+from .data import EXPERIMENTS, TIME_COLUMN, Measurement, read_data
+from .forwards.electrodeform import ElectrodeformForward
+from .forwards.recovery import RecoveryForward
+from .forwards.tweezers import TweezersForward
+from .optimiser import check_observations, fit
+from .parameters import VISCOSITIES, make_parameters
+from .report import FitResult, write_outputs
+
+
+def run_fit(experiment: str, data, parameters, *, bounds: dict | None = None,
+            config: dict | None = None, client=None, profile: bool = True, cache=None,
+            progress: bool = False) -> FitResult:
+    """Fit `parameters` (names) of `experiment` to the CSV `data`. `config`: the experiment's
+    configuration (:mod:`rbc_ngs.config`; ``force_max`` defaults to the largest measured force);
+    `client`, `cache`, `progress`: the electrodeform forward runs' dask.distributed client, cache
+    folder and progress lines
+    (:class:`~rbc_ngs.inverse.forwards.electrodeform.ElectrodeformForward`). n ≤ k is refused
+    before any forward run."""
+    measurement = read_data(data, experiment)
+    base = configuration.normalise(dict(config or {}), experiment)
+    if experiment == "tweezers" and not measurement.timed:
+        base.setdefault("force_max", float(measurement.load.max()))
+    settings = configuration.make_settings(experiment, base)
+    check_time_series(measurement, settings, parameters)
+    electrical = getattr(settings, "electrical", None) or ElectricalParameters()
+    pars = make_parameters(experiment, parameters, settings.membrane, electrical, bounds)
+    check_observations(measurement.observations.size, len(pars))
+    if measurement.timed:
+        forward = RecoveryForward(measurement, pars, settings)
+    elif experiment == "tweezers":
+        forward = TweezersForward(measurement, pars, settings)
+    else:
+        forward = ElectrodeformForward(measurement, pars, settings.membrane, electrical, base,
+                                       client, cache=cache, progress=progress)
+    result = fit(forward, measurement, pars, profile=profile)
+    return FitResult(result.data | {"inputs": plain({
+        "data": str(data), "parameters": list(parameters), "bounds": bounds or {},
+        "config": base})})
+
+
+def check_time_series(measurement: Measurement, settings, names) -> None:
+    """ValueError (one line) unless data and loading agree: a viscosity
+    (:data:`~rbc_ngs.inverse.parameters.VISCOSITIES`) only from a time series, started from a
+    value > 0 (it is fitted in log); a time series only with a time-dependent ``[loading]``
+    whose duration covers the measured times."""
+    loading = getattr(settings, "loading", None)
+    if not measurement.timed:
+        for name in VISCOSITIES:
+            if name in names:
+                raise ValueError(f"parameters: {name} acts only in time and static data carry "
+                                 f"none: fit it to a recovery curve (a {TIME_COLUMN} column, "
+                                 "with a time-dependent loading, e.g. --set loading.kind=step)")
+        return
+    if loading is None or not loading.time_dependent:
+        raise ValueError(f"data: a {TIME_COLUMN} column needs a time-dependent loading (e.g. "
+                         "--set loading.kind=step loading.hold_s=… loading.release_s=…); the "
+                         "loading is static")
+    if measurement.load.max() > loading.duration * (1 + 1e-12):
+        raise ValueError(f"data: {TIME_COLUMN} up to {measurement.load.max():g} s, after the "
+                         f"loading's end at {loading.duration:g} s")
+    for name in VISCOSITIES:
+        if name in names and not getattr(settings.membrane, name) > 0:
+            raise ValueError(f"parameters: {name} is fitted in log from its start: give one > 0 "
+                             f"(e.g. --set membrane.{name}=5e-7)")
+
+
+def _parse_bounds(items) -> dict:
+    out = {}
+    for item in items or []:
+        try:
+            name, rng = item.split("=", 1)
+            lo, hi = (float(v) for v in rng.split(":"))
+        except ValueError:
+            raise ValueError(f"bounds: {item!r} must read NAME=LO:HI (SI numbers)") from None
+        out[name.strip()] = (lo, hi)
+    return out
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("experiment", choices=EXPERIMENTS, help="the experiment that made the data")
+    parser.add_argument("--data", required=True, metavar="FILE.csv", help="measured diameters")
+    parser.add_argument("--parameters", required=True, nargs="+", metavar="NAME",
+                        help="parameters to fit (MembraneParameters fields, shear_modulus; "
+                             "electrodeform also ElectricalParameters fields)")
+    parser.add_argument("--bounds", nargs="+", metavar="NAME=LO:HI",
+                        help="bounds of fitted parameters, SI")
+    parser.add_argument("--resolution", help="mesh resolution of the experiment")
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="electrodeform: run the forward runs on N local worker processes "
+                             "(default 1: in this process)")
+    parser.add_argument("--cache", metavar="DIR",
+                        help="electrodeform: keep every forward run in DIR and reuse the ones "
+                             "there (a stopped fit run again with the same DIR resumes)")
+
+
+def run_from_arguments(args) -> dict:
+    """``rbc-ngs fit``: the fit of the arguments `args` as parsed by the CLI (--config and --set
+    give the experiment's configuration, flags not given are absent), its output files written
+    to ``--out`` when given; the result's :meth:`~rbc_ngs.inverse.report.FitResult.to_dict`."""
+    flags = {"resolution": args.resolution} if getattr(args, "resolution", None) else {}
+    config = configuration.layered(args.experiment, file=getattr(args, "config", None),
+                                   flags=flags, sets=getattr(args, "set", None) or ())
+    workers, cache = getattr(args, "workers", None), getattr(args, "cache", None)
+    if args.experiment != "electrodeform" and (workers is not None or cache is not None):
+        raise ValueError("--workers and --cache are options of electrodeform fits")
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be ≥ 1, not {workers}")
+    options = dict(bounds=_parse_bounds(getattr(args, "bounds", None)), config=config,
+                   cache=cache, progress=True)
+    with contextlib.ExitStack() as stack:
+        if workers is not None and workers > 1:
+            from distributed import Client
+
+            from ..study import local_cluster
+
+            options["client"] = stack.enter_context(Client(stack.enter_context(
+                local_cluster(workers, 1))))
+        result = run_fit(args.experiment, args.data, args.parameters, **options).to_dict()
+    if getattr(args, "out", None):
+        write_outputs(result, args.out)
+    return result
