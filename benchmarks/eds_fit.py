@@ -64,6 +64,7 @@ def frequencies() -> np.ndarray:
 def make_data() -> None:
     """The noise-free spectrum by the fit's forward model at TRUTH, then the noisy CSV."""
     from rbc_ngs import config, inverse
+    from rbc_ngs.experiments import electrodeform
     from rbc_ngs.io import write_json
 
     f = frequencies()
@@ -78,7 +79,7 @@ def make_data() -> None:
                                            base)
     truth = np.array([p.to_fitted(TRUTH[p.name]) for p in pars])
     t0 = time.perf_counter()
-    runs = [config.run("electrodeform", c, stops=s) for c, s in forward.runs(truth)]
+    runs = [electrodeform.simulate(s, stops=v).to_dict() for s, v in forward.runs(truth)]
     seconds = time.perf_counter() - t0
     reference = np.array(runs[0]["reference_diameters_m"][:2])
     exact = np.array([[next(s for s in r["steps"] if np.isclose(s["voltage_V"], VOLTAGE))[k]

@@ -45,12 +45,13 @@ FITS = {"shear_modulus": {"shear_modulus": 1.3},
 class Linearised:
     """The forward map d(ϑ*) + J(ϑ*)(ϑ − ϑ*) of `forward` at the fitted truth `x_true`."""
 
+    jacobian_kind = inverse.ANALYTIC   # the linear map's own Jacobian, exact: no step test
     jacobian_method = "linearised at the truth (sensitivities)"
 
     def __init__(self, forward, x_true):
         self.x, self.d, self.J = x_true, forward.predict(x_true), forward.jacobian(x_true)
         self.membrane, self.electrical = forward.membrane, forward.electrical
-        self.solves = 0
+        self.solves = self.cached = 0
 
     def predict(self, x):
         self.solves += 1
