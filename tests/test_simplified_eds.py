@@ -71,7 +71,9 @@ def test_simplified_fit_recovers_its_own_spectrum(tmp_path):
         assert result["degrees_of_freedom"] == f.size * len(diameters) - 3
         for name, value in truth.items():
             assert result["estimates"][name] == pytest.approx(value, rel=1e-6), name
-        assert result["chi2"] < 1e-12 and result["converged"]
+        # central differences are an inexact Jacobian: the step test may stop the fit within
+        # 1e-3 standard errors of the exact optimum (χ² 0), where χ² is ≲ 1e-6
+        assert result["chi2"] < 1e-6 and result["converged"]
     eps = truth["membrane_capacitance"] * 4.5e-9 / VACUUM_PERMITTIVITY
     assert result["membrane_permittivity"]["value"] == pytest.approx(eps, rel=1e-6)
     assert f"ε_mem = C d/ε₀ (d = 4.5 nm): {eps:.4g}" in inverse.summary(result)
