@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-kernels bench docs clean
+.PHONY: demo test test-slow test-kernels bench bench-smoke docs clean
 
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
@@ -34,8 +34,18 @@ test-slow: $(STAMP)
 test-kernels: $(STAMP)
 	$(BIN)/python tests/kernels.py
 
+# every benchmark in full, one after the other (hours; benchmarks/README.md): they rewrite
+# their results pages (docs/validation/results/) and data (benchmarks/TOPIC/)
 bench: $(STAMP)
-	for f in benchmarks/*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
+	$(BIN)/python -m benchmarks
+
+# each benchmark's quick mode, its outputs in a temporary folder: fails if the repository changed
+bench-smoke: $(STAMP)
+	@before="$$(git status --porcelain)"; \
+	$(ONE_THREAD) $(BIN)/python -m benchmarks --smoke || exit 1; \
+	after="$$(git status --porcelain)"; \
+	if [ "$$before" != "$$after" ]; then \
+		echo "bench-smoke changed the repository:"; git status --porcelain; exit 1; fi
 
 # the documentation (warnings are errors); the tutorials' outputs are cached in docs/_build
 docs: $(STAMP)

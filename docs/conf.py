@@ -24,7 +24,8 @@ extensions = [
 ]
 
 # tutorials/ is a link to ../tutorials; everything under it but the notebooks is output
-exclude_patterns = ["_build", "figures", "tutorials/*/**", "tutorials/*.md"]
+# validation/results/ holds the benchmarks' pages, included by the pages of validation/
+exclude_patterns = ["_build", "figures", "tutorials/*/**", "tutorials/*.md", "validation/results"]
 
 # -- API: one page per module of rbc_ngs (autosummary, recursive) --------------------------------
 autosummary_generate = True
@@ -61,13 +62,15 @@ def _draw_figures(app):
 
 
 def _check_results_included(app):
-    """Every benchmarks/RESULTS_*.md is included by a page (docs/validation/)."""
-    pages = "".join(p.read_text() for p in Path(app.srcdir).rglob("*.md")
-                    if "_build" not in p.parts and "tutorials" not in p.parts)
-    for results in sorted((Path(app.srcdir).parent / "benchmarks").glob("RESULTS_*.md")):
-        if f"benchmarks/{results.name}" not in pages:
-            logger.warning(f"benchmarks/{results.name} is not included in the documentation: "
-                           "add a page docs/validation/NAME.md with an {include} of it")
+    """Every results page of the benchmarks (docs/validation/results/NAME.md) is included by a
+    page of docs/validation/."""
+    validation = Path(app.srcdir) / "validation"
+    pages = "".join(p.read_text() for p in validation.glob("*.md"))
+    for results in sorted((validation / "results").glob("*.md")):
+        if f"{{include}} results/{results.name}" not in pages:
+            logger.warning(f"docs/validation/results/{results.name} is not included in the "
+                           "documentation: add a page docs/validation/NAME.md with an "
+                           f"{{include}} results/{results.name}")
 
 
 def _resolve_reexport(app, env, node, contnode):

@@ -26,7 +26,7 @@ size). The loads of an electric solve (CG to 1e-8) carry a relative error of ~1e
 difference divides by the step (the noise falls as 1/h, the truncation error O(h‖v‖/ℓ) grows
 as h). Measured at coarse, 1.5 V, 500 kHz: a step of 1e-5 ℓ differs from one of 1e-4 ℓ by 20 %,
 1e-3 ℓ from 1e-4 ℓ by 0.8 %, and 1e-3 ℓ from central differences of the whole map G by
-0.04–0.4 % (1e-4 ℓ: 0.5–0.8 %; benchmarks/load_derivative_step.py; tests/test_coupled.py holds
+0.04–0.4 % (1e-4 ℓ: 0.5–0.8 %; benchmarks/coupled/load_derivative_step.py; tests/test_coupled.py holds
 it to 2 %): FD_STEP = 1e-3, a directional derivative to ~1 %, as an inexact
 Newton needs.
 The system is solved by GMRES (:func:`gmres`).
@@ -39,7 +39,7 @@ definiteness (the shell under the frozen loads buckles) while K − L stays regu
 stiffness then stabilises the mode, and the staggered scheme's shell solve has no equilibrium to
 find. The eigenvalue of smallest real part of the last correction's Krylov space (a Ritz value of
 GMRES's Arnoldi matrix, from its few iterations) and its mode are reported: an indicator, not an
-eigenvalue solve (``benchmarks/eds_stability.py`` computes them by a full Arnoldi run and the
+eigenvalue solve (``benchmarks/coupled/eds_stability.py`` computes them by a full Arnoldi run and the
 eigenvalues of K beside them).
 
 Damping: α = 1, 1/2, ... is accepted when ‖F(x + αδ)‖ ≤ (1 − α/4) ‖F(x)‖; a trial whose map

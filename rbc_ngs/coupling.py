@@ -377,7 +377,7 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3,
     keeps a relative quality (:meth:`MeshMotion.element_quality`) of at least this, its moved
     tetrahedra are kept; the cell (whose interior the stretch distorts) is first its moved
     tetrahedra improved by netgen's volume optimisation (:func:`_fill`), filled as above only if
-    that leaves a sliver (the fills are most of a remesh's cost: benchmarks/RESULTS_scaling.md).
+    that leaves a sliver (the fills are most of a remesh's cost: docs/validation/results/scaling.md).
     """
     from .geometry import membrane_curvature
 

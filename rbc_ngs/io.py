@@ -161,23 +161,6 @@ def check_output_file(path, name: str) -> Path:
     return path
 
 
-def write_results_section(page, lines: list[str], head: list[str] = ()) -> None:
-    """Replace the section of the Markdown `page` whose heading line is ``lines[0]`` (up to the
-    next level-2 heading) by `lines`, or append it: a benchmark's part of a shared results page,
-    the other sections (and the page's text before them) kept. `head`, the page's title and
-    introduction, starts a page that does not exist yet."""
-    page = Path(page)
-    text = page.read_text().rstrip("\n").split("\n") if page.exists() else list(head)
-    start = next((i for i, line in enumerate(text) if line.rstrip() == lines[0]), None)
-    if start is None:
-        text += ([""] if text else []) + list(lines)
-    else:
-        end = next((i for i in range(start + 1, len(text)) if text[i].startswith("## ")),
-                   len(text))
-        text[start:end] = list(lines) + [""]
-    page.write_text("\n".join(text).rstrip("\n") + "\n")
-
-
 def write_csv(path, columns: dict[str, np.ndarray]) -> None:
     """Write equally long 1-D arrays as CSV columns with a header row."""
     path = Path(path)

@@ -1,4 +1,4 @@
-"""The simplified EDS analysis: the comparison model of the EDS fit (``benchmarks/eds_fit.py``).
+"""The simplified EDS analysis: the comparison model of the EDS fit (``benchmarks/fits/eds_fit.py``).
 
 What an electro-deformation-spectroscopy analysis usually fits instead of the coupled problem:
 

@@ -123,7 +123,7 @@ def test_moved_and_remeshed_meshes_are_as_accurate_as_a_direct_mesh(tmp_path, ca
 ])
 def test_moved_meshes_are_within_1_5_times_the_direct_error_on_a_held_out_shape(target, meshed):
     """Issue 17, point 2: ellipsoids not used to develop the projection of the moved membrane
-    nor the sizing of a mesh for its target (benchmarks/RESULTS_ellipsoid.md), meshed with other
+    nor the sizing of a mesh for its target (docs/validation/results/ellipsoid.md), meshed with other
     semi-axes and moved onto the target (and remeshed), coarse: traction error within 1.5 × that
     of the directly meshed target."""
     from rbc_ngs.experiments.ellipsoid import Settings, simulate

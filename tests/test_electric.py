@@ -1,6 +1,6 @@
 """Electric solver (16), membrane fields (35)-(36) and tractions (10), (7)₂ against Appendix B.
 
-Thresholds come from benchmarks/RESULTS_ellipsoid.md (one-eighth model, exact boundary data,
+Thresholds come from docs/validation/results/ellipsoid.md (one-eighth model, exact boundary data,
 membrane_h = 0.5 µm, curvaturesafety 2): p = 2 gives relative L² errors 3.94e-7 (potential over
 the domain, the paper's metric), 1.26e-4 (potential in the near field), 5.18e-4 (transmembrane
 potential) and 2.46e-2 (traction) and a half-force error of 1.0e-3; p = 3 gives 4.99e-8, 8.90e-6,
@@ -355,7 +355,7 @@ def test_unknown_region_names_raise(coarse):
 def test_fine_preset_meets_the_section_5_1_accuracy():
     """Acceptance (issue 2): at the `fine` preset with the analytic potential on the outer faces
     (the discretisation error alone), half force within 0.1 % of Appendix B, traction error
-    ≤ 2e-4 and potential error ≤ 1e-5 (benchmarks/RESULTS_ellipsoid.md: 9.3e-5, 1.4e-8)."""
+    ≤ 2e-4 and potential error ≤ 1e-5 (docs/validation/results/ellipsoid.md: 9.3e-5, 1.4e-8)."""
     from rbc_ngs.experiments.ellipsoid import RESOLUTIONS
 
     r = solve(bc="exact", **RESOLUTIONS["fine"])

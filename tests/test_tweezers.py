@@ -356,7 +356,7 @@ def test_without_viscosity_a_held_force_is_the_static_equilibrium():
 
 def test_viscosity_does_not_enter_a_static_run():
     """The same load path (iterations) and states: two runs of one static problem differ only
-    by the threaded solves' round-off (benchmarks/outputs_unchanged.py)."""
+    by the threaded solves' round-off (tools/outputs_unchanged.py)."""
     base = {"resolution": "coarse", "force_max": 20e-12, "steps": 1}
     elastic = config.run("tweezers", base)
     viscous = config.run("tweezers", {**base, "membrane.shear_viscosity": 0.5e-6})

@@ -17,7 +17,7 @@ are round-off). This code is run twice: the difference between its own two runs 
 factorisations and solves do not sum in a fixed order) is the round-off floor the difference to
 REV is held against. Usage::
 
-    python benchmarks/outputs_unchanged.py REV [--factor 10]
+    python tools/outputs_unchanged.py REV [--factor 10]
 
 Exit status 1 if, in a case, the largest difference to REV exceeds `factor` × max(the repeat's
 largest difference, 1e-14).

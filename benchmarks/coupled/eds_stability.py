@@ -13,16 +13,20 @@ state u (potential Ψ), computes
 - the mode of the smallest eigenvalue: the rates of change of the three diameters along it (per
   unit largest nodal displacement) and the share of its norm in the x, y, z components.
 
-Usage: python benchmarks/eds_stability.py [--frequency 1e5] [--voltage-max 2.5] [--steps 8]
-       [--resolution coarse] [--krylov 25] [--out benchmarks/RESULTS_eds_stability.md]
+Usage: python -m benchmarks.coupled.eds_stability [--frequency 1e5] [--voltage-max 2.5] [--steps 8]
+       [--resolution coarse] [--krylov 25] [--quick] [--out DIR]
+
+Appends its section to docs/validation/results/eds_stability.md (or DIR/eds_stability.md).
+``--quick``: two steps to 1 V, Arnoldi 10 (a smoke run).
 """
 from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
+
+from benchmarks.common import Outputs, add_output_options
 
 
 def stability(problem, state, voltage: float, krylov: int):
@@ -55,8 +59,10 @@ def main(argv=None) -> None:
     parser.add_argument("--steps", type=int, default=8)
     parser.add_argument("--resolution", default="coarse")
     parser.add_argument("--krylov", type=int, default=25)
-    parser.add_argument("--out", default="benchmarks/RESULTS_eds_stability.md")
+    add_output_options(parser, "two steps to 1 V, Arnoldi 10")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.voltage_max, args.steps, args.krylov = 1.0, 2, 10
     settings = Settings(frequency=args.frequency, voltage_max=args.voltage_max, steps=args.steps,
                         resolution=args.resolution, coupling="newton")
     problem = ElectroDeformation(settings)
@@ -88,7 +94,7 @@ def main(argv=None) -> None:
         print(rows[-1], flush=True)
     header = (f"\n## {args.resolution}, {args.frequency:g} Hz, to {args.voltage_max:g} V in "
               f"{args.steps} steps, coupled Newton, Arnoldi {args.krylov}\n\n"
-              "`python benchmarks/eds_stability.py "
+              "`python -m benchmarks.coupled.eds_stability "
               f"--frequency {args.frequency:g} --voltage-max {args.voltage_max:g} --steps "
               f"{args.steps} --resolution {args.resolution} --krylov {args.krylov}`\n\n"
               "| Ψ (V) | F½,x (pN) | axial / transverse / polar (µm) | Newton corrections | "
@@ -96,10 +102,10 @@ def main(argv=None) -> None:
               "negative eigenvalues of TᵀKT / real negative Ritz values: sign of "
               "det(K − L)/det(K₀) | mode of the smallest | step / analysis (s) |\n"
               "|---|---|---|---|---|---|---|---|---|---|\n")
-    out = Path(args.out)
+    out = Outputs(__file__, args.out).page("eds_stability")
     with out.open("a") as fh:
         if out.stat().st_size == 0:
-            fh.write("# Stability of the coupled equilibrium (benchmarks/eds_stability.py)\n")
+            fh.write("# Stability of the coupled equilibrium (benchmarks/coupled/eds_stability.py)\n")
         fh.write(header + "\n".join(rows) + "\n")
 
 

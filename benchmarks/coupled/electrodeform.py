@@ -15,17 +15,19 @@ consistent load transfer (runs of commit b63133d, stored in ``electrodeform_runs
 vertex-averaged traction integrated over the flat facets), with the consistent loads
 ∫ f_Γ λ_i dA on the curved membrane, and with the electrostatic tension of eq. (5) added.
 
-Every run is stored as ``benchmarks/electrodeform_runs/<resolution>_<acceleration>_p<order>_h<far h µm>[_tension].json`` (the JSON of
+Every run is stored as ``benchmarks/coupled/electrodeform_runs/<resolution>_<acceleration>_p<order>_h<far h µm>[_tension].json`` (the JSON of
 ``rbc-ngs electrodeform --json``); ``--from-json`` rebuilds the tables from those files. The tables
-are printed and replace their sections of ``benchmarks/RESULTS_electrodeform.md`` (the other
+are printed and replace their sections of ``docs/validation/results/electrodeform.md`` (the other
 sections kept; ``--default`` and ``--fidelity`` only print theirs, whose sections hold discussion written by hand).
 
-    .venv/bin/python benchmarks/electrodeform.py [--resolutions coarse medium paper]
+    .venv/bin/python -m benchmarks.coupled.electrodeform [--resolutions coarse medium paper]
         [--accelerations none aitken anderson] [--refine] [--end-point] [--from-json]
-        [--compare REVISION [--repeat N]]
+        [--compare REVISION [--repeat N]] [--quick] [--out DIR]
+
+``--quick``: the coupled table of one run (coarse, Aitken, two steps to 1 V), a smoke run.
 
 ``--compare b63133d`` runs that commit's code (``git archive``) and this code side by side and
-writes its section ``## Against b63133d`` of ``benchmarks/RESULTS_speed.md``.
+writes its section ``## Against b63133d`` of ``docs/validation/results/speed.md``.
 """
 from __future__ import annotations
 
@@ -35,16 +37,19 @@ import os
 import time
 from pathlib import Path
 
+from benchmarks.common import ROOT, Outputs, add_output_options, write_results_section
 from rbc_ngs import coupling
 from rbc_ngs.experiments.electrodeform import RESOLUTIONS, Settings, simulate
-from rbc_ngs.io import write_json, write_results_section
+from rbc_ngs.io import write_json
 from rbc_ngs.mechanics.newton import ConvergenceError
 
 HERE = Path(__file__).resolve().parent
-RUNS = HERE / "electrodeform_runs"
-RESULTS = HERE / "RESULTS_electrodeform.md"
+RUNS = HERE / "electrodeform_runs"  # where the runs go: main sets it (--out)
+PAGE = "electrodeform"
+#: the settings of the --quick run (over the coupled table's)
+QUICK = {"steps": 2, "voltage_max": 1.0}
 HEAD = ["# Electro-deformation (paper §5.3): cost, fixed-point iterations, electric refinement", "",
-        "Produced by `benchmarks/electrodeform.py`; 8 quadratic potential steps to 2.5 V at 500 kHz, "
+        "Produced by `benchmarks/coupled/electrodeform.py`; 8 quadratic potential steps to 2.5 V at 500 kHz, "
         "δ = 1e-3, Table 1 and Table 3 parameters. Overhead = (mesh update + traction transfer) / "
         "total."]
 # electric discretisations of the refinement study: (order p, far-field mesh size in m)
@@ -241,7 +246,7 @@ def compare(revision: str, resolutions, repeat: int, pause: float) -> list[str]:
 
     store = RUNS / "compare"
     store.mkdir(parents=True, exist_ok=True)
-    root = HERE.parent
+    root = ROOT
     old = Path(tempfile.mkdtemp(prefix=f"rbc_ngs_{revision}_"))
     archive = subprocess.run(["git", "-C", str(root), "archive", revision], check=True,
                              capture_output=True).stdout
@@ -316,14 +321,15 @@ def compare(revision: str, resolutions, repeat: int, pause: float) -> list[str]:
 
 
 def page_sections(args) -> list[list[str]]:
-    """The sections of RESULTS_electrodeform.md that this run writes: the end point
+    """The sections of the results page electrodeform.md that this run writes: the end point
     (``--end-point``), else the coupled table and with ``--refine`` the refinement table."""
     if args.end_point:
         return [["## §5.3 end point (2.5 V, Aitken): load transfer and electrostatic tension", "",
                  *end_point_table(args.resolutions, args.from_json), "",
-                 "Produced by `benchmarks/electrodeform.py --end-point --resolutions "
+                 "Produced by `benchmarks/coupled/electrodeform.py --end-point --resolutions "
                  f"{' '.join(args.resolutions)}`."]]
-    coupled = {(res, acc): run(Settings(resolution=res, acceleration=acc), args.from_json)
+    extra = QUICK if args.quick else {}
+    coupled = {(res, acc): run(Settings(resolution=res, acceleration=acc, **extra), args.from_json)
                for res in args.resolutions for acc in args.accelerations}
     sections = [["## Coupled experiment per resolution and acceleration", "",
                  f"Machine: {os.cpu_count()} cores.", "", *coupled_table(coupled)]]
@@ -336,7 +342,8 @@ def page_sections(args) -> list[list[str]]:
     return sections
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    global RUNS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resolutions", nargs="*", default=list(RESOLUTIONS))
     parser.add_argument("--accelerations", nargs="*", default=["none", "aitken", "anderson"])
@@ -350,26 +357,31 @@ def main() -> None:
     parser.add_argument("--default", action="store_true",
                         help="only the 2.5 V end point of the default model against b63133d")
     parser.add_argument("--from-json", action="store_true",
-                        help="rebuild the tables from benchmarks/electrodeform_runs/")
+                        help="rebuild the tables from benchmarks/coupled/electrodeform_runs/")
     parser.add_argument("--compare", metavar="REVISION",
                         help="only this code against REVISION (e.g. b63133d) side by side, and "
-                             "at δ = 1e-5; the table goes to RESULTS_speed.md")
+                             "at δ = 1e-5; the table goes to the results page speed.md")
     parser.add_argument("--repeat", type=int, default=1,
                         help="--compare: run the pair this many times (noisy machines)")
     parser.add_argument("--pause", type=float, default=60.0,
                         help="--compare: seconds of idle before each run (default 60)")
-    args = parser.parse_args()
+    add_output_options(parser, "the coupled table of one run: coarse, Aitken, 2 steps to 1 V")
+    args = parser.parse_args(argv)
     if args.repeat < 1 or args.pause < 0:
         parser.error("--repeat must be ≥ 1 and --pause ≥ 0")
+    if args.quick:
+        args.resolutions, args.accelerations, args.refine = ["coarse"], ["aitken"], False
+    out = Outputs(__file__, args.out)
+    RUNS = out.data("electrodeform_runs")
     RUNS.mkdir(exist_ok=True)
     if args.compare:
         text = [f"## Against {args.compare}", "",
                 " ".join(compare.__doc__.split()), f"Machine: {os.cpu_count()} cores.", "",
                 *compare(args.compare, args.resolutions, args.repeat, args.pause), "",
-                f"Produced by `benchmarks/electrodeform.py --compare {args.compare} "
+                f"Produced by `benchmarks/coupled/electrodeform.py --compare {args.compare} "
                 f"--resolutions {' '.join(args.resolutions)} --repeat {args.repeat} "
                 f"--pause {args.pause:g}`."]
-        write_results_section(HERE / "RESULTS_speed.md", text,
+        write_results_section(out.page("speed"), text,
                               ["# The coupled experiment against earlier revisions: cost at the "
                                "same answer"])
         print("\n".join(text))
@@ -386,7 +398,7 @@ def main() -> None:
         print("\n".join(text))
         return
     for section in page_sections(args):  # the page's other sections (several by hand) are kept
-        write_results_section(RESULTS, section, HEAD)
+        write_results_section(out.page(PAGE), section, HEAD)
         print("\n".join(section))
 
 

@@ -7,17 +7,19 @@ coupling and tolerance): one parameter refined. netgen grades the membrane mesh 
 the triangle count N does not grow as membrane_h⁻² at the coarse levels (1.0 → 0.5 µm: ×1.44); the
 size of a level is therefore N^(−1/2), the mean triangle size up to a constant. Per level the
 coupled run to 2.5 V (8 steps, ``rbc_ngs.config.run``), stored as
-``benchmarks/electrodeform_convergence/h_<membrane_h>.json`` and reused by later invocations
+``benchmarks/coupled/electrodeform_convergence/h_<membrane_h>.json`` and reused by later invocations
 (``--rerun`` runs them again). For every reported number :func:`rbc_ngs.convergence.estimate` on
 the last three levels: the observed order, f* by Richardson from the two finest and the error
 estimate 1.25 ‖f₄ − f₃‖/(r^p − 1) of the finest (Roache's grid convergence index); the orders of
 the coarser triple beside it show whether the levels are in the asymptotic range.
 
 Writes its section ``## Mesh convergence of the 2.5 V end point`` of
-``benchmarks/RESULTS_electrodeform.md`` (the rest of the page is kept) and prints it.
+``docs/validation/results/electrodeform.md`` (the rest of the page is kept) and prints it.
 
-    python benchmarks/electrodeform_convergence.py [--levels 1e-6 5e-7 2.6e-7 1.8e-7] [--rerun]
-        [--tolerance DELTA] [--remesh-quality Q]
+    python -m benchmarks.coupled.electrodeform_convergence [--levels 1e-6 5e-7 2.6e-7 1.8e-7] [--rerun]
+        [--tolerance DELTA] [--remesh-quality Q] [--quick] [--out DIR]
+
+``--quick``: three coarse levels at the ``coarse`` preset, two steps to 1 V (a smoke run).
 """
 from __future__ import annotations
 
@@ -26,15 +28,18 @@ import json
 import time
 from pathlib import Path
 
+from benchmarks.common import Outputs, add_output_options, write_results_section
 from rbc_ngs import config, convergence
-from rbc_ngs.io import write_json, write_results_section
+from rbc_ngs.io import write_json
 
 HERE = Path(__file__).resolve().parent
-RUNS = HERE / "electrodeform_convergence"
-RESULTS = HERE / "RESULTS_electrodeform.md"
+RUNS = HERE / "electrodeform_convergence"  # where the levels are stored: main sets it (--out)
 HEADING = "## Mesh convergence of the 2.5 V end point"
 LEVELS = (1.0e-6, 0.5e-6, 0.26e-6, 0.18e-6)
 BASE = {"resolution": "paper"}
+#: --quick: the levels and the settings over BASE
+QUICK_LEVELS = (1.2e-6, 1.0e-6, 0.8e-6)
+QUICK = {"resolution": "coarse", "steps": 2, "voltage_max": 1.0}
 #: The observed orders are limited to this (convergence.estimate's max_order): no part of the
 #: coupled discretisation is of a higher order — the potential is P2, the shell's element strains
 #: and curvatures at most second order on smooth meshes.
@@ -50,7 +55,7 @@ def _path(membrane_h: float, tolerance: float | None, remesh: float | None = Non
 
 
 def run_level(membrane_h: float, rerun: bool, tolerance: float | None,
-              remesh: float | None = None) -> dict:
+              remesh: float | None = None, base: dict = BASE) -> dict:
     """The stored result of the level `membrane_h` (at `tolerance`; with `remesh`, the remesh
     threshold ``electrodeform_step.REMESH_QUALITY`` set to it), else its run (stored)."""
     path = _path(membrane_h, tolerance, remesh)
@@ -63,7 +68,7 @@ def run_level(membrane_h: float, rerun: bool, tolerance: float | None,
         electrodeform_step.REMESH_QUALITY = remesh
     t0 = time.perf_counter()
     options = {} if tolerance is None else {"tolerance": tolerance}
-    result = config.run("electrodeform", dict(BASE, membrane_h=membrane_h, **options), out=None,
+    result = config.run("electrodeform", dict(base, membrane_h=membrane_h, **options), out=None,
                         progress=False)
     result = config.plain(result)
     result["benchmark_seconds"] = time.perf_counter() - t0
@@ -130,6 +135,7 @@ def remesh_lines(levels, results, tolerance) -> list[str]:
 
 
 def main(argv=None) -> None:
+    global RUNS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--levels", type=float, nargs="+", default=list(LEVELS),
                         help="membrane_h of the levels (m), coarsest first (at least 3)")
@@ -139,18 +145,22 @@ def main(argv=None) -> None:
     parser.add_argument("--remesh-quality", type=float,
                         help="run the levels with this remesh threshold instead (a diagnostic: "
                              "stored beside, listed under the table)")
+    add_output_options(parser, "three levels of 1.2-0.8 µm at the coarse preset, 2 steps to 1 V")
     args = parser.parse_args(argv)
-    levels = sorted(args.levels, reverse=True)
+    out = Outputs(__file__, args.out)
+    RUNS = out.data("electrodeform_convergence")
+    base = dict(BASE, **QUICK) if args.quick else BASE
+    levels = sorted(QUICK_LEVELS if args.quick else args.levels, reverse=True)
     if args.remesh_quality is not None:
         for h in levels:
-            run_level(h, args.rerun, args.tolerance, args.remesh_quality)
+            run_level(h, args.rerun, args.tolerance, args.remesh_quality, base)
         return
-    results = [run_level(h, args.rerun, args.tolerance) for h in levels]
+    results = [run_level(h, args.rerun, args.tolerance, base=base) for h in levels]
     tol = "" if args.tolerance is None else f" --tolerance {args.tolerance:g}"
-    section = [HEADING, "", "`python benchmarks/electrodeform_convergence.py --levels "
+    section = [HEADING, "", "`python -m benchmarks.coupled.electrodeform_convergence --levels "
                + " ".join(f"{h:.3g}" for h in levels) + tol + "`: 2.5 V, 8 potential steps, the "
                "`paper` preset with only the membrane's mesh size changed (far field 2.5 µm, "
-               "p = 2, default coupling); the runs in `benchmarks/electrodeform_convergence/`. "
+               "p = 2, default coupling); the runs in `benchmarks/coupled/electrodeform_convergence/`. "
                "Sizes N^(−1/2) (N membrane triangles: netgen grades the coarse meshes by "
                "curvature). Observed orders (`rbc_ngs.convergence.observed_order`) on the "
                "coarsest and the finest three levels (none: the two changes differ in sign, or "
@@ -160,7 +170,7 @@ def main(argv=None) -> None:
                "1.25 ‖f_n − f_(n−1)‖/(r^p − 1), or, without an order, 1.25 × the largest change of "
                "the finest three.", "",
                *table(levels, results), *remesh_lines(levels, results, args.tolerance)]
-    write_results_section(RESULTS, section)
+    write_results_section(out.page("electrodeform"), section)
     print("\n".join(section))
 
 

@@ -8,7 +8,8 @@ symmetric state is stable, the perturbed solve returns to it (asymmetry z_max + 
 unstable symmetric branch (a bifurcation) it leaves it. The table prints, per step, the polar
 extent (z min / z max) and diameters of the symmetric path and of the perturbed solve.
 
-    python benchmarks/electrodeform_symmetry.py [--resolution coarse] [--epsilon 5e-8]
+    python -m benchmarks.coupled.electrodeform_symmetry [--resolution coarse] [--epsilon 5e-8]
+        [--quick]  (prints; --quick: two steps to 1 V)
 """
 from __future__ import annotations
 
@@ -17,20 +18,23 @@ import dataclasses
 
 import numpy as np
 
+from benchmarks.common import add_output_options
 from rbc_ngs import coupling
 from rbc_ngs.experiments.electrodeform import Settings
 from rbc_ngs.experiments.electrodeform_step import ElectroDeformation, State
 from rbc_ngs.geometry import RBC_RADIUS
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resolution", default="coarse")
     parser.add_argument("--epsilon", type=float, default=5e-8, help="imperfection amplitude (m)")
     parser.add_argument("--chamber-mesh", default="mirrored")
-    args = parser.parse_args()
+    add_output_options(parser, "two steps to 1 V (prints; writes nothing)")
+    args = parser.parse_args(argv)
     settings = Settings(resolution=args.resolution, acceleration="aitken",
-                        chamber_mesh=args.chamber_mesh)
+                        chamber_mesh=args.chamber_mesh,
+                        **({"steps": 2, "voltage_max": 1.0} if args.quick else {}))
     problem = ElectroDeformation(settings)
     x = problem.surface.vertices
     mode = np.zeros_like(x)

@@ -21,8 +21,10 @@ folder is read, not re-run). From the last converged step of each run:
 The rows are printed (markdown) and stored in ``electrodeform_runs/tension_end_point.json``;
 ``--from-json`` prints them from there.
 
-    .venv/bin/python benchmarks/electrodeform_tension.py [--resolutions coarse medium paper]
-        [--work DIR] [--from-json]
+    .venv/bin/python -m benchmarks.coupled.electrodeform_tension [--resolutions coarse medium paper]
+        [--work DIR] [--from-json] [--quick] [--out DIR]
+
+``--quick``: coarse, two steps to 1 V, the run folders and rows under ``--out`` (a smoke run).
 """
 from __future__ import annotations
 
@@ -33,18 +35,21 @@ from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-SUMMARY = HERE / "electrodeform_runs" / "tension_end_point.json"
+from benchmarks.common import Outputs, add_output_options
+
+SUMMARY = "electrodeform_runs/tension_end_point.json"  # beside the script (or under --out)
+#: the settings of --quick
+QUICK = {"steps": 2, "voltage_max": 1.0}
 
 
-def run_folder(work: Path, resolution: str, tension: bool) -> Path:
+def run_folder(work: Path, resolution: str, tension: bool, extra: dict | None = None) -> Path:
     """The run's folder, computed unless it holds a finished (to Ψ_max) or failed run."""
     from rbc_ngs import coupling
     from rbc_ngs.experiments.electrodeform import Settings, simulate
     from rbc_ngs.mechanics.newton import ConvergenceError
 
     settings = Settings(resolution=resolution, acceleration="aitken",
-                        electrostatic_tension=tension)
+                        electrostatic_tension=tension, **(extra or {}))
     folder = work / f"{resolution}_{'tension' if tension else 'off'}"
     state = folder / "state.json"
     done = (folder / "failed.txt").is_file() or (state.is_file() and json.loads(
@@ -142,15 +147,23 @@ def table(rows: dict) -> list[str]:
     return lines
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resolutions", nargs="*", default=["coarse", "medium", "paper"])
     parser.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "rbc_ngs_tension",
                         help="folder of the run folders (read if present, else computed)")
     parser.add_argument("--from-json", action="store_true",
-                        help=f"print the rows stored in {SUMMARY.relative_to(HERE.parent)}")
-    args = parser.parse_args()
-    stored = json.loads(SUMMARY.read_text()) if SUMMARY.is_file() else {}
+                        help=f"print the rows stored in benchmarks/coupled/{SUMMARY}")
+    add_output_options(parser, "coarse, two steps to 1 V, the run folders under --out")
+    args = parser.parse_args(argv)
+    out = Outputs(__file__, args.out)
+    summary = out.data(SUMMARY)
+    extra = QUICK if args.quick else None
+    if args.quick:
+        args.resolutions = ["coarse"]
+        if args.out is not None:
+            args.work = out.data("work")
+    stored = json.loads(summary.read_text()) if summary.is_file() else {}
     rows = {}
     for resolution in args.resolutions:
         for on in (False, True):
@@ -159,9 +172,10 @@ def main() -> None:
                 if key in stored:
                     rows[resolution, on] = stored[key]
                 continue
-            stored[key] = rows[resolution, on] = analyse(run_folder(args.work, resolution, on))
+            stored[key] = rows[resolution, on] = analyse(run_folder(args.work, resolution, on,
+                                                                    extra))
     if not args.from_json:
-        SUMMARY.write_text(json.dumps(stored, indent=1) + "\n")
+        summary.write_text(json.dumps(stored, indent=1) + "\n")
     print("\n".join(table(rows)))
 
 

@@ -8,17 +8,20 @@ whole run, and without the mesh generation that both make once), with where the 
 
 The runs are made in one process, static first, then ASK (``--repeat N``: N such pairs,
 alternated). Single-threaded (NGSolve, numba, BLAS): on the shared 2-core machine a parallel
-region of two threads waits for a descheduled one (see benchmarks/dynamics.py).
+region of two threads waits for a descheduled one (see benchmarks/dynamics/dynamics.py).
 
-Writes benchmarks/ask.json and its own section ``## ASK electro-deformation`` at the end of
-benchmarks/RESULTS_dynamics.md (the rest of the page is left as it is; ``--from-json`` rewrites
+Writes benchmarks/dynamics/ask.json and its own section ``## ASK electro-deformation`` at the end of
+docs/validation/results/dynamics.md (the rest of the page is left as it is; ``--from-json`` rewrites
 the section from the stored JSON). ``--error-measure strain`` and ``--time-tolerance TOL`` (the
 loading's, default 1e-3) make a variant with its own JSON (``ask_strain_tol_1e-02.json``) and
 section, which also compares its peaks and troughs with those of the same error measure at the
 default tolerance (when that run is stored).
 
-    .venv/bin/python benchmarks/ask.py [--repeat N] [--error-measure strain]
-        [--time-tolerance TOL] [--from-json]
+    .venv/bin/python -m benchmarks.dynamics.ask [--repeat N] [--error-measure strain]
+        [--time-tolerance TOL] [--from-json] [--quick] [--out DIR]
+
+``--quick``: 1 V, one cycle of 1 s at time_tolerance 1e-2, the static run in two steps (a smoke
+run).
 """
 from __future__ import annotations
 
@@ -31,13 +34,14 @@ from pathlib import Path
 for _name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 
+from benchmarks.common import Outputs, add_output_options, write_results_section  # noqa: E402
 from rbc_ngs import config  # noqa: E402
-from rbc_ngs.io import write_json, write_results_section  # noqa: E402
+from rbc_ngs.io import write_json  # noqa: E402
 from rbc_ngs.mechanics.constitutive import small_strain_moduli  # noqa: E402
 from rbc_ngs.params import MembraneParameters  # noqa: E402
 
 HERE = Path(__file__).parent
-RESULTS = HERE / "RESULTS_dynamics.md"
+PAGE = "dynamics"
 HEADING = "## ASK electro-deformation"
 DEFAULT_TOLERANCE = 1e-3                  # the loading's time_tolerance (rbc_ngs.loading.Loading)
 TC = 0.2                                  # s, inside Hochmuth & Hampel's 0.1–0.3 s
@@ -45,6 +49,10 @@ ETA = TC * small_strain_moduli(MembraneParameters())["shear_modulus"]
 STATIC = {"resolution": "coarse", "voltage_max": 2.5, "membrane.shear_viscosity": ETA}
 ASK = {**STATIC, "loading.kind": "ask", "loading.period_s": 4.0, "loading.duty": 0.5,
        "loading.cycles": 3, "loading.low": 0.0}
+#: --quick, over STATIC and ASK
+QUICK_STATIC = {"voltage_max": 1.0, "steps": 2}
+QUICK_ASK = {"voltage_max": 1.0, "loading.cycles": 1, "loading.period_s": 1.0,
+             "loading.time_tolerance": 1e-2}
 
 
 def _run(settings: dict) -> dict:
@@ -64,13 +72,15 @@ def variant(error_measure: str, tolerance: float) -> tuple[Path, str]:
             HEADING + "".join(f", {text}" for text in label))
 
 
-def measure(repeat: int, error_measure: str, tolerance: float) -> dict:
+def measure(repeat: int, error_measure: str, tolerance: float, quick: bool = False) -> dict:
     import ngsolve
 
     ngsolve.SetNumThreads(1)
-    ask = {**ASK, "loading.error_measure": error_measure, "loading.time_tolerance": tolerance}
-    pairs = [{"static": _run(STATIC), "ask": _run(ask)} for _ in range(repeat)]
-    return {"eta_s": ETA, "t_c_s": TC, "static_settings": STATIC, "ask_settings": ask,
+    ask = {**ASK, "loading.error_measure": error_measure, "loading.time_tolerance": tolerance,
+           **(QUICK_ASK if quick else {})}
+    static = {**STATIC, **(QUICK_STATIC if quick else {})}
+    pairs = [{"static": _run(static), "ask": _run(ask)} for _ in range(repeat)]
+    return {"eta_s": ETA, "t_c_s": TC, "static_settings": static, "ask_settings": ask,
             "pairs": pairs}
 
 
@@ -142,7 +152,7 @@ def lines(data: dict) -> list:
     measure = ask["loading"].get("error_measure", "displacement")
     tolerance = ask["loading"]["time_tolerance"]
     out = [variant(measure, tolerance)[1],
-           "", "Made by `.venv/bin/python benchmarks/ask.py"
+           "", "Made by `.venv/bin/python -m benchmarks.dynamics.ask"
            + ("" if measure == "displacement" else f" --error-measure {measure}")
            + ("" if tolerance == DEFAULT_TOLERANCE else f" --time-tolerance {tolerance:g}")
            + f"` ({len(pairs)} pair(s) of "
@@ -168,7 +178,7 @@ def lines(data: dict) -> list:
     return out
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=1, help="pairs of runs (static, ASK)")
     parser.add_argument("--error-measure", choices=("displacement", "strain"),
@@ -180,12 +190,16 @@ def main() -> None:
                              "section)")
     parser.add_argument("--from-json", action="store_true",
                         help="rewrite the section from the stored JSON")
-    args = parser.parse_args()
-    path, _ = variant(args.error_measure, args.time_tolerance)
+    add_output_options(parser, "1 V, one cycle of 1 s at time_tolerance 1e-2; static: 2 steps")
+    args = parser.parse_args(argv)
+    out = Outputs(__file__, args.out)
+    stored, _ = variant(args.error_measure, args.time_tolerance)
+    path = stored if args.from_json else out.data(stored.name)
     if not args.from_json:
-        write_json(path, measure(args.repeat, args.error_measure, args.time_tolerance))
+        write_json(path, measure(args.repeat, args.error_measure, args.time_tolerance,
+                                 args.quick))
     section = lines(json.loads(path.read_text()))
-    write_results_section(RESULTS, section)
+    write_results_section(out.page(PAGE), section)
     print("\n".join(section))
 
 

@@ -1,6 +1,6 @@
 """Viscoelastic membrane (issue 20): the exact creep check, the order of the time schemes, and the
 Hochmuth-type recovery of a tweezers-stretched cell. Writes the sections of the parts run in
-benchmarks/RESULTS_dynamics.md (the rest of the page kept) and benchmarks/dynamics_<part>.json.
+docs/validation/results/dynamics.md (the rest of the page kept) and benchmarks/dynamics_<part>.json.
 
 - ``patch``: the flat patch in uniform shear (rbc_ngs.mechanics.planar), Table 3 law, eta_s = 0.5
   uN s/m (t_c = eta_s/mu0 = 0.080 s), shear strain 1e-3: t_c fitted to creep and recovery
@@ -16,7 +16,11 @@ benchmarks/RESULTS_dynamics.md (the rest of the page kept) and benchmarks/dynami
 Single-threaded (NGSolve, numba, BLAS): on a shared 2-core machine every parallel region of two
 threads waits for a descheduled thread (measured: 28 ms per triangular solve instead of 0.2 ms).
 
-    .venv/bin/python benchmarks/dynamics.py [--parts patch hochmuth] [--from-json]
+    .venv/bin/python -m benchmarks.dynamics.dynamics [--parts patch hochmuth] [--from-json]
+        [--quick] [--out DIR]
+
+``--quick``: the patch's order study on three step sizes; the recovery at one viscosity, at
+time_tolerance 1e-2, the static path in two steps (a smoke run).
 """
 from __future__ import annotations
 
@@ -31,8 +35,9 @@ for _name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+from benchmarks.common import Outputs, add_output_options, write_results_section  # noqa: E402
 from rbc_ngs import config  # noqa: E402
-from rbc_ngs.io import write_json, write_results_section  # noqa: E402
+from rbc_ngs.io import write_json  # noqa: E402
 from rbc_ngs.mechanics.constitutive import small_strain_moduli  # noqa: E402
 from rbc_ngs.mechanics.dynamics import TimeOptions, integrate  # noqa: E402
 from rbc_ngs.mechanics.newton import NewtonOptions, solve_load_steps  # noqa: E402
@@ -64,7 +69,7 @@ def _hold_release(t):
     return 1.0 if 0 < t <= 6 * TC else 0.0
 
 
-def patch() -> dict:
+def patch(quick: bool = False) -> dict:
     out = {"relaxation_time_s": TC, "creep": {}, "order": {}}
     stops = np.concatenate([np.linspace(0.2, 3, 15), 6 + np.linspace(0.2, 3, 15)]) * TC
     for scheme, tol in (("euler", 1e-5), ("bdf2", 1e-4)):
@@ -83,7 +88,7 @@ def patch() -> dict:
             "max_deviation": float(np.abs(g - exact).max()),
             "min_dissipated_J": min(s.dissipated for s in path.steps[1:]),
             "seconds": time.perf_counter() - start}
-    steps = TC / np.array([10, 20, 40, 80, 160])
+    steps = TC / np.array([10, 20, 40] if quick else [10, 20, 40, 80, 160])
     for scheme in ("euler", "bdf2"):
         finals = [_patch_run(lambda t: float(t > 0), [0, TC], scheme=scheme, fixed=True,
                              first_step=h)[2][-1] for h in steps]
@@ -117,17 +122,19 @@ HOCHMUTH = {"resolution": "coarse", "force_max": 100e-12, "loading.kind": "step"
             "loading.hold_s": 1.0, "loading.release_s": 1.0, "loading.time_tolerance": 1e-3}
 
 
-def hochmuth() -> dict:
+def hochmuth(quick: bool = False) -> dict:
     import ngsolve
 
     ngsolve.SetNumThreads(1)
     runs = {}
-    for eta in (ETA, 2 * ETA):
+    setup = {**HOCHMUTH, **({"loading.time_tolerance": 1e-2} if quick else {})}
+    for eta in (ETA,) if quick else (ETA, 2 * ETA):
         start = time.perf_counter()
-        runs[f"{eta:g}"] = config.run("tweezers", {**HOCHMUTH, "membrane.shear_viscosity": eta})
+        runs[f"{eta:g}"] = config.run("tweezers", {**setup, "membrane.shear_viscosity": eta})
         runs[f"{eta:g}"]["benchmark_seconds"] = time.perf_counter() - start
     start = time.perf_counter()
-    static = config.run("tweezers", {"resolution": "coarse", "force_max": 100e-12, "steps": 8})
+    static = config.run("tweezers", {"resolution": "coarse", "force_max": 100e-12,
+                                     "steps": 2 if quick else 8})
     static["benchmark_seconds"] = time.perf_counter() - start
     return {"runs": runs, "static": static}
 
@@ -187,7 +194,7 @@ def hochmuth_lines(r: dict) -> list[str]:
               f"η_s = {0.2 / per_eta * 1e6:.3f} µN s/m for this cell "
               f"(µ0 = {MU * 1e6:.2f} µN/m); Hochmuth & Hampel's order of magnitude is 0.5 µN s/m "
               "at µ ≈ 4 µN/m (their η/µ ≈ 0.13 s). Not a least-squares fit (that is "
-              "`rbc-ngs fit` with a `time_s` column: benchmarks/recovery_fit.py); an exact "
+              "`rbc-ngs fit` with a `time_s` column: benchmarks/fits/recovery_fit.py); an exact "
               "inversion of the computed curve's 1/e time."]
     held = [s for s in first["steps"] if s["time_s"] <= 1.0][-1]
     lines += ["", f"At the release: axial {held['axial_m'] * 1e6:.3f} µm, transverse "
@@ -206,26 +213,32 @@ def hochmuth_lines(r: dict) -> list[str]:
     return lines
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--parts", nargs="+", default=["patch", "hochmuth"],
                         choices=["patch", "hochmuth"])
     parser.add_argument("--from-json", action="store_true",
-                        help="rewrite the sections of RESULTS_dynamics.md from the stored JSON")
-    args = parser.parse_args()
+                        help="rewrite the sections of the results page dynamics.md from the "
+                             "stored JSON")
+    add_output_options(parser, "the patch's order on three steps; one recovery at tolerance "
+                               "1e-2, the static path in two steps")
+    args = parser.parse_args(argv)
+    out = Outputs(__file__, args.out)
     parts = {"patch": (patch, patch_lines), "hochmuth": (hochmuth, hochmuth_lines)}
     head = ["# Viscoelastic membrane: creep, order of the time schemes, recovery", "",
-            "Made by `.venv/bin/python benchmarks/dynamics.py --parts patch` and "
+            "Made by `.venv/bin/python -m benchmarks.dynamics.dynamics --parts patch` and "
             "`... --parts hochmuth` (single-threaded, see its docstring; wall times on a 2-core "
             "machine shared with two other jobs); `--from-json` rewrites their sections from "
             "`benchmarks/dynamics_*.json`."]
     for name in ("patch", "hochmuth"):
-        path = HERE / f"dynamics_{name}.json"
-        if name in args.parts and not args.from_json:
-            write_json(path, parts[name][0]())
+        path = out.data(f"dynamics_{name}.json")
+        if args.from_json:
+            path = out.stored(path.name)
+        elif name in args.parts:
+            write_json(path, parts[name][0](args.quick))
         if path.exists():
             section = parts[name][1](json.loads(path.read_text()))
-            write_results_section(HERE / "RESULTS_dynamics.md", section, head)
+            write_results_section(out.page("dynamics"), section, head)
             print("\n".join(section))
 
 

@@ -20,10 +20,10 @@ its largest value. Table 2: the traction evaluation as before (one-shot function
 sample). Table 3 compares the two coupled runs: electric, transfer + post (the traction
 evaluations) and total wall times, and the 2.5 V end point.
 
-    PYTHONPATH=. .venv/bin/python benchmarks/electric_reuse.py --resolution coarse [--write]
+    PYTHONPATH=. .venv/bin/python -m benchmarks.electric.electric_reuse --resolution coarse [--write]
 
-``--write`` puts the tables in ``benchmarks/RESULTS_electric_reuse.md`` (replacing the section
-of the same resolution).
+``--write`` puts the tables in ``docs/validation/results/electric_reuse.md`` (replacing the section
+of the same resolution). ``--quick``: both coupled runs to 1 V in two steps (a smoke run).
 """
 from __future__ import annotations
 
@@ -42,10 +42,12 @@ import numpy as np
 import rbc_ngs.electric as electric
 from rbc_ngs.experiments import electrodeform_step
 from rbc_ngs.experiments.electrodeform import RESOLUTIONS, Settings, simulate
+from benchmarks.common import ROOT, Outputs, add_output_options
 from rbc_ngs.geometry import membrane_surface
 
-ROOT = Path(__file__).resolve().parent.parent
-RESULTS = ROOT / "benchmarks" / "RESULTS_electric_reuse.md"
+PAGE = "electric_reuse"
+#: the coupled runs of --quick (the default: the whole experiment)
+QUICK = {"steps": 2, "voltage_max": 1.0}
 BEFORE = dict(solver="cg", warm_start=False, preconditioner="two_level", refresh_iterations=0,
               parallel=True)
 KEPT = 10 ** 6  # refresh_iterations: keep the preconditioner of the first solve on a mesh
@@ -85,13 +87,14 @@ class RecordingSolver(electric.PotentialSolver):
         return super().solve(electrode_potentials)
 
 
-def coupled(resolution: str) -> tuple[dict, list]:
+def coupled(resolution: str, extra: dict | None = None) -> tuple[dict, list]:
     """One coupled run of this code (``ELECTRIC_SOLVER``): (numbers, its recording solvers)."""
     RecordingSolver.made = []
     electric.PotentialSolver = RecordingSolver
     try:
         t0 = time.perf_counter()
-        result = simulate(Settings(resolution=resolution, acceleration="aitken")).to_dict()
+        result = simulate(Settings(resolution=resolution, acceleration="aitken",
+                                   **(extra or {}))).to_dict()
         wall = time.perf_counter() - t0
     finally:
         electric.PotentialSolver = RecordingSolver.__base__
@@ -112,7 +115,8 @@ OLD_RUN = """
 import json, sys, time
 from rbc_ngs.experiments.electrodeform import Settings, simulate
 t0 = time.perf_counter()
-result = simulate(Settings(resolution=sys.argv[1], acceleration="aitken")).to_dict()
+result = simulate(Settings(resolution=sys.argv[1], acceleration="aitken",
+                           **json.loads(sys.argv[2]))).to_dict()
 print(json.dumps({"result": {"steps": [result["steps"][-1]],
                              "wall_times_s": result["wall_times_s"], "counts": result["counts"],
                              "average_fixed_point_iterations":
@@ -122,12 +126,13 @@ print(json.dumps({"result": {"steps": [result["steps"][-1]],
 """
 
 
-def old_coupled(resolution: str, commit: str) -> dict:
+def old_coupled(resolution: str, commit: str, extra: dict | None = None) -> dict:
     """The coupled run of the code of `commit` (``git archive``), in a subprocess."""
     with tempfile.TemporaryDirectory() as tmp:
         subprocess.run(f"git -C {ROOT} archive {commit} rbc_ngs | tar -x -C {tmp}", shell=True,
                        check=True)
-        run = subprocess.run([sys.executable, "-c", OLD_RUN, resolution], cwd=tmp,
+        run = subprocess.run([sys.executable, "-c", OLD_RUN, resolution,
+                              json.dumps(extra or {})], cwd=tmp,
                              env=dict(os.environ, PYTHONPATH=tmp), capture_output=True, text=True)
     if run.returncode:
         raise RuntimeError(f"the run of {commit} failed:\n{run.stderr[-3000:]}")
@@ -260,39 +265,42 @@ the TaskManager lost 3-6x and one thread was faster, which is why a study gives 
 share of the threads (`ngsolve.SetNumThreads`). The kept full factorisation needs 5 CG
 iterations but each costs the triangular solves of its fill-in. The two coupled runs (the code
 before, this code) follow each other; the replay is the comparison. Written by
-`benchmarks/electric_reuse.py --resolution R --write`.
+`benchmarks/electric/electric_reuse.py --resolution R --write`.
 """
 
 
-def write(resolution: str, text: str) -> None:
-    """Put `text` in RESULTS as the section of `resolution` (replacing an older one)."""
+def write(page: Path, resolution: str, text: str) -> None:
+    """Put `text` in `page` as the section of `resolution` (replacing an older one)."""
     sections = {}
-    if RESULTS.exists():
-        for part in RESULTS.read_text().split("\n## ")[1:]:
+    if page.exists():
+        for part in page.read_text().split("\n## ")[1:]:
             sections[re.match(r"`(\w+)`", part).group(1)] = "## " + part.rstrip("\n") + "\n"
     sections[resolution] = text
     body = "\n".join(sections[r] for r in RESOLUTIONS if r in sections)
-    RESULTS.write_text(HEADER + "\n" + body)
+    page.write_text(HEADER + "\n" + body)
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--resolution", choices=tuple(RESOLUTIONS), default="coarse")
     parser.add_argument("--compare", default="c0d3c48",
                         help="commit whose coupled run is `before` (default: before the reuse)")
-    parser.add_argument("--write", action="store_true", help=f"write the tables to {RESULTS.name}")
-    args = parser.parse_args()
+    parser.add_argument("--write", action="store_true",
+                        help=f"write the tables to docs/validation/results/{PAGE}.md (or --out)")
+    add_output_options(parser, "both coupled runs to 1 V in two steps")
+    args = parser.parse_args(argv)
+    extra = QUICK if args.quick else {}
     runs = {"commit": args.compare}
     print(f"coupled run {args.resolution}, code of {args.compare} ...", flush=True)
-    runs["before"] = old_coupled(args.resolution, args.compare)
+    runs["before"] = old_coupled(args.resolution, args.compare, extra)
     print(f"coupled run {args.resolution}, this code ...", flush=True)
-    runs["after"], recorded = coupled(args.resolution)
+    runs["after"], recorded = coupled(args.resolution, extra)
     print("replay ...", flush=True)
     totals, traction = replay(recorded)
     text = tables(args.resolution, totals, traction, runs)
     print(text)
     if args.write:
-        write(args.resolution, text)
+        write(Outputs(__file__, args.out).page(PAGE), args.resolution, text)
 
 
 if __name__ == "__main__":

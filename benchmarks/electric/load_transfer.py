@@ -13,7 +13,7 @@ force:
 Both sums are taken over the loads assembled from the elements of the half (one-eighth model:
 4 × the octant's x sum, or the positive-x faces of the full model split at x = 0).
 
-    python benchmarks/load_transfer.py [--full] [--membrane-h 1.0e-6 0.6e-6 0.3e-6]
+    python -m benchmarks.electric.load_transfer [--full] [--membrane-h 1.0e-6 0.6e-6 0.3e-6]
 """
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ import argparse
 
 import numpy as np
 
+from benchmarks.common import add_output_options
 from rbc_ngs.coupling import consistent_nodal_loads
 from rbc_ngs.electric import nodal_loads, vertex_values
 from rbc_ngs.experiments.ellipsoid import Settings, simulate
@@ -44,11 +45,14 @@ def half_sums(result) -> tuple[int, float, float, float]:
             factor * before[:, 0].sum(), factor * after[:, 0].sum())
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--full", action="store_true", help="full model split at x = 0")
     parser.add_argument("--membrane-h", nargs="*", type=float, default=[1.0e-6, 0.6e-6, 0.3e-6])
-    args = parser.parse_args()
+    add_output_options(parser, "the coarsest membrane only (prints; writes nothing)")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.membrane_h = args.membrane_h[:1]
     model = "full model, split at x = 0" if args.full else "one-eighth model"
     print(f"ellipsoid {' × '.join(f'{a * 1e6:g}' for a in SEMI_AXES)} µm, p = 2, {model}")
     print("| membrane h (µm) | membrane triangles | half force (pN) | before: Σ loads (pN) | "

@@ -1,8 +1,8 @@
 """The EDS fit (issue 18): membrane capacitance, shear modulus and cytoplasm conductivity from a
 synthetic 34 kV/m electro-deformation spectrum, and what the simplified analysis makes of it.
 
-    PYTHONPATH=. python benchmarks/eds_fit.py --data --fit --simplified   # everything (~1 h)
-    PYTHONPATH=. python benchmarks/eds_fit.py                             # the report only
+    PYTHONPATH=. python -m benchmarks.fits.eds_fit --data --fit --simplified   # everything (~1 h)
+    PYTHONPATH=. python -m benchmarks.fits.eds_fit                             # the report only
 
 1. ``--data``: the spectrum. The 13 frequencies of ``rbc_ngs/data/studies/eds_34kVm.toml``
    (100 kHz–15 MHz, log-spaced) at 0.68 V (34 kV/m over the 20 µm gap), σ_medium 0.05 S/m, the
@@ -11,21 +11,24 @@ synthetic 34 kV/m electro-deformation spectrum, and what the simplified analysis
    reference row; Gaussian noise of σ = 0.05 µm on every diameter (seed :data:`SEED`) and error
    columns of 0.05 µm. Written to ``eds_fit_spectrum.csv`` (the noise-free diameters to
    ``eds_fit_truth.json``).
-2. ``--fit [--workers N]``: ``rbc-ngs fit electrodeform --data benchmarks/eds_fit_spectrum.csv
+2. ``--fit [--workers N]``: ``rbc-ngs fit electrodeform --data benchmarks/fits/eds_fit_spectrum.csv
    --parameters membrane_capacitance shear_modulus sigma_cell --resolution coarse --set
-   coupling=newton --set steps=2 --workers N --cache benchmarks/eds_fit_runs --json
-   benchmarks/eds_fit.json`` from the defaults (Table 1, Table 3), its printed summary to
+   coupling=newton --set steps=2 --workers N --cache benchmarks/fits/eds_fit_runs --json
+   benchmarks/fits/eds_fit.json`` from the defaults (Table 1, Table 3), its printed summary to
    ``eds_fit_summary.txt``; stopped and run again, it resumes from the cached runs.
 3. ``--simplified``: the comparison model (:mod:`rbc_ngs.simplified_eds`) fitted to the same CSV;
    ``eds_fit_simplified.json``.
 
-The report (``RESULTS_eds_fit.md``) is made from the stored JSON.
+The report (``docs/validation/results/eds_fit.md``) is made from the stored JSON. ``--out DIR``:
+the committed files copied to DIR and everything read and written there; ``--quick``: the fit
+replayed from the (copied) cache of forward runs and the simplified fit (a smoke run; no data).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import shutil
 import subprocess
 import sys
 import time
@@ -34,6 +37,8 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+
+from benchmarks.common import ROOT, Outputs, add_output_options, relative
 
 HERE = Path(__file__).resolve().parent
 SPECTRUM = HERE / "eds_fit_spectrum.csv"
@@ -87,7 +92,7 @@ def make_data() -> None:
     noisy_reference = reference + rng.normal(0.0, NOISE, 2)
     noisy = exact + rng.normal(0.0, NOISE, exact.shape)
     rows = [(f[0], 0.0, *noisy_reference)] + [(fk, VOLTAGE, *d) for fk, d in zip(f, noisy)]
-    lines = [f"# Synthetic 34 kV/m EDS spectrum (benchmarks/eds_fit.py): truth {TRUTH}, "
+    lines = [f"# Synthetic 34 kV/m EDS spectrum (benchmarks/fits/eds_fit.py): truth {TRUTH}, "
              f"noise σ = {NOISE * 1e6:g} µm, seed {SEED}; {CONFIG}",
              "frequency_Hz,voltage_V,axial_um,axial_err_um,transverse_um,transverse_err_um"]
     lines += [f"{fk:.6g},{v:g},{a * 1e6:.6f},{NOISE * 1e6:g},{t * 1e6:.6f},{NOISE * 1e6:g}"
@@ -107,16 +112,16 @@ def run_fit(workers: int) -> None:
     """``rbc-ngs fit electrodeform`` on the spectrum (the CLI on `workers` processes), its forward
     runs kept in :data:`RUNS` (a stopped fit run again resumes from them), its summary kept."""
     command = [sys.executable, "-m", "rbc_ngs.cli", "fit", "electrodeform", "--data",
-               str(SPECTRUM), "--parameters", *NAMES, *CLI_SETS, "--workers", str(workers),
+               relative(SPECTRUM), "--parameters", *NAMES, *CLI_SETS, "--workers", str(workers),
                "--cache", str(RUNS), "--json", str(FIT_JSON)]
     t0 = time.perf_counter()
-    done = subprocess.run(command, stdout=subprocess.PIPE, text=True)  # progress on stderr
+    done = subprocess.run(command, stdout=subprocess.PIPE, text=True, cwd=ROOT)  # progress: stderr
     seconds = time.perf_counter() - t0
     print(done.stdout)
     if done.returncode != 0:  # the runs made so far are in RUNS: run --fit again to go on
         raise SystemExit(f"fit failed with exit status {done.returncode}")
     SUMMARY.write_text(done.stdout + f"\n(process wall time {seconds:.1f} s, {workers} workers; "
-                       f"forward runs cached in {RUNS.relative_to(HERE.parent)})\n")
+                       f"forward runs cached in {relative(RUNS)})\n")
 
 
 def run_simplified() -> None:
@@ -162,7 +167,7 @@ def _permittivity_row(truth_eps, results) -> str:
 
 def _quality(label: str, result) -> str:
     if result is None:
-        return f"- {label}: no stored result (`benchmarks/eds_fit.json`; `--fit` makes it)"
+        return f"- {label}: no stored result (`benchmarks/fits/eds_fit.json`; `--fit` makes it)"
     c = result["convergence"]
     p = "" if result["p_value"] is None else f", p = {result['p_value']:.3g}"
     return (f"- {label}: χ² {result['chi2']:.1f} for {result['degrees_of_freedom']} dof, reduced "
@@ -176,7 +181,7 @@ def _cached(result) -> str:
     """The forward runs the fit replayed from its cache (made by earlier, stopped invocations)."""
     cached = result.get("forward_runs_from_cache", 0)
     return "" if not cached else (
-        f", and {cached} coupled runs replayed from `{RUNS.relative_to(HERE.parent)}`, made by "
+        f", and {cached} coupled runs replayed from `{relative(RUNS)}`, made by "
         "earlier invocations of the same fit that were stopped")
 
 
@@ -193,7 +198,7 @@ def diagnosis(truth_data: dict) -> list:
     lines = ["", "At the truth, frequency by frequency: the coupled model's half-cell force F "
              "(signed x component at 0.68 V), the single-shell force of the simplified analysis, "
              "the coupled model's axial change Δd and the linear-elastic cell's F/(π µ) of the "
-             "coupled model's own F (`diagnosis` in `benchmarks/eds_fit.py`):", "",
+             "coupled model's own F (`diagnosis` in `benchmarks/fits/eds_fit.py`):", "",
              "| f (Hz) | F, coupled (pN) | F, single shell (pN) | ratio | Δd axial, coupled (µm) "
              "| F/(π µ) (µm) | π µ Δd / F |", "|---|---|---|---|---|---|---|"]
     for f, force, axial in zip(truth_data["frequency_Hz"], truth_data["half_force_x_N"],
@@ -216,17 +221,17 @@ def report() -> str:
     truth_data, full, simple = _load(TRUTH_JSON), _load(FIT_JSON), _load(SIMPLIFIED_JSON)
     eps = TRUTH["membrane_capacitance"] * THICKNESS / 8.8541878128e-12
     f = truth_data["frequency_Hz"]
-    lines = ["# The EDS fit (benchmarks/eds_fit.py)", "",
+    lines = ["# The EDS fit (benchmarks/fits/eds_fit.py)", "",
              f"Synthetic spectrum: {len(f)} frequencies {f[0] / 1e3:g} kHz–{f[-1] / 1e6:g} MHz "
              f"(those of `eds_34kVm.toml`), {VOLTAGE} V (34 kV/m), σ_medium 0.05 S/m, "
              f"`coarse`, coupled Newton, one zero-field reference row; noise σ = "
              f"{NOISE * 1e6:g} µm on every diameter (seed {SEED}), error columns 0.05 µm "
-             f"(`benchmarks/eds_fit_spectrum.csv`, made in {truth_data['seconds']:.0f} s by "
-             "`python benchmarks/eds_fit.py --data`). Fitted from Table 1/Table 3 "
+             f"(`benchmarks/fits/eds_fit_spectrum.csv`, made in {truth_data['seconds']:.0f} s by "
+             "`python -m benchmarks.fits.eds_fit --data`). Fitted from Table 1/Table 3 "
              "(C 0.01 F/m², µ0 6.254 µN/m, σ_cell 0.5 S/m) by",
-             "", "    " + " ".join(["rbc-ngs fit electrodeform --data benchmarks/eds_fit_spectrum.csv"
+             "", "    " + " ".join(["rbc-ngs fit electrodeform --data benchmarks/fits/eds_fit_spectrum.csv"
                                     " --parameters", *NAMES, *CLI_SETS]), "",
-             "(`python benchmarks/eds_fit.py --fit`), and the simplified analysis "
+             "(`python -m benchmarks.fits.eds_fit --fit`), and the simplified analysis "
              "(`rbc_ngs.simplified_eds`: single-shell ellipsoid forces in the nominal field V/gap, "
              "linear-elastic cell Δd_axial = F/(π µ), fitted to the axial diameters, the elongation EDS measures) on the same CSV (`--simplified`).", "",
              "| parameter | truth | full model | 95 % interval | truth inside | error "
@@ -243,13 +248,32 @@ def report() -> str:
     return "\n".join(lines)
 
 
+def _redirect(out: Path) -> None:
+    """Every file of the benchmark under `out`, the committed ones copied there first."""
+    outputs = Outputs(__file__, out)
+    for name in ("SPECTRUM", "TRUTH_JSON", "FIT_JSON", "SUMMARY", "SIMPLIFIED_JSON", "RUNS"):
+        committed = globals()[name]
+        target = outputs.data(committed.name)
+        if committed.is_dir() and not target.exists():
+            shutil.copytree(committed, target)
+        elif committed.is_file() and not target.exists():
+            shutil.copyfile(committed, target)
+        globals()[name] = target
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", action="store_true", help="make the synthetic spectrum")
     parser.add_argument("--fit", action="store_true", help="run rbc-ngs fit on it")
     parser.add_argument("--workers", type=int, default=1, help="worker processes of --fit")
     parser.add_argument("--simplified", action="store_true", help="fit the comparison model")
+    add_output_options(parser, "the fit replayed from the cache of forward runs, the simplified "
+                               "fit, the report (no --data)")
     args = parser.parse_args(argv)
+    if args.out is not None:
+        _redirect(args.out)
+    if args.quick:
+        args.data, args.fit, args.simplified = False, True, True
     if args.data:
         make_data()
     if args.fit:
@@ -258,7 +282,7 @@ def main(argv=None) -> None:
         run_simplified()
     text = report()
     print(text)
-    (HERE / "RESULTS_eds_fit.md").write_text(text + "\n")
+    Outputs(__file__, args.out).page("eds_fit").write_text(text + "\n")
 
 
 if __name__ == "__main__":

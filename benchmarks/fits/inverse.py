@@ -1,6 +1,6 @@
 """Inverse analysis (issue 10): cost of the sensitivity Jacobian and the Mills (2004) fits.
 
-    PYTHONPATH=. python benchmarks/inverse.py [--resolution medium] [--skip-fits]
+    PYTHONPATH=. python -m benchmarks.fits.inverse [--resolution medium] [--skip-fits]
 
 1. Cost, in one run at the Mills forces: one forward run (load path only) against one forward run
    with the Jacobian by sensitivities, for 1 and 2 parameters (best of `--repeat`); a forward-
@@ -15,6 +15,9 @@
    made by the coupled model at `coarse` (Aitken) with C = 1.2 × Table 1 and µ0 = 0.8 × Table 3,
    fitted for `membrane_capacitance` and `shear_modulus` from the defaults (Jacobian by forward
    differences; in parallel on a dask LocalCluster of `--workers` processes when given).
+
+``--quick``: the cost at `coarse` (one repeat) and the noise-free fits (a smoke run); ``--out
+DIR``: the JSON files there. The fits' JSON record their data file relative to the repository.
 """
 from __future__ import annotations
 
@@ -27,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.common import Outputs, add_output_options, relative
 from rbc_ngs import inverse
 from rbc_ngs.experiments import tweezers
 from rbc_ngs.io import write_json
@@ -99,6 +103,7 @@ def electrodeform(workers: int) -> dict:
         client = Client(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True))
     result = inverse.run_fit("electrodeform", data, list(truth), config=options,
                              client=client).to_dict()
+    result["inputs"]["data"] = relative(data)
     result["truth"] = truth
     result["relative_errors"] = {k: result["estimates"][k] / v - 1 for k, v in truth.items()}
     print(inverse.summary(result), "\nrelative errors:", result["relative_errors"], flush=True)
@@ -135,8 +140,8 @@ def noise_free() -> dict:
     return out
 
 
-def main():
-    parser = argparse.ArgumentParser()
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resolution", default="medium")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--steps", type=int, default=16,
@@ -148,21 +153,28 @@ def main():
     parser.add_argument("--workers", type=int, default=0)
     parser.add_argument("--noise-free", action="store_true",
                         help="the noise-free tweezers fits without error columns (issue 18)")
-    args = parser.parse_args()
+    add_output_options(parser, "the cost at coarse (one repeat) and the noise-free fits")
+    args = parser.parse_args(argv)
+    out = Outputs(__file__, args.out)
+    if args.quick:
+        write_json(out.data("inverse_cost_coarse.json"), cost("coarse", 1))
+        args.noise_free = True
     if args.noise_free:
-        write_json(HERE / "inverse_noise_free_tweezers.json", noise_free())
+        write_json(out.data("inverse_noise_free_tweezers.json"), noise_free())
         return
     if args.electrodeform:
-        write_json(HERE / "inverse_electrodeform_coarse.json", electrodeform(args.workers))
+        write_json(out.data("inverse_electrodeform_coarse.json"), electrodeform(args.workers))
         return
     if not args.skip_cost:
-        write_json(HERE / f"inverse_cost_{args.resolution}.json", cost(args.resolution, args.repeat))
+        write_json(out.data(f"inverse_cost_{args.resolution}.json"),
+                   cost(args.resolution, args.repeat))
     if args.skip_fits:
         return
     for names in (["shear_modulus"], ["persistence_length", "contour_length"]):
         result = inverse.run_fit("tweezers", MILLS, names,
                                  config={"resolution": args.resolution, "steps": args.steps}).to_dict()
-        write_json(HERE / f"inverse_mills_{args.resolution}_{'_'.join(names)}.json", result)
+        result["inputs"]["data"] = relative(MILLS)
+        write_json(out.data(f"inverse_mills_{args.resolution}_{'_'.join(names)}.json"), result)
         print(inverse.summary(result), flush=True)
 
 

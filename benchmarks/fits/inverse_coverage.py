@@ -1,7 +1,7 @@
 """Coverage of the fits' 95 % intervals (issue 18): the fraction of synthetic noisy replicates
 whose interval contains the truth.
 
-    PYTHONPATH=. python benchmarks/inverse_coverage.py [--replicates 1000] [--seed 0]
+    python -m benchmarks.fits.inverse_coverage [--replicates 1000] [--seed 0] [--quick] [--out DIR]
 
 The fit is a cheap tweezers one: resolution `coarse`, six stops 10–60 pN (six load steps), axial
 and transverse diameters, Table 3 as the truth; one parameter (`shear_modulus`) and two
@@ -19,45 +19,26 @@ which bounds what the linearisation leaves out.
 Cases: σ given (error columns; normal quantile), σ not given (estimated from the residuals;
 Student's t with n − k dof), and — for comparison — σ given but the reference row's σ dropped
 from the covariance (the fit before issue 18). Output: a table (stdout) and
-benchmarks/inverse_coverage.json.
+benchmarks/fits/inverse_coverage.json.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 
+from benchmarks.common import Linearised, Outputs, add_output_options
 from rbc_ngs import inverse
 from rbc_ngs.experiments import tweezers
 from rbc_ngs.params import ElectricalParameters, MembraneParameters
 
-HERE = Path(__file__).resolve().parent
 FORCES = np.arange(1, 7) * 10e-12
 SETTINGS = dict(resolution="coarse", force_max=60e-12, steps=6)
 SIGMA = 0.05e-6
 FITS = {"shear_modulus": {"shear_modulus": 1.3},
         "persistence_length contour_length": {"persistence_length": 1.25, "contour_length": 0.95}}
-
-
-class Linearised:
-    """The forward map d(ϑ*) + J(ϑ*)(ϑ − ϑ*) of `forward` at the fitted truth `x_true`."""
-
-    jacobian_method = "linearised at the truth (sensitivities)"
-
-    def __init__(self, forward, x_true):
-        self.x, self.d, self.J = x_true, forward.predict(x_true), forward.jacobian(x_true)
-        self.membrane, self.electrical = forward.membrane, forward.electrical
-        self.solves = 0
-
-    def predict(self, x):
-        self.solves += 1
-        return self.d + self.J @ (np.asarray(x) - self.x)
-
-    def jacobian(self, x):
-        return self.J
 
 
 def replicate(lin, names, rng, sigma_given: bool, reference_sigma: bool) -> inverse.Measurement:
@@ -129,7 +110,10 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--replicates", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
+    add_output_options(parser, "10 replicates")
     args = parser.parse_args()
+    if args.quick:
+        args.replicates = 10
     results = {"forward_map": "linearised around the truth (see the module docstring)",
                "settings": SETTINGS, "forces_N": FORCES.tolist(), "sigma_m": SIGMA,
                "replicates": args.replicates, "seed": args.seed}
@@ -138,7 +122,7 @@ def main():
     # a binomial 95 % range of the coverage of exact 95 % intervals, for reading the table
     half = 1.96 * np.sqrt(0.95 * 0.05 / args.replicates)
     results["binomial_range_of_exact_coverage"] = [0.95 - half, 0.95 + half]
-    (HERE / "inverse_coverage.json").write_text(json.dumps(results, indent=1) + "\n")
+    Outputs(__file__, args.out).data("inverse_coverage.json").write_text(json.dumps(results, indent=1) + "\n")
     print(f"exact 95 % intervals would give {0.95 - half:.3f}–{0.95 + half:.3f} in "
           f"{args.replicates} replicates")
 

@@ -1,6 +1,6 @@
 """Recovery fit of the membrane viscosity (issue 20): ``rbc-ngs fit tweezers --data RECOVERY.csv
---parameters shear_viscosity`` on synthetic recovery curves. Writes benchmarks/recovery_fit.json
-and its section of benchmarks/RESULTS_dynamics.md (the other sections are kept).
+--parameters shear_viscosity`` on synthetic recovery curves. Writes benchmarks/fits/recovery_fit.json
+and its section of docs/validation/results/dynamics.md (the other sections are kept).
 
 The cell: `rbc-ngs tweezers` at coarse resolution (Table 3 network, µ0 = 6.254 µN/m), held at
 100 pN for 1 s, released for 1 s (BDF2); the truth η_s = 0.2 s · µ0 (t_c = η_s/µ0 = 0.2 s, inside
@@ -14,24 +14,26 @@ data's and the fit's, steps on the same fixed grid (:class:`rbc_ngs.inverse.Reco
   reference row's too; seed 0) and error columns; each from the start η_s = 0.5 µN s/m
   (Hochmuth & Hampel's order of magnitude). No misfit profile.
 - ``coverage``: replicates of the noisy fit with the forward map linearised around the truth
-  (``Linearised`` of benchmarks/inverse_coverage.py: one run and its finite-difference Jacobian;
+  (``Linearised`` of benchmarks/fits/inverse_coverage.py: one run and its finite-difference Jacobian;
   a full refit costs ≈ 10 time-dependent runs), each fitted by ``inverse.fit``; the fraction of
   95 % intervals holding the truth; the real map against the linear one at ±3 se, in σ.
 - ``grid``: the truth's curve on the fit's grid against one on a grid with twice the times per
   phase, at the measured times: the time-discretisation error of the fit's forward model
   against σ.
 
-Single-threaded (as benchmarks/dynamics.py).
+Single-threaded (as benchmarks/dynamics/dynamics.py).
 
-    .venv/bin/python benchmarks/recovery_fit.py [--parts truth noise-free noisy coverage grid]
-        [--from-json]
+    .venv/bin/python -m benchmarks.fits.recovery_fit [--parts truth noise-free noisy coverage grid]
+        [--from-json] [--quick] [--out DIR]
+
+``--quick``: the truth, the noise-free fit from 1.1 × the truth and the coverage on 10 replicates
+(a smoke run).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -40,16 +42,16 @@ for _name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+from benchmarks.common import (Linearised, Outputs, add_output_options, relative,  # noqa: E402
+                               write_results_section)
 from rbc_ngs import config, inverse  # noqa: E402
 from rbc_ngs.experiments import tweezers  # noqa: E402
 from rbc_ngs.geometry import diameters  # noqa: E402
-from rbc_ngs.io import write_json, write_results_section  # noqa: E402
+from rbc_ngs.io import write_json  # noqa: E402
 from rbc_ngs.mechanics.constitutive import small_strain_moduli  # noqa: E402
 from rbc_ngs.params import MembraneParameters  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-from inverse_coverage import Linearised  # noqa: E402
 
 SETUP = {"resolution": "coarse", "force_max": 100e-12, "loading.kind": "step",
          "loading.hold_s": 1.0, "loading.release_s": 1.0}
@@ -62,6 +64,9 @@ SEED = 0
 TIMES = np.concatenate([[0.0, 1.0], 1.0 + np.geomspace(0.01, 1.0, 10)])
 NAMES = ("axial", "transverse")
 JSON = HERE / "recovery_fit.json"
+DATA = HERE / "recovery_fit_data"
+#: --quick: the parts, the replicates of the coverage and the start of the fit (× the truth)
+QUICK = {"parts": ["truth", "noise-free", "coverage"], "replicates": 10, "start": 1.1}
 HEADING = "## Recovery fit of η_s"
 
 
@@ -88,7 +93,7 @@ def write_data(path: Path, d: np.ndarray, noise: float, errors: bool) -> Path:
     (seed SEED) on every diameter, and error columns σ = `noise` if `errors`."""
     e = noise * np.random.default_rng(SEED).standard_normal(d.shape)
     head = ",".join(f"{n}_um" + (f",{n}_err_um" if errors else "") for n in NAMES)
-    lines = ["# synthetic recovery (benchmarks/recovery_fit.py)", "time_s," + head]
+    lines = ["# synthetic recovery (benchmarks/fits/recovery_fit.py)", "time_s," + head]
     for t, row in zip(TIMES, d + e):
         lines.append(f"{t:.12g}," + ",".join(f"{v * 1e6:.12f}" + (f",{noise * 1e6:g}" if errors
                                                                    else "") for v in row))
@@ -114,11 +119,11 @@ def truth_part() -> dict:
 def fit_part(case: str, results: dict) -> dict:
     """The fit of the `case` data ("noise-free" or "noisy") made from the truth's curve."""
     noise, errors = (0.0, False) if case == "noise-free" else (SIGMA, True)
-    folder = HERE / "recovery_fit_data"
+    folder = DATA
     folder.mkdir(exist_ok=True)
     path = write_data(folder / f"recovery_{case}.csv", np.array(results["truth"]["curve_m"]),
                       noise, errors)
-    out = _fit(path) | {"data": str(path.relative_to(HERE.parent))}
+    out = _fit(path) | {"data": relative(path)}
     print(case, out["estimates"], out["confidence_intervals_95"], out["wall_time_s"], flush=True)
     return out
 
@@ -214,7 +219,7 @@ def fit_lines(r: dict) -> list[str]:
               "theirs. Reading the viscosity off the curve as Hochmuth & Hampel did, "
               f"η = µ0 t_1/e, would give {MU0 * run['recovery_time_s'] * 1e6:.3f} µN s/m "
               f"({MU0 * run['recovery_time_s'] / TRUTH - 1:+.0%} against the truth): the whole "
-              "cell recovers more slowly than η_s/µ0 (the ratio of benchmarks/RESULTS_dynamics.md's "
+              "cell recovers more slowly than η_s/µ0 (the ratio of docs/validation/results/dynamics.md's "
               "Hochmuth table)."]
     return lines
 
@@ -246,9 +251,9 @@ PARTS = {"truth": lambda r: truth_part(), "noise-free": lambda r: fit_part("nois
 
 def section(results: dict) -> list[str]:
     lines = [f"{HEADING}: tweezers, coarse, 100 pN held 1 s, released 1 s, t_c = 0.2 s", "",
-             "Made by `.venv/bin/python benchmarks/recovery_fit.py` (single-threaded; "
+             "Made by `.venv/bin/python -m benchmarks.fits.recovery_fit` (single-threaded; "
              "see its docstring; wall times on a 2-core machine shared with two other jobs); "
-             "`--from-json` rewrites this section from `benchmarks/recovery_fit.json`. Each fit is "
+             "`--from-json` rewrites this section from `benchmarks/fits/recovery_fit.json`. Each fit is "
              "`rbc-ngs fit tweezers --data RECOVERY.csv --parameters shear_viscosity --resolution "
              "coarse --set force_max=1e-10 --set loading.kind=step --set loading.hold_s=1 --set "
              "loading.release_s=1 --set membrane.shear_viscosity=5e-7` without the misfit profile.",
@@ -264,18 +269,34 @@ def section(results: dict) -> list[str]:
     return lines
 
 
-def main() -> None:
+def _quick(out: Outputs) -> None:
+    """The smoke run's outputs under `out`, a shorter fit and fewer replicates."""
+    global JSON, DATA, START
+    JSON, DATA, START = out.data(JSON.name), out.data(DATA.name), QUICK["start"] * TRUTH
+    PARTS["coverage"] = lambda r: coverage_part(QUICK["replicates"])
+
+
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--parts", nargs="+", default=list(PARTS), choices=list(PARTS))
     parser.add_argument("--from-json", action="store_true",
-                        help="rewrite the section from benchmarks/recovery_fit.json")
-    args = parser.parse_args()
+                        help="rewrite the section from benchmarks/fits/recovery_fit.json")
+    add_output_options(parser, "the truth, the noise-free fit from 1.1 × the truth, the "
+                               "coverage on 10 replicates")
+    args = parser.parse_args(argv)
+    global JSON, DATA
+    out = Outputs(__file__, args.out)
+    if args.quick:
+        _quick(out)
+        args.parts = QUICK["parts"]
+    elif not args.from_json:
+        JSON, DATA = out.data(JSON.name), out.data(DATA.name)
     if not args.from_json:  # the file read again before each write: parts may run side by side
         for name in args.parts:
             part = PARTS[name](json.loads(JSON.read_text()) if JSON.exists() else {})
             write_json(JSON, (json.loads(JSON.read_text()) if JSON.exists() else {}) | {name: part})
     results = json.loads(JSON.read_text()) if JSON.exists() else {}
-    write_results_section(HERE / "RESULTS_dynamics.md", section(results))
+    write_results_section(out.page("dynamics"), section(results))
     print("\n".join(section(results)))
 
 

@@ -2,7 +2,8 @@
 the spurious reference force the paper's element-wise Gaussian term kg sum_e A_e K_e would cause.
 
 Meshes: icosphere mapped onto the biconcave cell of eq. (58) (Table 2), `geometry.icosphere_cell`.
-Run: .venv/bin/python benchmarks/shell_assembly.py [--levels 3 4 5] [--gauss-level 3]
+Run: .venv/bin/python -m benchmarks.mechanics.shell_assembly [--levels 3 4 5] [--gauss-level 3]
+     [--quick]  (prints; --quick: level 2, one repeat)
 Times are wall-clock seconds, best of `--repeat`, numba kernels already compiled.
 """
 import argparse
@@ -10,6 +11,7 @@ import time
 
 import numpy as np
 
+from benchmarks.common import add_output_options
 from rbc_ngs import MembraneParameters
 from rbc_ngs.experiments.electrodeform_step import minimal_constraints
 from rbc_ngs.geometry import icosphere_cell as rbc_mesh
@@ -78,7 +80,10 @@ if __name__ == "__main__":
     parser.add_argument("--gauss-level", type=int, nargs="*", default=[3, 4],
                         help="levels for the Gaussian-term measurement (none: skip)")
     parser.add_argument("--repeat", type=int, default=3)
+    add_output_options(parser, "level 2 (320 elements) only, one repeat (prints; writes nothing)")
     args = parser.parse_args()
+    if args.quick:
+        args.levels, args.gauss_level, args.repeat = [2], [2], 1
     timing_table(args.levels, args.repeat)
     for level in args.gauss_level:
         gaussian_reference_force(level)

@@ -8,12 +8,15 @@ the rigid-motion invariance of energy and forces; the reference force; the Helfr
 and their fitted rate; the uniform-stretch error. tests/test_shell.py asserts the same quantities
 against their acceptance bounds.
 
-Run: .venv/bin/python benchmarks/shell_verification.py
+Run: .venv/bin/python -m benchmarks.mechanics.shell_verification [--quick]
+(prints; --quick: the Helfrich sphere on levels 2-4 only)
 """
+import argparse
 import math
 
 import numpy as np
 
+from benchmarks.common import add_output_options
 from rbc_ngs import MembraneParameters
 from rbc_ngs.geometry import RBC_RADIUS, icosphere, icosphere_cell, smooth_displacement
 from rbc_ngs.mechanics import ShellModel, shell
@@ -92,10 +95,10 @@ def invariance(X, f, u):
           "of that of a 1 % stretch")
 
 
-def helfrich():
+def helfrich(finest: int = 5):
     params = MembraneParameters(spontaneous_curvature=0.0)
     exact = 4 * np.pi * (2 * params.bending_modulus + params.gaussian_modulus)
-    levels = np.array([2, 3, 4, 5])
+    levels = np.arange(2, finest + 1)
     errors, elements = [], []
     for level in levels:
         v, f = icosphere(level, 3e-6)
@@ -121,11 +124,14 @@ def uniform_stretch():
 
 
 if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_output_options(parser, "the Helfrich sphere on levels 2-4 only (prints; writes nothing)")
+    args = parser.parse_args()
     moduli()
     X, f, u = perturbed_cell()
     print(f"perturbed cell mesh: {len(f)} elements")
     finite_differences(X, f, u)
     kernel_vs_reference(X, f, u)
     invariance(X, f, u)
-    helfrich()
+    helfrich(4 if args.quick else 5)
     uniform_stretch()

@@ -3,24 +3,24 @@
 For each resolution: elements, Newton iterations per load step, mean time of one assembly (internal
 force + tangent) and of one linear solve (reduced LU + Sherman–Morrison), total solve time, and the
 goal total ≤ 3 × iterations × (solve + assembly); then the diameters at the Mills (2004) forces per
-resolution (convergence table) and the comparison with the data. Writes benchmarks/RESULTS_tweezers.md
+resolution (convergence table) and the comparison with the data. Writes docs/validation/results/tweezers.md
 and one JSON per resolution next to it.
 
-    .venv/bin/python benchmarks/tweezers.py [--resolutions coarse medium fine] [--from-json]
+    .venv/bin/python -m benchmarks.mechanics.tweezers [--resolutions coarse medium fine] [--from-json]
+        [--quick] [--out DIR]
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
-from pathlib import Path
 
 import numpy as np
 
+from benchmarks.common import Outputs, add_output_options
 from rbc_ngs.experiments import tweezers
 from rbc_ngs.io import write_json
 
-HERE = Path(__file__).parent
 TABLE_FORCES_PN = (0.0, 50.0, 100.0, 150.0, 200.0)
 
 
@@ -91,31 +91,36 @@ def mills_table(results: dict) -> list[str]:
     return lines
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resolutions", nargs="+", default=list(tweezers.RESOLUTIONS),
                         choices=list(tweezers.RESOLUTIONS))
     parser.add_argument("--from-json", action="store_true",
                         help="rebuild the report from the saved JSON files instead of running")
-    args = parser.parse_args()
+    add_output_options(parser, "coarse only, in 4 load steps")
+    args = parser.parse_args(argv)
+    out = Outputs(__file__, args.out)
+    if args.quick:
+        args.resolutions = ["coarse"]
     results = {}
     for name in args.resolutions:
-        path = HERE / f"tweezers_{name}.json"
         if args.from_json:
-            results[name] = json.loads(path.read_text())
+            results[name] = json.loads(out.stored(f"tweezers_{name}.json").read_text())
             continue
-        results[name] = tweezers.simulate(tweezers.Settings(resolution=name)).to_dict()
+        path = out.data(f"tweezers_{name}.json")
+        results[name] = tweezers.simulate(tweezers.Settings(
+            resolution=name, **({"steps": 4} if args.quick else {}))).to_dict()
         write_json(path, results[name])
         results[name] = json.loads(path.read_text())
         print("\n".join(cost_table({name: results[name]})), flush=True)
     text = ["# Optical tweezers (paper §5.2): cost and mesh convergence", "",
-            "Produced by `benchmarks/tweezers.py` (16 load steps to 200 pN, contact diameter 1.1 µm, "
+            "Produced by `benchmarks/mechanics/tweezers.py` (16 load steps to 200 pN, contact diameter 1.1 µm, "
             f"Table 3 parameters) on a machine with {os.cpu_count()} cores shared with other jobs "
             f"(load average {os.getloadavg()[0]:.1f} at the end), so wall times are upper bounds.", "",
             "## Cost", ""] + cost_table(results) + [
             "", "## Diameters under refinement", ""] + convergence_table(results) + [
             "", "## Comparison with Mills et al. (2004)", ""] + mills_table(results) + [""]
-    (HERE / "RESULTS_tweezers.md").write_text("\n".join(text))
+    out.page("tweezers").write_text("\n".join(text))
     print("\n".join(text))
 
 

@@ -2,24 +2,26 @@
 its first potential step at membrane mesh sizes below the `fine` preset, and the mesh size at
 which the peak memory would reach the machine's 24 GiB.
 
-Per membrane h (µm; the `paper` preset's far field and order, as ``benchmarks/scaling.py``'s
+Per membrane h (µm; the `paper` preset's far field and order, as ``benchmarks/scale/scaling.py``'s
 numeric levels) a fresh process builds the chamber and the cell
 (:class:`rbc_ngs.experiments.electrodeform_step.ElectroDeformation`) and solves the first potential
 step of ``rbc_ngs/data/electrodeform_default.toml`` (8 quadratic steps to 2.5 V: the first is
 0.31 V), recording the meshes' sizes, the wall time of each part and the process's peak resident
 memory (``ru_maxrss``). A first step has all of a run's matrices — the electric problem on the
 chamber mesh, the shell's tangent and its factorisation, the mesh motion's extension — but none
-of its remeshes: the full runs of ``benchmarks/scaling_runs/`` (shown beside) say how much a
+of its remeshes: the full runs of ``benchmarks/scale/scaling_runs/`` (shown beside) say how much a
 whole run adds.
 
 The peak memory is fitted as a + b·N in the membrane triangles N (least squares over the probed
 levels) and solved for the machine's memory; the time of a first step as c·N^k (log-log fit), the
 full run's as the first step's times the ratio of the largest full run measured.
 
-    .venv/bin/python benchmarks/memory_limit.py [--levels 0.13 0.09 0.065 0.045] [--from-json]
+    .venv/bin/python -m benchmarks.scale.memory_limit [--levels 0.13 0.09 0.065 0.045] [--from-json]
 
-Runs are stored in ``benchmarks/memory_limit_runs/h_<level>.json``; the table is printed and
-written to ``benchmarks/RESULTS_memory_limit.md`` (and ``benchmarks/memory_limit.json``).
+Runs are stored in ``benchmarks/scale/memory_limit_runs/h_<level>.json``; the table is printed and
+written to ``docs/validation/results/memory_limit.md`` (and ``benchmarks/scale/memory_limit.json``).
+``--quick``: the levels 1.0 and 0.7 µm (a smoke run); ``--out DIR``: the runs, the page and the
+JSON there (the full runs beside are read from the committed ``scaling_runs/``).
 """
 from __future__ import annotations
 
@@ -34,12 +36,12 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-RUNS = HERE / "memory_limit_runs"
+ROOT = HERE.parent.parent  # the repository
+RUNS = HERE / "memory_limit_runs"  # where the runs are stored: main sets it (--out)
 SCALING_RUNS = HERE / "scaling_runs"
-RESULTS = HERE / "RESULTS_memory_limit.md"
 MACHINE_BYTES = 24 * 2**30
 LEVELS = ("0.13", "0.09", "0.065", "0.045")
+QUICK_LEVELS = ("1.0", "0.7")
 
 
 def worker(level: str, path: Path) -> None:
@@ -82,7 +84,7 @@ def run_level(level: str, from_json: bool) -> dict:
 
 
 def full_runs() -> list[dict]:
-    """The full runs of benchmarks/scaling.py by this code: triangles, total s, peak bytes."""
+    """The full runs of benchmarks/scale/scaling.py by this code: triangles, total s, peak bytes."""
     rows = []
     for path in sorted(SCALING_RUNS.glob("this_*_0.json")):
         run = json.loads(path.read_text())
@@ -128,7 +130,7 @@ def table(probes: list[dict], full: list[dict], fit: dict) -> list[str]:
                      f"{p['build_s']:.1f} / {t['electric']:.1f} / {t['mechanics']:.1f} / "
                      f"{t['motion']:.1f} | {p['fixed_point_iterations']} | "
                      f"{p['newton_iterations']} | {_gib(p['peak_rss_bytes'])} |")
-    lines += ["", "Full runs (8 steps to 2.5 V, ``benchmarks/scaling.py``):", "",
+    lines += ["", "Full runs (8 steps to 2.5 V, ``benchmarks/scale/scaling.py``):", "",
               "| level | membrane triangles | total (s) | peak RSS (GiB) |", "|---|---|---|---|"]
     lines += [f"| {r['level']} | {r['membrane_triangles']:,} | {r['wall_s']:.1f} | "
               f"{_gib(r['peak_rss_bytes'])} |" for r in full]
@@ -145,25 +147,37 @@ def table(probes: list[dict], full: list[dict], fit: dict) -> list[str]:
 
 
 def main(argv=None) -> None:
+    global RUNS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--levels", nargs="+", default=list(LEVELS), help="membrane h in µm")
     parser.add_argument("--from-json", action="store_true", help="table from the stored runs")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--output", help=argparse.SUPPRESS)
+    parser.add_argument("--quick", action="store_true",
+                        help="the levels 1.0 and 0.7 µm (a smoke run)")
+    parser.add_argument("--out", type=Path, metavar="DIR",
+                        help="write the runs, the page and the JSON into DIR")
     args = parser.parse_args(argv)
     if args.worker:
         worker(args.worker, Path(args.output))
         return
+    from benchmarks.common import Outputs  # the driver only: the worker runs as a file
+
+    out = Outputs(__file__, args.out)
+    if args.quick:
+        args.levels = list(QUICK_LEVELS)
+    if not args.from_json:
+        RUNS = out.data("memory_limit_runs")
     probes = sorted((run_level(level, args.from_json) for level in args.levels),
                     key=lambda p: p["membrane_triangles"])
     full = full_runs()
     fit = fits(probes, full)
-    command = " ".join(["benchmarks/memory_limit.py", "--levels", *args.levels])
+    command = " ".join(["benchmarks/scale/memory_limit.py", "--levels", *args.levels])
     text = ["# The single-machine limit (§5.3, first potential step)", "", " ".join(__doc__.split("\n\n")[1].split()), "",
             f"Machine: {os.cpu_count()} cores, 24 GiB. Produced by `{command}`.", "",
             *table(probes, full, fit)]
-    RESULTS.write_text("\n".join(text) + "\n")
-    (HERE / "memory_limit.json").write_text(json.dumps({"probes": probes, "fit": fit},
+    out.page("memory_limit").write_text("\n".join(text) + "\n")
+    out.data("memory_limit.json").write_text(json.dumps({"probes": probes, "fit": fit},
                                                        indent=1) + "\n")
     print("\n".join(text))
 

@@ -13,14 +13,18 @@ with their seconds, its extension solves (:meth:`~rbc_ngs.coupling.MeshMotion.ap
 quality check) with seconds per solve, the remeshes with their seconds, peak RSS, and the end
 point (half-cell force, axial and transverse diameters at 2.5 V).
 
-    .venv/bin/python benchmarks/scaling.py [--levels coarse medium paper 0.18] [--repeat N]
+    .venv/bin/python -m benchmarks.scale.scaling [--levels coarse medium paper 0.18] [--repeat N]
         [--compare REVISION] [--from-json]
 
 ``--compare REVISION`` runs that commit's code (``git archive``) and this code level by level,
 the pairs alternating their order (REVISION first in the first pair); the table then shows both,
 the ratios of each part from `paper` to the finer levels, and the change of the end point. Runs
-are stored in ``benchmarks/scaling_runs/<code>_<level>_<k>.json``; the tables are printed and
-written to ``benchmarks/RESULTS_scaling.md`` (and ``benchmarks/scaling.json``).
+are stored in ``benchmarks/scale/scaling_runs/<code>_<level>_<k>.json``; the tables are printed and
+written to ``docs/validation/results/scaling.md`` (and ``benchmarks/scale/scaling.json``).
+
+``--quick``: the level `coarse`, two steps to 1 V (a smoke run); ``--out DIR``: the runs, the page
+and the JSON there. The worker process imports nothing of the package ``benchmarks`` (it also runs
+with the code of ``--compare``).
 """
 from __future__ import annotations
 
@@ -34,8 +38,10 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-RUNS = HERE / "scaling_runs"
+ROOT = HERE.parent.parent  # the repository
+RUNS = HERE / "scaling_runs"  # where the runs are stored: main sets it (--out)
+#: the settings of --quick over the default configuration
+QUICK = {"steps": 2, "voltage_max": 1.0}
 PARTS = ("mesh", "electric", "mechanics", "motion", "transfer", "total")
 
 
@@ -59,7 +65,7 @@ def _timed(owner, name: str, record: dict):
     setattr(owner, name, wrapper)
 
 
-def worker(level: str, path: Path) -> None:
+def worker(level: str, path: Path, quick: bool = False) -> None:
     """Run one level with the code on ``sys.path`` and write its numbers to `path`."""
     from rbc_ngs import config, coupling
     from rbc_ngs.experiments import electrodeform, electrodeform_step
@@ -94,6 +100,8 @@ def worker(level: str, path: Path) -> None:
         flat["resolution"] = level
     else:
         flat.update(resolution="paper", membrane_h=float(level) * 1e-6)
+    if quick:
+        flat.update(QUICK)
     settings = config.make_settings("electrodeform", flat)
     start = time.perf_counter()
     result = electrodeform.simulate(settings)
@@ -122,10 +130,10 @@ def _checkout(revision: str) -> Path:
     return folder
 
 
-def _launch(code: Path, level: str, path: Path) -> dict:
+def _launch(code: Path, level: str, path: Path, quick: bool = False) -> dict:
     print(f"running {path.stem} ...", flush=True)
     subprocess.run([sys.executable, str(Path(__file__).resolve()), "--worker", level,
-                    "--output", str(path)], check=True,
+                    "--output", str(path)] + (["--quick"] if quick else []), check=True,
                    env=dict(os.environ, PYTHONPATH=str(code)), cwd=code)
     return json.loads(path.read_text())
 
@@ -234,7 +242,7 @@ def end_points(rows: list[dict], codes: list[str]) -> list[str]:
 
 
 def run_levels(levels, repeat: int, revision: str | None, from_json: bool,
-               this_only=()) -> list[dict]:
+               this_only=(), quick: bool = False) -> list[dict]:
     codes = [("this", ROOT)] if revision is None else [(revision, None), ("this", ROOT)]
     RUNS.mkdir(exist_ok=True)
     if not from_json:
@@ -249,13 +257,15 @@ def run_levels(levels, repeat: int, revision: str | None, from_json: bool,
                 order = [c for c in codes if c[0] == "this"]
             for name, code in order:
                 path = RUNS / f"{name}_{level}_{k}.json"
-                run = json.loads(path.read_text()) if from_json else _launch(code, level, path)
+                run = (json.loads(path.read_text()) if from_json
+                       else _launch(code, level, path, quick))
                 rows.append(dict(_numbers(run), level=level, code=name, k=k))
     rows.sort(key=lambda r: (levels.index(r["level"]), r["k"], [c[0] for c in codes].index(r["code"])))
     return rows
 
 
 def main() -> None:
+    global RUNS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--levels", nargs="*", default=["coarse", "medium", "paper", "0.18"],
                         help="resolution presets, or membrane h in µm (paper's far field)")
@@ -266,15 +276,27 @@ def main() -> None:
     parser.add_argument("--from-json", action="store_true", help="tables from scaling_runs/")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--output", help=argparse.SUPPRESS)
+    parser.add_argument("--quick", action="store_true",
+                        help="the level coarse, two steps to 1 V (a smoke run)")
+    parser.add_argument("--out", type=Path, metavar="DIR",
+                        help="write the runs, the page and the JSON into DIR")
     args = parser.parse_args()
     if args.worker:
-        worker(args.worker, Path(args.output))
+        worker(args.worker, Path(args.output), args.quick)
         return
     if args.repeat < 1:
         parser.error("--repeat must be ≥ 1")
-    rows = run_levels(args.levels, args.repeat, args.compare, args.from_json, args.this_only)
+    from benchmarks.common import Outputs  # the driver only (module docstring)
+
+    out = Outputs(__file__, args.out)
+    if args.quick:
+        args.levels = ["coarse"]
+    if not args.from_json:
+        RUNS = out.data("scaling_runs")
+    rows = run_levels(args.levels, args.repeat, args.compare, args.from_json, args.this_only,
+                      args.quick)
     codes = list(dict.fromkeys(r["code"] for r in rows))
-    command = " ".join(["benchmarks/scaling.py", "--levels", *args.levels, "--repeat",
+    command = " ".join(["benchmarks/scale/scaling.py", "--levels", *args.levels, "--repeat",
                         str(args.repeat)] + (["--compare", args.compare] if args.compare else [])
                        + (["--this-only", *args.this_only] if args.this_only else [])
                        + (["--from-json"] if args.from_json else []))
@@ -284,8 +306,8 @@ def main() -> None:
             "## Per level", "", *table(rows), "",
             "## Ratios to `paper`", "", *ratios(rows, codes), "",
             "## End point", "", *end_points(rows, codes)]
-    (HERE / "RESULTS_scaling.md").write_text("\n".join(text) + "\n")
-    (HERE / "scaling.json").write_text(json.dumps(rows, indent=1) + "\n")
+    out.page("scaling").write_text("\n".join(text) + "\n")
+    out.data("scaling.json").write_text(json.dumps(rows, indent=1) + "\n")
     print("\n".join(text))
 
 

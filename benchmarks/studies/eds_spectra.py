@@ -5,14 +5,18 @@ Studies (rbc_ngs/data/studies/): ``eds.toml`` (2.5 V, 13 frequencies 100 kHz–1
 medium, ``eds_medium``),
 ``eds_34kVm.toml`` (34 kV/m = 0.68 V, the same frequencies × three medium conductivities) and
 ``assay.toml`` (voltage × medium conductivity at 500 kHz), all at coarse with the coupled Newton
-solve. Each is run by ``rbc-ngs study FILE --out benchmarks/study_runs/NAME --workers 1`` (with
+solve. Each is run by ``rbc-ngs study FILE --out benchmarks/studies/study_runs/NAME --workers 1`` (with
 ``--run``; an existing folder is resumed). Reported per study: the points that converged, the
 slowest point against the one nearest 500 kHz, the mean coupled iterations (Newton corrections)
 per potential step over the study, and, per medium, the first crossover of the signed half-cell
 force (interpolated in log f, ``rbc_ngs.study.crossovers``) against the single-shell estimate
 f_c = √2 σ_medium / (2π r C_m), r the cell radius (eq. 58's R) — the sphere's first crossover.
 
-Usage: python benchmarks/eds_spectra.py [--run] [--out benchmarks/RESULTS_eds.md]
+Usage: python -m benchmarks.studies.eds_spectra [--run] [--quick] [--out DIR]
+
+Writes docs/validation/results/eds.md (or DIR/eds.md; with ``--run`` the runs go to
+DIR/study_runs/). ``--quick``: runs a study of two frequencies at one medium (the 34 kV/m base)
+into DIR and reports it alone (a smoke run).
 """
 from __future__ import annotations
 
@@ -26,27 +30,35 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.common import ROOT as REPOSITORY
+from benchmarks.common import Outputs, add_output_options
+
 ROOT = Path(__file__).resolve().parent
-SHIPPED = ROOT.parent / "rbc_ngs" / "data" / "studies"
+RUNS = ROOT / "study_runs"  # where the studies are (run): main sets it (--out)
+SHIPPED = REPOSITORY / "rbc_ngs" / "data" / "studies"
 # name → (shipped study, its resolution here): eds_medium is eds.toml at medium
 STUDIES = {"eds": ("eds", "coarse"), "eds_medium": ("eds", "medium"),
            "eds_34kVm": ("eds_34kVm", "coarse"), "assay": ("assay", "coarse")}
+#: --quick: the grid that replaces that of eds_34kVm.toml
+QUICK_GRID = "[grid]\nfrequency = [5e5, 2e6]\nelectrical.sigma_medium = [0.05]\n"
 
 
-def run(name: str) -> None:
+def run(name: str, quick: bool = False) -> None:
     source, resolution = STUDIES[name]
     text = (SHIPPED / f"{source}.toml").read_text()
+    if quick:
+        text = text.split("[grid]")[0] + QUICK_GRID
     with tempfile.TemporaryDirectory() as folder:
         study = Path(folder) / f"{name}.toml"
         study.write_text(text.replace('resolution = "coarse"', f'resolution = "{resolution}"'))
         subprocess.run([sys.executable, "-m", "rbc_ngs.cli", "study", str(study), "--out",
-                        str(ROOT / "study_runs" / name), "--workers", "1", "--no-progress"],
+                        str(RUNS / name), "--workers", "1", "--no-progress"],
                        check=False)
 
 
 def records(name: str) -> list:
     return [json.loads(p.read_text())
-            for p in sorted((ROOT / "study_runs" / name / "points").glob("*.json"))]
+            for p in sorted((RUNS / name / "points").glob("*.json"))]
 
 
 def cost_lines(name: str, points: list) -> list:
@@ -84,7 +96,7 @@ def crossover_lines(name: str) -> list:
     from rbc_ngs.geometry import CellShape
     from rbc_ngs.params import ElectricalParameters
 
-    path = ROOT / "study_runs" / name / "study.nc"
+    path = RUNS / name / "study.nc"
     if not path.exists():
         return []
     ds = xr.open_dataset(path, engine="h5netcdf")
@@ -111,21 +123,26 @@ def crossover_lines(name: str) -> list:
 
 
 def main(argv=None) -> None:
+    global RUNS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", action="store_true", help="run (or resume) the studies first")
-    parser.add_argument("--out", default=str(ROOT / "RESULTS_eds.md"))
+    add_output_options(parser, "a study of two frequencies at one medium, run and reported")
     args = parser.parse_args(argv)
-    lines = ["# Electro-deformation spectra (benchmarks/eds_spectra.py)", "",
-             "`python benchmarks/eds_spectra.py --run` (coarse, coupled Newton, one worker)", ""]
-    for name in STUDIES:
-        if args.run:
-            run(name)
+    out = Outputs(__file__, args.out)
+    if args.run or args.quick:
+        RUNS = out.data("study_runs")
+    studies = {"eds_34kVm": STUDIES["eds_34kVm"]} if args.quick else STUDIES
+    lines = ["# Electro-deformation spectra (benchmarks/studies/eds_spectra.py)", "",
+             "`python -m benchmarks.studies.eds_spectra --run` (coarse, coupled Newton, one worker)", ""]
+    for name in studies:
+        if args.run or args.quick:
+            run(name, args.quick)
         points = records(name)
         if points:
             lines += cost_lines(name, points) + crossover_lines(name) + [""]
     text = "\n".join(lines)
     print(text)
-    Path(args.out).write_text(text + "\n")
+    out.page("eds").write_text(text + "\n")
 
 
 if __name__ == "__main__":

@@ -20,8 +20,8 @@ imports, reading the records, writing study.nc, study.csv and the figures).
 
 The spectrum: `--points` log-spaced frequencies 10 kHz–100 MHz, the paper's ellipsoid, σ_medium
 0.05 S/m, `--resolution`. The cluster start (spawning and warming the workers) is reported
-apart. Prints a Markdown table, appended with the command line to benchmarks/RESULTS_study.md
-(`--write`).  Usage: python benchmarks/study.py [--points 16] [--resolution coarse] [--write]
+apart. Prints a Markdown table, appended with the command line to docs/validation/results/study.md
+(`--write`).  Usage: python -m benchmarks.studies.study [--points 16] [--resolution coarse] [--write]
 """
 from __future__ import annotations
 
@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.common import Outputs, add_output_options
 from rbc_ngs import study
 
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def spectrum(points: int, resolution: str) -> dict:
@@ -115,7 +115,7 @@ def cold(args, spec) -> str:
             for workers in ((1, 2) if k % 2 == 0 else (2, 1)):
                 rows.append(cold_command(spec, Path(tmp) / f"{k}-{workers}", workers))
         resumed = cold_command(spec, Path(tmp) / f"{args.repeat - 1}-1", 1)
-    lines = [f"`python benchmarks/study.py --cold --points {args.points} --resolution "
+    lines = [f"`python -m benchmarks.studies.study --cold --points {args.points} --resolution "
              f"{args.resolution} --repeat {args.repeat}` ({time.strftime('%Y-%m-%d %H:%M')}, "
              f"load average before: {' / '.join(f'{x:.1f}' for x in os.getloadavg())})", "",
              "| run | workers | wall (s) | mean point (s) | cluster start | points | assemble "
@@ -142,13 +142,17 @@ def main(argv=None) -> int:
     parser.add_argument("--resolution", default="coarse")
     parser.add_argument("--cold", action="store_true", help="the whole command, cold (docstring)")
     parser.add_argument("--repeat", type=int, default=3, help="pairs of the --cold runs")
-    parser.add_argument("--write", action="store_true", help="append to RESULTS_study.md")
+    parser.add_argument("--write", action="store_true",
+                        help="append to the results page study.md (or --out)")
+    add_output_options(parser, "4 points, one pair of --cold runs")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.points, args.repeat = 4, 1
     spec = spectrum(args.points, args.resolution)
     text = cold(args, spec) if args.cold else warm(args, spec)
     print(text)
     if args.write:
-        with open(ROOT / "benchmarks" / "RESULTS_study.md", "a") as f:
+        with open(Outputs(__file__, args.out).page("study"), "a") as f:
             f.write("\n" + text + "\n")
     return 0
 
@@ -172,7 +176,7 @@ def warm(args, spec) -> str:
     reuse, fresh = two["mean_point"], rows["2 workers, no mesh reuse"]["mean_point"]
     resumed = rows["2 workers, resumed"]
     lines = [
-        f"`python benchmarks/study.py --points {args.points} --resolution {args.resolution}` "
+        f"`python -m benchmarks.studies.study --points {args.points} --resolution {args.resolution}` "
         f"({time.strftime('%Y-%m-%d %H:%M')}, load average before: "
         f"{' / '.join(f'{x:.1f}' for x in os.getloadavg())})",
         "",

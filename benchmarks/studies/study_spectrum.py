@@ -6,17 +6,21 @@ Appendix B one (over every frequency, and over those where |F| > 1 % of its larg
 crossover the force vanishes and a relative difference says nothing), and the first crossover
 frequency — interpolated in log f on the grid for the FEM and for the Appendix B forces, the exact
 root of the Appendix B force, and the single-shell (sphere) estimate √2 σ_medium / (2π r C) with r
-the semi-axis along the field.  Usage: python benchmarks/study_spectrum.py DIR
+the semi-axis along the field.  Usage: python -m benchmarks.studies.study_spectrum [DIR]
+(default: the stored run, study_runs/ellipsoid_spectrum; prints, writes nothing)
 """
 from __future__ import annotations
 
+import argparse
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 import xarray as xr
 from scipy.optimize import brentq
 
+from benchmarks.common import add_output_options
 from rbc_ngs import study
 from rbc_ngs.electric.analytic import CoatedEllipsoid
 from rbc_ngs.experiments.ellipsoid import PAPER_FIELD, PAPER_SEMI_AXES
@@ -56,4 +60,9 @@ def main(directory: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1]))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("directory", nargs="?",
+                        default=str(Path(__file__).resolve().parent / "study_runs"
+                                    / "ellipsoid_spectrum"))
+    add_output_options(parser, "the same (it only reads the study)")
+    sys.exit(main(parser.parse_args().directory))

@@ -1,7 +1,7 @@
 """The EDS fit: the synthetic 34 kV/m spectrum (changes of the axial and transverse diameters
 from the zero-field reference, σ = 0.05 µm), the noise-free truth, the full model at the fitted
 values and the simplified analysis at its own estimates, from the stored results of
-benchmarks/eds_fit.py (eds_fit_spectrum.csv, eds_fit_truth.json, eds_fit.json,
+benchmarks/fits/eds_fit.py (eds_fit_spectrum.csv, eds_fit_truth.json, eds_fit.json,
 eds_fit_simplified.json)."""
 import json
 from pathlib import Path
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "fits"
 NAMES = ("axial", "transverse")
 
 

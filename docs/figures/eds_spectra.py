@@ -1,12 +1,12 @@
 """Electro-deformation spectra: deformation index and signed half-cell force against frequency at
 34 kV/m for three medium conductivities, and at 2.5 V (σ_medium = 0.05 S/m), from the stored
-study runs (benchmarks/study_runs/{eds_34kVm,eds}/study.csv, benchmarks/eds_spectra.py)."""
+study runs (benchmarks/studies/study_runs/{eds_34kVm,eds}/study.csv, benchmarks/studies/eds_spectra.py)."""
 import csv
 from pathlib import Path
 
 from matplotlib.figure import Figure
 
-RUNS = Path(__file__).resolve().parents[2] / "benchmarks" / "study_runs"
+RUNS = Path(__file__).resolve().parents[2] / "benchmarks" / "studies" / "study_runs"
 
 
 def _rows(name):

@@ -167,7 +167,7 @@ class PotentialSolver:
       solve once a solve needed more;
     - `parallel`: assemble and solve in NGSolve's TaskManager (all cores). On a machine whose
       cores are busy with other work it is several times slower than one thread (its workers
-      wait for each other at every vector operation), see benchmarks/RESULTS_electric_reuse.md.
+      wait for each other at every vector operation), see docs/validation/results/electric_reuse.md.
 
     `stats`: counts (``solves``, ``cg_iterations``, ``preconditioner_builds``) and accumulated wall
     times (s: ``assemble``, ``preconditioner``, ``cg``) for benchmarks.

@@ -15,7 +15,7 @@ paper drops it, §2.1): per fixed-point iteration t_e is evaluated on the curren
 tractions are, and its work on the area change Σ_e t_e (A_e − A0_e) is part of the potential
 energy of the Newton solve (:class:`rbc_ngs.coupling.MembraneTension`), so that its negative
 stiffness is in the tangent; as a dead load (its nodal loads alone) the fixed point diverged. With
-Table 3's area modulus it grows the area by 16 % at 2.5 V, see benchmarks/RESULTS_electrodeform.md.
+Table 3's area modulus it grows the area by 16 % at 2.5 V, see docs/validation/results/electrodeform.md.
 
 The shell elements are the membrane triangles of the electric mesh. The full cell is modelled (the
 shell model needs a closed surface); the mesh is split by the plane x = 0 so that the half-cell
@@ -69,12 +69,12 @@ RESOLUTIONS = {
     "coarse": dict(membrane_h=1.0e-6, far_h=5e-6, order=2),
     "medium": dict(membrane_h=0.5e-6, far_h=4e-6, order=2),
     "paper": dict(membrane_h=0.26e-6, far_h=2.5e-6, order=2),  # 4,144 triangles ≈ 8 × 524
-    # half the paper's membrane h, for convergence studies (cost: benchmarks/RESULTS_scaling.md)
+    # half the paper's membrane h, for convergence studies (cost: docs/validation/results/scaling.md)
     "fine": dict(membrane_h=0.13e-6, far_h=2.5e-6, order=2),
 }
 #: --error-estimate: the membrane mesh size of the coarser run, relative to the run's (the
 #: presets' ratio), the end-point numbers estimated and their orders, assumed: the conservative
-#: p = 1 for all. The mesh convergence study (benchmarks/electrodeform_convergence.py
+#: p = 1 for all. The mesh convergence study (benchmarks/coupled/electrodeform_convergence.py
 #: --tolerance 1e-5, RESULTS_electrodeform.md) observed 2.53 (axial) and 1.77 (transverse) on
 #: 0.5, 0.26, 0.18 µm, but on 0.26, 0.18, 0.13 µm no order (the axial change grew, +0.024 then
 #: +0.033 µm; the force and the other diameters changed sign) and on 0.18, 0.13, 0.09 µm an
@@ -611,7 +611,7 @@ def summary(result: dict) -> str:
                      f"{negative[0]['voltage_V']:.4g} V ({negative[0]['coupled_stability']:.3g}; "
                      f"{len(negative)} of {len(result['steps'])} steps): the shell under the frozen "
                      "loads or the coupled equilibrium is past a critical point "
-                     "(benchmarks/eds_stability.py tells which)")
+                     "(benchmarks/coupled/eds_stability.py tells which)")
     t = result["wall_times_s"]
     lines.append(f"wall time {t['total']:.1f} s: mesh {t['mesh']:.1f}, electric "
                  f"{t['electric']:.1f}, mechanics {t['mechanics']:.1f}, mesh motion "

@@ -33,7 +33,7 @@ REBASE_QUALITY = 0.9
 # a failed coupled Newton step whose coupled tangent I − K⁻¹L has a Ritz value below this is
 # reported as near a critical point (its Newton direction is then the unreliable one)
 NEAR_SINGULAR = 0.25
-# the electric solver of the fixed point (benchmarks/RESULTS_electric_reuse.md measured the
+# the electric solver of the fixed point (docs/validation/results/electric_reuse.md measured the
 # choice); in NGSolve's TaskManager on all the threads ngsolve.SetNumThreads allows (a study's
 # worker: its share of the cores), which on the idle 2 cores halves each solve; CG to 1e-8 of
 # the cold start's preconditioned residual, five orders below the fixed point's δ = 1e-3 (at

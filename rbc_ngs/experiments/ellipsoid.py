@@ -7,7 +7,7 @@ solved analytically by :class:`rbc_ngs.electric.analytic.CoatedEllipsoid`. Bound
 (``--bc``): ``faces`` is the paper's set-up — ideal electrodes on the two faces normal to the field
 with the voltage E∞ × box length, insulating elsewhere; ``exact`` imposes the analytic potential on
 the outer faces, which isolates the discretisation error (the finite box alone changes the
-membrane jump by ~1e-4, see benchmarks/RESULTS_ellipsoid.md). By default the one-eighth model is
+membrane jump by ~1e-4, see docs/validation/results/ellipsoid.md). By default the one-eighth model is
 solved (the paper's); ``--full`` meshes the whole box, split at x = 0.
 
 Reported errors are relative L² errors, at the integration points of the curved mesh against the
@@ -70,7 +70,7 @@ class Settings:
     between the two); with `remesh`, the moved mesh is then remeshed as the coupled experiment
     does (:func:`rbc_ngs.coupling.remesh`). The errors are against Appendix B for `semi_axes`.
     A moved mesh keeps its triangles, so a mesh made for a blunter ellipsoid is too coarse at the
-    target's sharper tips (a density error, not one of the motion: benchmarks/RESULTS_ellipsoid.md).
+    target's sharper tips (a density error, not one of the motion: docs/validation/results/ellipsoid.md).
     With `size_for_target` (default) the ellipsoid `moved_from` is therefore meshed with
     netgen's curvature safety multiplied by κ_max(semi_axes)/κ_max(moved_from) when that exceeds
     1 (:func:`curvature_ratio`), so that its tips have, once moved, about the density netgen

@@ -8,7 +8,7 @@ Gaussian curvature term (deviation from the paper).  The paper integrates kg K e
 For a closed surface Gauss-Bonnet gives int K dA = 2 pi chi_Euler (chi_Euler = V - E + F = 2 for a
 cell), so the exact variation of that term is zero; the element-wise sum sum_e A_e K_e is not a
 topological invariant and its gradient at the reference state is pure discretisation error (measured
-in ``benchmarks/shell_assembly.py``).  We therefore use the exact value kg 2 pi chi_Euler: a constant,
+in ``benchmarks/mechanics/shell_assembly.py``).  We therefore use the exact value kg 2 pi chi_Euler: a constant,
 with zero force and zero tangent, reported inside ``energy(u)['bending']``.
 
 J0 (eq. 34): ``spontaneous_curvature="reference"`` takes J0_e = J_e of the reference mesh, so u = 0 is
@@ -171,10 +171,10 @@ class SparseLDLT:
     after another, as Newton needs them (the rank-one term: the volume penalty, eq. 46).
 
     Factorisation: NGSolve's sparse LDL^T (``sparsecholesky``: minimum-degree ordering) of A, in
-    place of SuperLU's LU (benchmarks/electrodeform.py --compare prints the cost per mechanical
+    place of SuperLU's LU (benchmarks/coupled/electrodeform.py --compare prints the cost per mechanical
     solve), and its triangular solves, on the calling thread: in NGSolve's TaskManager a
     triangular solve of the `paper` tangent took 32 ms instead of 3 ms on the 2 shared cores (the
-    threads' start and synchronisation; benchmarks/RESULTS_scaling.md), and the factorisation
+    threads' start and synchronisation; docs/validation/results/scaling.md), and the factorisation
     gained nothing (UMFPACK's LU and SuperLU's were 3–30 times slower); the rank-one term by
     Sherman-Morrison,
     (A + c h h^T)^-1 b = A^-1 b - A^-1 h c h^T A^-1 b / (1 + c h^T A^-1 h).  The NGSolve matrix

@@ -1,5 +1,6 @@
-"""The results-page writer of the benchmarks: a section replaced or appended, the rest kept."""
-from rbc_ngs.io import write_results_section
+"""The results-page writer of the benchmarks (benchmarks/common.py): a section replaced or
+appended, the rest kept."""
+from benchmarks.common import write_results_section
 
 PAGE = ["# Title", "", "Introduction.", "", "## A", "", "a, by hand", "", "## B", "", "b old",
         "", "## C", "", "c"]

@@ -1,0 +1,1 @@
+"""Benchmarks of the topic "coupled" (benchmarks/README.md)."""

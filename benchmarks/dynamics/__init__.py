@@ -1,0 +1,1 @@
+"""Benchmarks of the topic "dynamics" (benchmarks/README.md)."""

@@ -1,0 +1,1 @@
+"""Benchmarks of the topic "electric" (benchmarks/README.md)."""

@@ -1,0 +1,1 @@
+"""Benchmarks of the topic "fits" (benchmarks/README.md)."""

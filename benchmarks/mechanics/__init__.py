@@ -1,0 +1,1 @@
+"""Benchmarks of the topic "mechanics" (benchmarks/README.md)."""

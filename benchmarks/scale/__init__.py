@@ -1,0 +1,1 @@
+"""Benchmarks of the topic "scale" (benchmarks/README.md)."""

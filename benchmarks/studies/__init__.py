@@ -1,0 +1,1 @@
+"""Benchmarks of the topic "studies" (benchmarks/README.md)."""
