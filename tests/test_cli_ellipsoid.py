@@ -24,7 +24,7 @@ def test_coarse_run_writes_json_csv_and_vtk(tmp_path, capsys):
     assert set(result["wall_times_s"]) == {"mesh", "assemble", "solve", "post"}
     # this package's Appendix B value (the paper's §5.1 COMSOL number is 231 pN)
     assert result["analytic_half_force_x_N"] == pytest.approx(230e-12, abs=1e-12)
-    # coarse = p 2 with the paper's face conditions: force error 7.2e-4 (RESULTS_ellipsoid.md)
+    # coarse = p 2 with the paper's face conditions: force error 7.2e-4 (docs/validation/results/ellipsoid.md)
     assert result["half_force_x_N"] == pytest.approx(result["analytic_half_force_x_N"], rel=1e-3)
     table = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert csv.read_text().splitlines()[0] == "x,y,z,fx,fy,fz"

@@ -1,13 +1,22 @@
-"""The reported numbers of the three experiments and of a study, this code against an earlier commit.
+"""The reported numbers of the three experiments, a study and two fits, this code against an
+earlier commit.
 
 A refactoring must leave every output as it was. This runs, in a separate process per code
 version (the earlier one from a temporary ``git worktree`` of REV), the same small cases through
-the configuration path both versions have (``rbc_ngs.config.run``, ``rbc_ngs.study.run``):
+the paths both versions have (``rbc_ngs.config.run``, ``rbc_ngs.study.run``,
+``rbc_ngs.inverse.run_fit``):
 
 - ellipsoid at ``coarse`` (the paper's ellipsoid, 500 kHz);
 - tweezers at ``coarse``, 4 load steps to 100 pN;
 - electrodeform at ``coarse``, 2 steps to 1 V;
-- a study of the ellipsoid at ``coarse`` over two frequencies and two medium conductivities,
+- a study of the ellipsoid at ``coarse`` over two frequencies and two medium conductivities;
+- a tweezers fit of ``shear_modulus`` to the shipped Mills et al. (2004) data at ``coarse``
+  (one load step and the measured forces), started at the stored optimum
+  (``benchmarks/fits/inverse_mills_coarse_shear_modulus.json``), without the misfit profile;
+- an electrodeform fit of ``membrane_capacitance`` and ``shear_modulus`` to the rows up to
+  0.625 V of the committed synthetic data (``benchmarks/fits/inverse_electrodeform_synthetic.csv``:
+  500 kHz and 2 MHz; two potential steps, which are the measured voltages), started at the
+  stored optimum (``benchmarks/fits/inverse_electrodeform_coarse.json``);
 
 and compares every number the two JSON results have in common (wall times left out, and the
 out-of-balance reactions, which are round-off by construction), printing the largest relative
@@ -17,7 +26,7 @@ are round-off). This code is run twice: the difference between its own two runs 
 factorisations and solves do not sum in a fixed order) is the round-off floor the difference to
 REV is held against. Usage::
 
-    python tools/outputs_unchanged.py REV [--factor 10]
+    python tools/outputs_unchanged.py REV [--factor 10] [--cases NAME ...]
 
 Exit status 1 if, in a case, the largest difference to REV exceeds `factor` × max(the repeat's
 largest difference, 1e-14).
@@ -36,9 +45,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 CASES = r"""
-import json, sys
+import dataclasses, json, sys, tempfile, time
+from pathlib import Path
 import numpy as np
-from rbc_ngs import config, study
+from rbc_ngs import config, inverse, study
+from rbc_ngs.params import ElectricalParameters, MembraneParameters
+
+root, cases = Path(sys.argv[2]), sys.argv[3].split(",")  # the data: this repository's files
 
 def plain(x):
     if isinstance(x, dict):
@@ -51,29 +64,69 @@ def plain(x):
         return x.item()
     return x
 
-out = {
-    "ellipsoid": config.run("ellipsoid", {"resolution": "coarse", "frequency": 5e5}),
-    "tweezers": config.run("tweezers", {"resolution": "coarse", "steps": 4,
-                                        "force_max": 1e-10}),
-    "electrodeform": config.run("electrodeform", {"resolution": "coarse", "steps": 2,
-                                                  "voltage_max": 1.0}),
+def run_study():
+    ds = study.run({"experiment": "ellipsoid", "base": {"resolution": "coarse"},
+                    "grid": {"frequency": [1e5, 1e7], "electrical.sigma_medium": [0.01, 0.1]}},
+                   workers=1)
+    return {name: ds[name].values.tolist() for name in ds.data_vars
+            if name not in ("status", "error", "seconds")}
+
+def run_fit(experiment, data, stored, base):
+    # started at the stored optimum: the membrane (and electrical parameters) that have it
+    stored = json.loads((root / stored).read_text())
+    names, M, E = list(stored["estimates"]), MembraneParameters(), ElectricalParameters()
+    pars = inverse.make_parameters(experiment, names, M, E)
+    m, e = inverse.apply_parameters(pars, [stored["estimates"][n] for n in names], M, E)
+    start = dict(base, membrane=dataclasses.asdict(m))
+    if experiment == "electrodeform":
+        start["electrical"] = {k: v for k, v in dataclasses.asdict(e).items() if k != "frequency"}
+    result = inverse.run_fit(experiment, data, names, config=start, profile=False).to_dict()
+    result.pop("inputs")  # the data file's path: a temporary one
+    return result
+
+def electrodeform_data():
+    rows = (root / "benchmarks/fits/inverse_electrodeform_synthetic.csv").read_text().splitlines()
+    path = Path(tempfile.mkdtemp()) / "synthetic.csv"
+    path.write_text("\n".join(rows[:2] + [r for r in rows[2:] if float(r.split(",")[0]) <= 0.625])
+                    + "\n")
+    return path
+
+RUNS = {
+    "ellipsoid": lambda: config.run("ellipsoid", {"resolution": "coarse", "frequency": 5e5}),
+    "tweezers": lambda: config.run("tweezers", {"resolution": "coarse", "steps": 4,
+                                                "force_max": 1e-10}),
+    "electrodeform": lambda: config.run("electrodeform", {"resolution": "coarse", "steps": 2,
+                                                          "voltage_max": 1.0}),
+    "study": run_study,
+    "tweezers fit": lambda: run_fit(
+        "tweezers", root / "rbc_ngs/data/mills2004_optical_tweezers.csv",
+        "benchmarks/fits/inverse_mills_coarse_shear_modulus.json",
+        {"resolution": "coarse", "steps": 1}),
+    "electrodeform fit": lambda: run_fit(
+        "electrodeform", electrodeform_data(), "benchmarks/fits/inverse_electrodeform_coarse.json",
+        {"resolution": "coarse", "steps": 2, "tolerance": 1e-6, "max_iterations": 40,
+         "acceleration": "aitken"}),
 }
-ds = study.run({"experiment": "ellipsoid", "base": {"resolution": "coarse"},
-                "grid": {"frequency": [1e5, 1e7], "electrical.sigma_medium": [0.01, 0.1]}},
-               workers=1)
-out["study"] = {name: ds[name].values.tolist() for name in ds.data_vars
-                if name not in ("status", "error", "seconds")}
+out = {}
+for case in cases:
+    start = time.perf_counter()
+    out[case] = RUNS[case]()
+    print(f"{case}: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
 json.dump(plain(out), open(sys.argv[1], "w"))
 """
+NAMES = ("ellipsoid", "tweezers", "electrodeform", "study", "tweezers fit", "electrodeform fit")
 
 # numbers that measure the machine, not the model, or round-off by construction
 SKIP = ("wall_times_s", "seconds", "time", "per_assembly", "per_linear_solve",
         "coupling_overhead", "resumed", "max_reaction")
 
 
-def run(code_root: Path, path: Path) -> dict:
+def run(code_root: Path, path: Path, cases) -> dict:
+    """The `cases` run by the code of `code_root` in a fresh process (its numbers from `path`)."""
     env = dict(os.environ, PYTHONPATH=str(code_root))
-    subprocess.run([sys.executable, "-c", CASES, str(path)], env=env, check=True, cwd=code_root)
+    print(f"running the code of {code_root} ...", file=sys.stderr, flush=True)
+    subprocess.run([sys.executable, "-c", CASES, str(path), str(ROOT), ",".join(cases)], env=env,
+                   check=True, cwd=code_root)
     return json.loads(path.read_text())
 
 
@@ -115,6 +168,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("rev", help="the earlier commit")
     parser.add_argument("--factor", type=float, default=10.0)
+    parser.add_argument("--cases", nargs="+", choices=NAMES, default=list(NAMES),
+                        help="these cases only (default: all)")
     args = parser.parse_args()
     status = 0
     with tempfile.TemporaryDirectory() as tmp:
@@ -122,12 +177,12 @@ def main() -> int:
         subprocess.run(["git", "worktree", "add", "--detach", str(tree), args.rev], cwd=ROOT,
                        check=True, capture_output=True)
         try:
-            old = run(tree, Path(tmp) / "before.json")
+            old = run(tree, Path(tmp) / "before.json", args.cases)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT,
                            check=True, capture_output=True)
-        new = run(ROOT, Path(tmp) / "after.json")
-        again = run(ROOT, Path(tmp) / "again.json")
+        new = run(ROOT, Path(tmp) / "after.json", args.cases)
+        again = run(ROOT, Path(tmp) / "again.json", args.cases)
     print(f"| case | largest relative difference to {args.rev} | at | this code run twice | "
           "at | only before | only after |")
     print("|---|---|---|---|---|---|---|")

@@ -235,8 +235,8 @@ def compare(revision: str, resolutions, repeat: int, pause: float) -> list[str]:
     """This code against `revision` (extracted with ``git archive``), run one after the other in
     fresh processes of the same interpreter (``rbc-ngs electrodeform --resolution R
     --acceleration aitken --json``), plus this code at δ = 1e-5 as the reference answer. The
-    machine slows down under sustained load (three runs of this code in a row: 38.6, 41.1,
-    45.1 s), so every run starts after `pause` seconds of idle, and the pairs alternate their
+    machine slows down under sustained load (successive runs of the same code take longer), so
+    every run starts after `pause` seconds of idle, and the pairs alternate their
     order (`revision` first in the first pair, this code first in the second, ...); the last
     ratio is that of the summed totals. The runs are stored in ``electrodeform_runs/compare/``."""
     import subprocess

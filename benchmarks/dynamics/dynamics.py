@@ -14,7 +14,7 @@ docs/validation/results/dynamics.md (the rest of the page kept) and benchmarks/d
   viscosity (the recovery time must double: eta_s enters only as eta_s/dt, there is no other time).
 
 Single-threaded (NGSolve, numba, BLAS): on a shared 2-core machine every parallel region of two
-threads waits for a descheduled thread (measured: 28 ms per triangular solve instead of 0.2 ms).
+threads waits for a descheduled thread, which costs far more than the parallelism gains.
 
     .venv/bin/python -m benchmarks.dynamics.dynamics [--parts patch hochmuth] [--from-json]
         [--quick] [--out DIR]

@@ -1,7 +1,7 @@
 """The EDS fit (issue 18): membrane capacitance, shear modulus and cytoplasm conductivity from a
 synthetic 34 kV/m electro-deformation spectrum, and what the simplified analysis makes of it.
 
-    PYTHONPATH=. python -m benchmarks.fits.eds_fit --data --fit --simplified   # everything (~1 h)
+    PYTHONPATH=. python -m benchmarks.fits.eds_fit --data --fit --simplified   # everything (slow)
     PYTHONPATH=. python -m benchmarks.fits.eds_fit                             # the report only
 
 1. ``--data``: the spectrum. The 13 frequencies of ``rbc_ngs/data/studies/eds_34kVm.toml``

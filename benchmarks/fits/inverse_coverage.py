@@ -10,7 +10,7 @@ Gaussian noise of σ = 0.05 µm to every diameter, the zero-load reference row's
 observation (a change from the reference) carries the reference's error too.
 
 The forward map is **linearised around the truth** — d(ϑ) = d(ϑ*) + J(ϑ*)(ϑ − ϑ*), one load path
-and its sensitivity Jacobian — because a full refit costs ≈ 10 load paths (≈ 5 min) per replicate.
+and its sensitivity Jacobian — because a full refit costs ≈ 10 load paths per replicate.
 Each replicate is then fitted by the package's own `inverse.fit` (same optimiser, whitening,
 statistics) from a start 30 % (one parameter) or 25 %/−5 % (two) off the truth. The benchmark also
 measures how far the real map is from the linear one at ϑ* ± 3 se along each parameter, in σ,

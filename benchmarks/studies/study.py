@@ -22,6 +22,7 @@ The spectrum: `--points` log-spaced frequencies 10 kHz–100 MHz, the paper's el
 0.05 S/m, `--resolution`. The cluster start (spawning and warming the workers) is reported
 apart. Prints a Markdown table, appended with the command line to docs/validation/results/study.md
 (`--write`).  Usage: python -m benchmarks.studies.study [--points 16] [--resolution coarse] [--write]
+[--quick] [--out DIR]  (--quick: 4 points)
 """
 from __future__ import annotations
 

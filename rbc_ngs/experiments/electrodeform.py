@@ -75,7 +75,7 @@ RESOLUTIONS = {
 #: --error-estimate: the membrane mesh size of the coarser run, relative to the run's (the
 #: presets' ratio), the end-point numbers estimated and their orders, assumed: the conservative
 #: p = 1 for all. The mesh convergence study (benchmarks/coupled/electrodeform_convergence.py
-#: --tolerance 1e-5, RESULTS_electrodeform.md) observed 2.53 (axial) and 1.77 (transverse) on
+#: --tolerance 1e-5, docs/validation/results/electrodeform.md) observed 2.53 (axial) and 1.77 (transverse) on
 #: 0.5, 0.26, 0.18 µm, but on 0.26, 0.18, 0.13 µm no order (the axial change grew, +0.024 then
 #: +0.033 µm; the force and the other diameters changed sign) and on 0.18, 0.13, 0.09 µm an
 #: unsteady 5.6 for the axial diameter.

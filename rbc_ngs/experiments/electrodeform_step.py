@@ -96,7 +96,7 @@ class ElectroDeformation:
         self.settings = settings
         self.electrical = settings.electrical
         mesh = settings.mesh
-        if settings.chamber == "mirrored":  # a mirror-symmetric mesh (see RESULTS_electrodeform)
+        if settings.chamber == "mirrored":  # a mirror-symmetric mesh (see its results page)
             self.domain = mirrored_chamber_domain(cell=settings.cell,
                                                   electrode_size=settings.electrode_size,
                                                   gap=settings.gap, **mesh)
