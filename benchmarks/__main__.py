@@ -36,7 +36,7 @@ SCRIPTS = {
     "coupled.load_derivative_step": ([], []),
     "studies.eds_spectra": (["--run"], []),
     "studies.study": (["--write"], ["--write"]),
-    "studies.study_spectrum": ([], []),
+    "studies.study_spectrum": (["--run"], []),
     "fits.eds_fit": (["--data", "--fit", "--simplified"], []),
     "fits.inverse": ([], []),
     "fits.inverse_coverage": ([], []),

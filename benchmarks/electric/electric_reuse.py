@@ -107,7 +107,8 @@ def numbers(result: dict, wall: float) -> dict:
             "traction": times["transfer"] + times["post"], "ndof": last["electric_ndof"],
             "solves": result["counts"]["electric_solves"],
             "fixed_point": result["average_fixed_point_iterations"],
-            "force": last["half_force_x_N"],
+            # a revision before the signed outputs reported the force's norm as half_force_N
+            "force": last.get("half_force_x_N", last.get("half_force_N")),
             "diameters": [last["axial_m"], last["transverse_m"], last["polar_m"]]}
 
 

@@ -26,8 +26,8 @@ Single-threaded (as benchmarks/dynamics/dynamics.py).
     .venv/bin/python -m benchmarks.fits.recovery_fit [--parts truth noise-free noisy coverage grid]
         [--from-json] [--quick] [--out DIR]
 
-``--quick``: the truth, the noise-free fit from 1.1 × the truth and the coverage on 10 replicates
-(a smoke run).
+``--quick``: on a coarser membrane (1 µm), the truth, the noise-free fit from 1.05 × the truth
+and the coverage on 10 replicates (a smoke run).
 """
 from __future__ import annotations
 
@@ -65,8 +65,10 @@ TIMES = np.concatenate([[0.0, 1.0], 1.0 + np.geomspace(0.01, 1.0, 10)])
 NAMES = ("axial", "transverse")
 JSON = HERE / "recovery_fit.json"
 DATA = HERE / "recovery_fit_data"
-#: --quick: the parts, the replicates of the coverage and the start of the fit (× the truth)
-QUICK = {"parts": ["truth", "noise-free", "coverage"], "replicates": 10, "start": 1.1}
+#: --quick: the parts, the replicates of the coverage, the start of the fit (× the truth) and the
+#: membrane mesh size
+QUICK = {"parts": ["truth", "noise-free", "coverage"], "replicates": 10, "start": 1.05,
+         "maxh": 1.0e-6}
 HEADING = "## Recovery fit of η_s"
 
 
@@ -273,6 +275,7 @@ def _quick(out: Outputs) -> None:
     """The smoke run's outputs under `out`, a shorter fit and fewer replicates."""
     global JSON, DATA, START
     JSON, DATA, START = out.data(JSON.name), out.data(DATA.name), QUICK["start"] * TRUTH
+    SETUP["maxh"] = QUICK["maxh"]
     PARTS["coverage"] = lambda r: coverage_part(QUICK["replicates"])
 
 
@@ -281,8 +284,8 @@ def main(argv=None) -> None:
     parser.add_argument("--parts", nargs="+", default=list(PARTS), choices=list(PARTS))
     parser.add_argument("--from-json", action="store_true",
                         help="rewrite the section from benchmarks/fits/recovery_fit.json")
-    add_output_options(parser, "the truth, the noise-free fit from 1.1 × the truth, the "
-                               "coverage on 10 replicates")
+    add_output_options(parser, "on a 1 µm membrane mesh: the truth, the noise-free fit from "
+                               "1.05 × the truth, the coverage on 10 replicates")
     args = parser.parse_args(argv)
     global JSON, DATA
     out = Outputs(__file__, args.out)

@@ -172,7 +172,7 @@ def main(argv=None) -> None:
                     key=lambda p: p["membrane_triangles"])
     full = full_runs()
     fit = fits(probes, full)
-    command = " ".join(["benchmarks/scale/memory_limit.py", "--levels", *args.levels])
+    command = " ".join(["python -m benchmarks.scale.memory_limit", "--levels", *args.levels])
     text = ["# The single-machine limit (§5.3, first potential step)", "", " ".join(__doc__.split("\n\n")[1].split()), "",
             f"Machine: {os.cpu_count()} cores, 24 GiB. Produced by `{command}`.", "",
             *table(probes, full, fit)]

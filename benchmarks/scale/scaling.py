@@ -296,7 +296,7 @@ def main() -> None:
     rows = run_levels(args.levels, args.repeat, args.compare, args.from_json, args.this_only,
                       args.quick)
     codes = list(dict.fromkeys(r["code"] for r in rows))
-    command = " ".join(["benchmarks/scale/scaling.py", "--levels", *args.levels, "--repeat",
+    command = " ".join(["python -m benchmarks.scale.scaling", "--levels", *args.levels, "--repeat",
                         str(args.repeat)] + (["--compare", args.compare] if args.compare else [])
                        + (["--this-only", *args.this_only] if args.this_only else [])
                        + (["--from-json"] if args.from_json else []))

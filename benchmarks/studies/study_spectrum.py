@@ -1,30 +1,53 @@
 """The shipped ellipsoid spectrum (rbc_ngs/data/studies/ellipsoid_spectrum.toml) against Appendix B.
 
-Reads DIR/study.nc of ``rbc-ngs study rbc_ngs/data/studies/ellipsoid_spectrum.toml --out DIR`` and
-prints, per medium conductivity: the largest relative difference of the FEM half force from the
+Reads DIR/study.nc of ``rbc-ngs study rbc_ngs/data/studies/ellipsoid_spectrum.toml --out DIR``
+(``--run``: runs it first, one worker) and prints, per medium conductivity: the largest relative difference of the FEM half force from the
 Appendix B one (over every frequency, and over those where |F| > 1 % of its largest value: at the
 crossover the force vanishes and a relative difference says nothing), and the first crossover
 frequency — interpolated in log f on the grid for the FEM and for the Appendix B forces, the exact
 root of the Appendix B force, and the single-shell (sphere) estimate √2 σ_medium / (2π r C) with r
-the semi-axis along the field.  Usage: python -m benchmarks.studies.study_spectrum [DIR]
-(default: the stored run, study_runs/ellipsoid_spectrum; prints, writes nothing)
+the semi-axis along the field.  Usage: python -m benchmarks.studies.study_spectrum [DIR] [--run]
+[--quick] [--out DIR2] (DIR default: study_runs/ellipsoid_spectrum beside this file, or under
+DIR2; prints. ``--quick``: runs four frequencies around the first crossover at σ_medium
+0.05 S/m, at ``coarse``, and reads them: a smoke run)
 """
 from __future__ import annotations
 
 import argparse
 import math
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 from scipy.optimize import brentq
 
-from benchmarks.common import add_output_options
+from benchmarks.common import ROOT, Outputs, add_output_options
 from rbc_ngs import study
 from rbc_ngs.electric.analytic import CoatedEllipsoid
 from rbc_ngs.experiments.ellipsoid import PAPER_FIELD, PAPER_SEMI_AXES
 from rbc_ngs.params import ElectricalParameters
+
+
+SHIPPED = ROOT / "rbc_ngs" / "data" / "studies" / "ellipsoid_spectrum.toml"
+#: --quick: the study's base and grid
+QUICK = ('[base]\nresolution = "coarse"\n\n[grid]\nfrequency = [3.162e4, 4.217e4, 5.623e4, '
+         '7.499e4]\nelectrical.sigma_medium = [0.05]\n')
+
+
+def run(directory: Path, quick: bool) -> None:
+    """``rbc-ngs study`` of the shipped spectrum (with `quick`, its small version) into
+    `directory` (an existing one is resumed)."""
+    text = SHIPPED.read_text()
+    if quick:
+        text = text.split("[base]")[0] + QUICK
+    with tempfile.TemporaryDirectory() as folder:
+        spec = Path(folder) / SHIPPED.name
+        spec.write_text(text)
+        subprocess.run([sys.executable, "-m", "rbc_ngs.cli", "study", str(spec), "--out",
+                        str(directory), "--workers", "1", "--no-progress"], check=True)
 
 
 def analytic_force(log_f: float, sigma: float) -> float:
@@ -61,8 +84,11 @@ def main(directory: str) -> int:
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("directory", nargs="?",
-                        default=str(Path(__file__).resolve().parent / "study_runs"
-                                    / "ellipsoid_spectrum"))
-    add_output_options(parser, "the same (it only reads the study)")
-    sys.exit(main(parser.parse_args().directory))
+    parser.add_argument("directory", nargs="?", type=Path, help="the study's output folder")
+    parser.add_argument("--run", action="store_true", help="run (or resume) the study first")
+    add_output_options(parser, "four frequencies around the first crossover, one medium, coarse")
+    args = parser.parse_args()
+    folder = args.directory or Outputs(__file__, args.out).data("study_runs/ellipsoid_spectrum")
+    if args.run or args.quick:
+        run(folder, args.quick)
+    sys.exit(main(str(folder)))
