@@ -26,8 +26,9 @@ Single-threaded (as benchmarks/dynamics/dynamics.py).
     .venv/bin/python -m benchmarks.fits.recovery_fit [--parts truth noise-free noisy coverage grid]
         [--from-json] [--quick] [--out DIR]
 
-``--quick``: on a coarser membrane (1 µm), the truth, the noise-free fit from 1.05 × the truth
-and the coverage on 10 replicates (a smoke run).
+``--quick``: on a coarser membrane (0.8 µm, contact diameter 2 µm), the truth and the
+noise-free fit from 1.05 × the truth (a smoke run; the coverage's Linearised is that of
+benchmarks/fits/inverse_coverage.py, whose --quick runs it).
 """
 from __future__ import annotations
 
@@ -65,10 +66,9 @@ TIMES = np.concatenate([[0.0, 1.0], 1.0 + np.geomspace(0.01, 1.0, 10)])
 NAMES = ("axial", "transverse")
 JSON = HERE / "recovery_fit.json"
 DATA = HERE / "recovery_fit_data"
-#: --quick: the parts, the replicates of the coverage, the start of the fit (× the truth) and the
-#: membrane mesh size
-QUICK = {"parts": ["truth", "noise-free", "coverage"], "replicates": 10, "start": 1.05,
-         "maxh": 1.0e-6}
+#: --quick: the parts, the start of the fit (× the truth) and the settings over SETUP
+QUICK = {"parts": ["truth", "noise-free"], "start": 1.05,
+         "setup": {"maxh": 0.8e-6, "contact_diameter": 2.0e-6}}
 HEADING = "## Recovery fit of η_s"
 
 
@@ -272,11 +272,10 @@ def section(results: dict) -> list[str]:
 
 
 def _quick(out: Outputs) -> None:
-    """The smoke run's outputs under `out`, a shorter fit and fewer replicates."""
+    """The smoke run's outputs under `out`, on a coarser mesh, a shorter fit."""
     global JSON, DATA, START
     JSON, DATA, START = out.data(JSON.name), out.data(DATA.name), QUICK["start"] * TRUTH
-    SETUP["maxh"] = QUICK["maxh"]
-    PARTS["coverage"] = lambda r: coverage_part(QUICK["replicates"])
+    SETUP.update(QUICK["setup"])
 
 
 def main(argv=None) -> None:
@@ -284,8 +283,8 @@ def main(argv=None) -> None:
     parser.add_argument("--parts", nargs="+", default=list(PARTS), choices=list(PARTS))
     parser.add_argument("--from-json", action="store_true",
                         help="rewrite the section from benchmarks/fits/recovery_fit.json")
-    add_output_options(parser, "on a 1 µm membrane mesh: the truth, the noise-free fit from "
-                               "1.05 × the truth, the coverage on 10 replicates")
+    add_output_options(parser, "on a 0.8 µm membrane mesh: the truth and the noise-free fit "
+                               "from 1.05 × the truth")
     args = parser.parse_args(argv)
     global JSON, DATA
     out = Outputs(__file__, args.out)
