@@ -15,8 +15,10 @@ the paths both versions have (``rbc_ngs.config.run``, ``rbc_ngs.study.run``,
   (``benchmarks/fits/inverse_mills_coarse_shear_modulus.json``), without the misfit profile;
 - an electrodeform fit of ``membrane_capacitance`` and ``shear_modulus`` to the rows up to
   0.625 V of the committed synthetic data (``benchmarks/fits/inverse_electrodeform_synthetic.csv``:
-  500 kHz and 2 MHz; two potential steps, which are the measured voltages), started at the
-  stored optimum (``benchmarks/fits/inverse_electrodeform_coarse.json``);
+  500 kHz and 2 MHz; two potential steps, which are the measured voltages) with error columns of
+  0.05 µm (without them the noise-free data's standard errors vanish and the optimiser iterates
+  on the forward runs' round-off), started at the stored optimum
+  (``benchmarks/fits/inverse_electrodeform_coarse.json``);
 
 and compares every number the two JSON results have in common (wall times left out, and the
 out-of-balance reactions, which are round-off by construction), printing the largest relative
@@ -85,10 +87,13 @@ def run_fit(experiment, data, stored, base):
     return result
 
 def electrodeform_data():
+    # the rows up to 0.625 V, with error columns (0.05 µm): the step test stops the fit at once
     rows = (root / "benchmarks/fits/inverse_electrodeform_synthetic.csv").read_text().splitlines()
     path = Path(tempfile.mkdtemp()) / "synthetic.csv"
-    path.write_text("\n".join(rows[:2] + [r for r in rows[2:] if float(r.split(",")[0]) <= 0.625])
-                    + "\n")
+    kept = [r.split(",") for r in rows[2:] if float(r.split(",")[0]) <= 0.625]
+    path.write_text("\n".join(rows[:1] + [
+        "voltage_V,frequency_Hz,axial_um,axial_err_um,transverse_um,transverse_err_um"] + [
+        f"{v},{f},{a},0.05,{t},0.05" for v, f, a, t in kept]) + "\n")
     return path
 
 RUNS = {
