@@ -20,8 +20,9 @@ the paths both versions have (``rbc_ngs.config.run``, ``rbc_ngs.study.run``,
   on the forward runs' round-off), started at the stored optimum
   (``benchmarks/fits/inverse_electrodeform_coarse.json``);
 
-and compares every number the two JSON results have in common (wall times left out, and the
-out-of-balance reactions, which are round-off by construction), printing the largest relative
+and compares every number the two JSON results have in common (wall times and peak memory left
+out, and the out-of-balance reactions and a fit's gradient and Gauss-Newton step at its optimum,
+which are round-off by construction: :data:`SKIP`), printing the largest relative
 difference per case and the keys that only one version reports. A component of a vector is
 compared relative to the vector's largest component (the zero components of a symmetric problem
 are round-off). This code is run twice: the difference between its own two runs (the threaded
@@ -121,9 +122,13 @@ json.dump(plain(out), open(sys.argv[1], "w"))
 """
 NAMES = ("ellipsoid", "tweezers", "electrodeform", "study", "tweezers fit", "electrodeform fit")
 
-# numbers that measure the machine, not the model, or round-off by construction
+# numbers that measure the machine, not the model (the peak memory counts what the process did
+# before, e.g. compiling the kernels), or round-off by construction: the out-of-balance
+# reactions, and at a fit's optimum the scaled gradient and the Gauss-Newton step (zero in exact
+# arithmetic; a finite-difference Jacobian magnifies the forward runs' round-off in them)
 SKIP = ("wall_times_s", "seconds", "time", "per_assembly", "per_linear_solve",
-        "coupling_overhead", "resumed", "max_reaction")
+        "coupling_overhead", "resumed", "max_reaction", "peak_rss", "optimality",
+        "gauss_newton_step")
 
 
 def run(code_root: Path, path: Path, cases) -> dict:
