@@ -26,7 +26,7 @@ Single-threaded (as benchmarks/dynamics/dynamics.py).
     .venv/bin/python -m benchmarks.fits.recovery_fit [--parts truth noise-free noisy coverage grid]
         [--from-json] [--quick] [--out DIR]
 
-``--quick``: on a coarser membrane (0.8 µm, contact diameter 2 µm), the truth and the
+``--quick``: on a coarser membrane (1 µm, contact diameter 2.5 µm), the truth and the
 noise-free fit from 1.05 × the truth (a smoke run; the coverage's Linearised is that of
 benchmarks/fits/inverse_coverage.py, whose --quick runs it).
 """
@@ -68,7 +68,7 @@ JSON = HERE / "recovery_fit.json"
 DATA = HERE / "recovery_fit_data"
 #: --quick: the parts, the start of the fit (× the truth) and the settings over SETUP
 QUICK = {"parts": ["truth", "noise-free"], "start": 1.05,
-         "setup": {"maxh": 0.8e-6, "contact_diameter": 2.0e-6}}
+         "setup": {"maxh": 1.0e-6, "contact_diameter": 2.5e-6}}
 HEADING = "## Recovery fit of η_s"
 
 
@@ -283,7 +283,7 @@ def main(argv=None) -> None:
     parser.add_argument("--parts", nargs="+", default=list(PARTS), choices=list(PARTS))
     parser.add_argument("--from-json", action="store_true",
                         help="rewrite the section from benchmarks/fits/recovery_fit.json")
-    add_output_options(parser, "on a 0.8 µm membrane mesh: the truth and the noise-free fit "
+    add_output_options(parser, "on a 1 µm membrane mesh: the truth and the noise-free fit "
                                "from 1.05 × the truth")
     args = parser.parse_args(argv)
     global JSON, DATA
