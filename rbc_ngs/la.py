@@ -56,10 +56,10 @@ class SparseLDLT:
     after another, as Newton needs them (the rank-one term: the volume penalty, eq. 46).
 
     Factorisation: NGSolve's sparse LDL^T (``sparsecholesky``: minimum-degree ordering) of A, in
-    place of SuperLU's LU (benchmarks/electrodeform.py --compare prints the cost per mechanical
+    place of SuperLU's LU (benchmarks/coupled/electrodeform.py --compare prints the cost per mechanical
     solve), and its triangular solves, on the calling thread: in NGSolve's TaskManager the
     threads' start and synchronisation cost a triangular solve of the `paper` tangent several
-    times its own time on shared cores (benchmarks/RESULTS_scaling.md), and the factorisation
+    times its own time on shared cores (docs/validation/results/scaling.md), and the factorisation
     gained nothing (UMFPACK's LU and SuperLU's were slower); the rank-one term by
     Sherman-Morrison,
     (A + c h h^T)^-1 b = A^-1 b - A^-1 h c h^T A^-1 b / (1 + c h^T A^-1 h).  The NGSolve matrix

@@ -24,7 +24,7 @@ def test_coarse_run_writes_json_csv_and_vtk(tmp_path, capsys):
     assert set(result["wall_times_s"]) == {"mesh", "assemble", "solve", "post"}
     # this package's Appendix B value (the paper's §5.1 COMSOL number is 231 pN)
     assert result["analytic_half_force_x_N"] == pytest.approx(230e-12, abs=1e-12)
-    # coarse = p 2 with the paper's face conditions: force error 7.2e-4 (RESULTS_ellipsoid.md)
+    # coarse = p 2 with the paper's face conditions: force error 7.2e-4 (docs/validation/results/ellipsoid.md)
     assert result["half_force_x_N"] == pytest.approx(result["analytic_half_force_x_N"], rel=1e-3)
     table = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert csv.read_text().splitlines()[0] == "x,y,z,fx,fy,fz"
@@ -123,7 +123,7 @@ def test_moved_and_remeshed_meshes_are_as_accurate_as_a_direct_mesh(tmp_path, ca
 ])
 def test_moved_meshes_are_within_1_5_times_the_direct_error_on_a_held_out_shape(target, meshed):
     """Issue 17, point 2: ellipsoids not used to develop the projection of the moved membrane
-    nor the sizing of a mesh for its target (benchmarks/RESULTS_ellipsoid.md), meshed with other
+    nor the sizing of a mesh for its target (docs/validation/results/ellipsoid.md), meshed with other
     semi-axes and moved onto the target (and remeshed), coarse: traction error within 1.5 × that
     of the directly meshed target."""
     from rbc_ngs.experiments.ellipsoid import Settings, simulate

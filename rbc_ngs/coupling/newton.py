@@ -25,7 +25,7 @@ L v ≈ [q_e(x + h v) − q_e(x)] / h, one electric solve, with ‖h v‖_∞ = 
 size). The loads of an electric solve (CG to 1e-8) carry a small relative error, which the
 difference divides by the step (the noise falls as 1/h, the truncation error O(h‖v‖/ℓ) grows
 as h). FD_STEP = 1e-3 balances the two: a directional derivative accurate to the percent an
-inexact Newton needs (benchmarks/load_derivative_step.py compares steps and central differences
+inexact Newton needs (benchmarks/coupled/load_derivative_step.py compares steps and central differences
 of the whole map G; tests/test_coupled.py holds it to 2 %).
 The system is solved by GMRES (:func:`gmres`).
 
@@ -37,7 +37,7 @@ definiteness (the shell under the frozen loads buckles) while K − L stays regu
 stiffness then stabilises the mode, and the staggered scheme's shell solve has no equilibrium to
 find. The eigenvalue of smallest real part of the last correction's Krylov space (a Ritz value of
 GMRES's Arnoldi matrix, from its few iterations) and its mode are reported: an indicator, not an
-eigenvalue solve (``benchmarks/eds_stability.py`` computes them by a full Arnoldi run and the
+eigenvalue solve (``benchmarks/coupled/eds_stability.py`` computes them by a full Arnoldi run and the
 eigenvalues of K beside them).
 
 Damping: α = 1, 1/2, ... is accepted when ‖F(x + αδ)‖ ≤ (1 − α/4) ‖F(x)‖; a trial whose map

@@ -32,7 +32,7 @@ PREDICTOR_DEGREE = 1
 # a failed coupled Newton step whose coupled tangent I − K⁻¹L has a Ritz value below this is
 # reported as near a critical point (its Newton direction is then the unreliable one)
 NEAR_SINGULAR = 0.25
-# the electric solver of the fixed point (benchmarks/RESULTS_electric_reuse.md measured the
+# the electric solver of the fixed point (docs/validation/results/electric_reuse.md measured the
 # choice); in NGSolve's TaskManager on all the threads ngsolve.SetNumThreads allows (a study's
 # worker: its share of the cores), which on the idle 2 cores halves each solve; CG to 1e-8 of
 # the cold start's preconditioned residual, five orders below the fixed point's δ = 1e-3 (at
@@ -82,7 +82,7 @@ def chamber(settings):
     from ..geometry import chamber_domain, mirrored_chamber_domain
 
     mesh = settings.mesh
-    if settings.chamber == "mirrored":  # a mirror-symmetric mesh (see RESULTS_electrodeform)
+    if settings.chamber == "mirrored":  # a mirror-symmetric mesh (see its results page)
         return mirrored_chamber_domain(cell=settings.cell, electrode_size=settings.electrode_size,
                                        gap=settings.gap, **mesh)
     return chamber_domain(cell=settings.cell, electrode_size=settings.electrode_size,

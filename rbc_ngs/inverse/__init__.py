@@ -73,7 +73,7 @@ normal quantile (Student's t with n − k degrees of freedom when s² is estimat
 χ², the reduced χ²/(n − k) and, with σ from the data, its p-value P(χ²_{n−k} ≥ χ²). A parameter on a
 bound is flagged (the interval assumes an interior optimum). One-parameter fits also get the profile
 of the misfit χ² over ϑ̂ ± 3 se. The coverage of the intervals is measured by
-``benchmarks/inverse_coverage.py``.
+``benchmarks/fits/inverse_coverage.py``.
 
 The package: :mod:`~rbc_ngs.inverse.data` (the measured diameters),
 :mod:`~rbc_ngs.inverse.parameters` (the fitted parameters), :mod:`~rbc_ngs.inverse.forward` (the

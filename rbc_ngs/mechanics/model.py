@@ -8,7 +8,7 @@ Gaussian curvature term (deviation from the paper).  The paper integrates kg K e
 For a closed surface Gauss-Bonnet gives int K dA = 2 pi chi_Euler (chi_Euler = V - E + F = 2 for a
 cell), so the exact variation of that term is zero; the element-wise sum sum_e A_e K_e is not a
 topological invariant and its gradient at the reference state is pure discretisation error (measured
-in ``benchmarks/shell_assembly.py``).  We therefore use the exact value kg 2 pi chi_Euler: a constant,
+in ``benchmarks/mechanics/shell_assembly.py``).  We therefore use the exact value kg 2 pi chi_Euler: a constant,
 with zero force and zero tangent, reported inside ``energy(u)['bending']``.
 
 J0 (eq. 34): ``spontaneous_curvature="reference"`` takes J0_e = J_e of the reference mesh, so u = 0 is

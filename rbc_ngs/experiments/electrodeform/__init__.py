@@ -15,7 +15,7 @@ paper drops it, §2.1): per fixed-point iteration t_e is evaluated on the curren
 tractions are, and its work on the area change Σ_e t_e (A_e − A0_e) is part of the potential
 energy of the Newton solve (:class:`rbc_ngs.coupling.MembraneTension`), so that its negative
 stiffness is in the tangent; as a dead load (its nodal loads alone) the fixed point diverged. With
-Table 3's area modulus it grows the area by 16 % at 2.5 V, see benchmarks/RESULTS_electrodeform.md.
+Table 3's area modulus it grows the area by 16 % at 2.5 V, see docs/validation/results/electrodeform.md.
 
 The shell elements are the membrane triangles of the electric mesh. The full cell is modelled (the
 shell model needs a closed surface); the mesh is split by the plane x = 0 so that the half-cell

@@ -108,7 +108,7 @@ def summary(result: dict) -> str:
                      f"{negative[0]['voltage_V']:.4g} V ({negative[0]['coupled_stability']:.3g}; "
                      f"{len(negative)} of {len(result['steps'])} steps): the shell under the frozen "
                      "loads or the coupled equilibrium is past a critical point "
-                     "(benchmarks/eds_stability.py tells which)")
+                     "(benchmarks/coupled/eds_stability.py tells which)")
     t = result["wall_times_s"]
     lines.append(f"wall time {t['total']:.1f} s: mesh {t['mesh']:.1f}, electric "
                  f"{t['electric']:.1f}, mechanics {t['mechanics']:.1f}, mesh motion "
