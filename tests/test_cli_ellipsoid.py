@@ -76,7 +76,7 @@ def test_mesher_failure_is_one_line_with_the_shape_and_sizes(monkeypatch, capsys
     from rbc_ngs import geometry
     from test_geometry import aligned_ellipsoid
 
-    monkeypatch.setattr(geometry, "ellipsoid_solid", aligned_ellipsoid)
+    monkeypatch.setattr(geometry.domains, "ellipsoid_solid", aligned_ellipsoid)  # read there
     assert main(["ellipsoid", "--semi-axes", "3e-6", "2e-6", "1e-6"]) == 1
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("rbc-ngs: failed: netgen could not mesh the one-eighth domain of the "

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...coupling import consistent_nodal_loads
+from ...mechanics.loads import consistent_nodal_loads
 from ...mechanics.newton import LinearConstraints
 from .settings import Settings
 

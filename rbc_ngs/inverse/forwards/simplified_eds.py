@@ -5,7 +5,7 @@ What an electro-deformation-spectroscopy analysis usually fits instead of the co
 - **Forces**: the cell is the single-shell ellipsoid of Appendix B
   (:class:`~rbc_ngs.electric.analytic.CoatedEllipsoid`) with the semi-axes of the biconcave cell's
   bounding box
-  (R, R, the largest half thickness: :attr:`~rbc_ngs.geometry.CellShape.half_extents`) in the
+  (R, R, the largest half thickness: :attr:`~rbc_ngs.geometry.shapes.CellShape.half_extents`) in the
   nominal uniform field E = V/gap along x (no chamber, no electrodes, no change of shape); the
   stretching force F(f; C, σ_cell) is the Maxwell-stress resultant over the half x > 0
   (eqs. 7₂ and 10, :meth:`~rbc_ngs.electric.analytic.CoatedEllipsoid.half_force`).
