@@ -398,9 +398,10 @@ def test_export_traction_is_checked_before_the_computation(tmp_path, capsys, mon
 
 
 def test_study_output_folder_is_checked_before_any_computation(tmp_path, capsys, monkeypatch):
-    import rbc_ngs.study
+    import rbc_ngs.study.cli
 
-    monkeypatch.setattr(rbc_ngs.study, "run", lambda *args, **kwargs: pytest.fail("started"))
+    # the study command's own reference to run (a patch of rbc_ngs.study.run would not reach it)
+    monkeypatch.setattr(rbc_ngs.study.cli, "run", lambda *args, **kwargs: pytest.fail("started"))
     a_file = tmp_path / "a_file"
     a_file.write_text("not a folder\n")
     for out in (a_file, a_file / "results"):

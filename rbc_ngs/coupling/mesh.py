@@ -24,7 +24,7 @@ REMESH_QUALITY = 0.3  # remesh before a step whose start's mesh quality fell bel
 # a remesh keeps the medium's moved tetrahedra (and fills only the cell) while every one of them
 # keeps this relative quality: the cell's interior is what the stretch distorts
 KEEP_MEDIUM_QUALITY = 0.5
-# the time-dependent path (electrodeform_time) rebases the mesh motion only when the moved mesh's
+# the time-dependent path (experiments.electrodeform.in_time) rebases the mesh motion only when the moved mesh's
 # quality against its base falls below this (its steps are short: the membrane moves little)
 REBASE_QUALITY = 0.9
 

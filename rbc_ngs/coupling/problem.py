@@ -5,7 +5,7 @@ mesh motion of one experiment (:class:`rbc_ngs.experiments.electrodeform.Setting
 potential step from a converged :class:`State` by the fixed point of Fig. 4: electric problem (16)
 on the current geometry → Maxwell tractions (7)₂, (10) → consistent nodal loads (42) → Newton
 equilibrium (40) → new geometry. The run loop, the checkpoints and the outputs are in
-:mod:`rbc_ngs.experiments.electrodeform` and :mod:`rbc_ngs.experiments.electrodeform_files`: a
+:mod:`rbc_ngs.experiments.electrodeform` and :mod:`rbc_ngs.experiments.electrodeform.files`: a
 coupled Newton solve, or a time step, replaces this module's :meth:`ElectroDeformation.step`.
 The electric side — the domain's upkeep between steps (rebase, remesh), the electric solve and the
 membrane loads — is :class:`~rbc_ngs.coupling.mesh.MovingDomain`'s.

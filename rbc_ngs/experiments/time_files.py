@@ -1,7 +1,7 @@
 """The accepted states of a time path on disk: one ``PREFIX_NNN.npz`` per
 :class:`~rbc_ngs.mechanics.dynamics.TimeState`, the checkpoints of the time-dependent runs
 (:mod:`~rbc_ngs.experiments.tweezers.files`: ``tweezers_state_NNN.npz``,
-:mod:`~rbc_ngs.experiments.electrodeform_files`: ``electrodeform_state_NNN.npz``).
+:mod:`~rbc_ngs.experiments.electrodeform.files`: ``electrodeform_state_NNN.npz``).
 
 A file holds the state's time, envelope, displacements, dissipated energy, Newton iterations,
 rejected attempts, error ratio (NaN for None) and the step length proposed after it, float64, so

@@ -276,7 +276,7 @@ def integrate(elastic, dissipation: MembraneDissipation, pattern, envelope: Call
     for the time t, `states` being the accepted states of the phase (from its start, the
     step's start last); an attempt that raises one of `failures` is a rejected step (a quarter
     as long). A load that depends on the state (the Maxwell stress of electro-deformation,
-    :mod:`rbc_ngs.experiments.electrodeform_time`) is iterated inside `step`.
+    :mod:`rbc_ngs.experiments.electrodeform.in_time`) is iterated inside `step`.
     """
     marks = np.asarray(breakpoints, dtype=float)
     if marks.ndim != 1 or marks.size < 2 or np.any(np.diff(marks) <= 0) \
