@@ -47,8 +47,9 @@ def _pcg(matvec, precondition, b, tol: float, max_iterations: int):
 
 
 class SingularTangent(ValueError):
-    """Raised by :meth:`rbc_ngs.mechanics.model.ShellTangent.solver` when the constrained tangent T^T K_sparse T is singular
-    (rigid-body motions left free, or a singular state of the membrane)."""
+    """Raised by :meth:`rbc_ngs.mechanics.model.ShellTangent.solver` when the constrained tangent
+    T^T K_sparse T is singular (rigid-body motions left free, or a singular state of the
+    membrane)."""
 
 
 class SparseLDLT:

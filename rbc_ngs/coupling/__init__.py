@@ -13,24 +13,27 @@ recomputed on the current geometry at every iteration, so the load stiffness (45
 Modules: :mod:`~rbc_ngs.coupling.motion` (the mesh motion of the electric domain, its quality),
 :mod:`~rbc_ngs.coupling.remeshing` (a new volume mesh of the moved domain),
 :mod:`~rbc_ngs.coupling.mesh` (the moving electric domain of a run: upkeep between steps, electric
-solve and membrane loads), :mod:`~rbc_ngs.coupling.fixed_point` (the fixed point and its
-accelerations), :mod:`~rbc_ngs.coupling.newton` (Newton–Krylov on the coupled residual),
-:mod:`~rbc_ngs.coupling.continuation` (the potential steps) and :mod:`~rbc_ngs.coupling.problem`
-(the coupled problem of one step, :class:`~rbc_ngs.coupling.problem.ElectroDeformation`). The
-membrane loads and :class:`~rbc_ngs.mechanics.loads.MembraneTension` are mechanics
-(:mod:`rbc_ngs.mechanics.loads`), re-exported here under their earlier names.
+solve and membrane loads), :mod:`~rbc_ngs.coupling.staggered` (the staggered fixed point and
+its accelerations), :mod:`~rbc_ngs.coupling.newton` (Newton–Krylov on the coupled residual),
+:mod:`~rbc_ngs.coupling.potential_steps` (the potential steps and their continuation) and
+:mod:`~rbc_ngs.coupling.problem` (the coupled problem of one step,
+:class:`~rbc_ngs.coupling.problem.ElectroDeformation`). The membrane loads and
+:class:`~rbc_ngs.mechanics.loads.MembraneTension` are mechanics (:mod:`rbc_ngs.mechanics.loads`),
+re-exported here under their earlier names. (The fixed point's and the continuation's modules
+are not named after their functions: ``rbc_ngs.coupling.fixed_point`` and
+``rbc_ngs.coupling.continuation`` are the functions.)
 """
 from ..mechanics.loads import (_EDGE_SIGNS, MembraneTension, _cross_matrices, area_gradients,
                                area_hessians, consistent_nodal_loads, tension_nodal_loads)
-from .continuation import continuation, extrapolate, split_voltage, voltage_schedule
-from .fixed_point import (ACCELERATIONS, FixedPointError, FixedPointResult, _Aitken, _Anderson,
-                          _Plain, accelerator, centred, fixed_point, relative_change)
 from .mesh import KEEP_MEDIUM_QUALITY, REBASE_QUALITY, REMESH_QUALITY, MovingDomain
 from .motion import (_REGULAR, EXTENSIONS, MeshMotion, MeshQualityError, _mean_ratio,
                      project_membrane, shape_quality)
+from .potential_steps import continuation, extrapolate, split_voltage, voltage_schedule
 from .problem import ElectroDeformation, State, minimal_constraints
 from .remeshing import (SLIVER_QUALITY, _assemble, _fill, _filler, _moved_part, _moved_surface,
                         _worst_in, remesh)
+from .staggered import (ACCELERATIONS, FixedPointError, FixedPointResult, _Aitken, _Anderson,
+                        _Plain, accelerator, centred, fixed_point, relative_change)
 
 __all__ = [
     "MembraneTension", "area_gradients", "area_hessians", "consistent_nodal_loads",

@@ -79,7 +79,8 @@ class MeshMotion:
       the harmonic extension inverts elements of the medium.
 
     `displacement` (n, 3), m: the membrane displacement the mesh already contains (a mesh made by
-    :func:`~rbc_ngs.coupling.remeshing.remesh`); later displacements are measured from the same membrane reference.
+    :func:`~rbc_ngs.coupling.remeshing.remesh`); later displacements are measured from the same
+    membrane reference.
     `curvature`: the deformation that curves a mesh without CAD geometry (``domain.curvature``);
     the mesh's deformation is then that curvature plus the extension.
 
@@ -218,7 +219,8 @@ class MeshMotion:
 
         Returns ``{"quality", "seconds"}``. Raises :class:`MeshQualityError` (leaving the mesh in
         its base configuration) if the quality falls below `min_quality`; the remedies are smaller
-        increments and :func:`~rbc_ngs.coupling.remeshing.remesh` (between potential steps, from a valid configuration).
+        increments and :func:`~rbc_ngs.coupling.remeshing.remesh` (between potential steps, from a
+        valid configuration).
         """
         from ngsolve import TaskManager
 
@@ -294,8 +296,9 @@ def project_membrane(domain, motion: MeshMotion, projection, *, bcname: str = "m
     the shell's vertices are kept exactly) is added to the motion's deformation in a VectorH1 space
     of order p, which is set on the mesh and returned (mesh units); off the membrane it is 0, the
     adjacent elements following through the shape functions' extension as with ``Curve``.
-    :func:`~rbc_ngs.coupling.remeshing.remesh` of the re-curved mesh carries the projected membrane over. The next
-    ``motion.apply`` (or ``rebase``) returns the mesh to the motion's own deformation.
+    :func:`~rbc_ngs.coupling.remeshing.remesh` of the re-curved mesh carries the projected
+    membrane over. The next ``motion.apply`` (or ``rebase``) returns the mesh to the motion's own
+    deformation.
     """
     from ngsolve import CF, GridFunction, VectorH1, x, y, z
 

@@ -1,7 +1,7 @@
 """Newton's method on the coupled electro-mechanical residual: the stiffness of the
 configuration-dependent forces (the paper's §6, future work).
 
-The staggered fixed point of §4.3 (:func:`rbc_ngs.coupling.fixed_point.fixed_point`) freezes the
+The staggered fixed point of §4.3 (:func:`rbc_ngs.coupling.staggered.fixed_point`) freezes the
 electric loads for each shell solve, so it converges only while the loads change slowly with the
 shape: it is the fixed-point iteration of the map whose derivative is K⁻¹L, and it stalls or
 oscillates where an eigenvalue of K⁻¹L nears or passes ±1. Here the equilibrium (40) with the
@@ -51,7 +51,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .fixed_point import FixedPointError, centred, relative_change
+from .staggered import FixedPointError, centred, relative_change
 
 FD_STEP = 1e-3          # ‖h v‖_∞ / ℓ of the load map's forward difference (module docstring)
 KRYLOV_TOLERANCE = 1e-2  # GMRES's relative residual: an inexact Newton step (forcing term)

@@ -20,8 +20,8 @@ import numpy as np
 from ..geometry import diameters
 from ..mechanics.loads import MembraneTension, tension_nodal_loads
 from . import newton
-from .continuation import extrapolate
-from .fixed_point import fixed_point
+from .potential_steps import extrapolate
+from .staggered import fixed_point
 from .mesh import MovingDomain
 from .motion import MeshQualityError
 
@@ -189,7 +189,7 @@ class ElectroDeformation:
         time-dependent run), to the relative change `tolerance` (default the settings' δ).
 
         The first geometry is `predicted`, by default the prediction from the last converged
-        states (:func:`~rbc_ngs.coupling.continuation.extrapolate`, PREDICTOR_DEGREE); if the
+        states (:func:`~rbc_ngs.coupling.potential_steps.extrapolate`, PREDICTOR_DEGREE); if the
         iteration from it degrades the electric mesh, it is restarted from the converged state
         itself, and if that degrades it too, the electric volume is remeshed at the converged
         state and the step retried (a split follows only if the fresh mesh fails as well)."""

@@ -36,28 +36,28 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3,
 
     Every surface element (membrane, outer faces, interior cuts) is kept, its vertices at their
     current positions (mesh moved by `motion`), and netgen fills the volume anew (`maxh`, m, the
-    far-field size): the medium by its Delaunay mesher, the cell (the domains of material
-    ``cell``) by its Delaunay mesher and, if that fill's worst curved element
-    (:func:`~rbc_ngs.coupling.motion.shape_quality`) is a sliver (below SLIVER_QUALITY), also by its advancing front
-    (several times slower), keeping the better fill. The cell is thin and, once stretched, its
-    membrane triangles are long; from its surface points alone either fill can make slivers
-    spanning it from membrane to membrane that the curved membrane or the next mesh motion
+    far-field size): the medium by its Delaunay mesher, the cell (the domains of material ``cell``)
+    by its Delaunay mesher and, if that fill's worst curved element
+    (:func:`~rbc_ngs.coupling.motion.shape_quality`) is a sliver (below SLIVER_QUALITY), also by its
+    advancing front (several times slower), keeping the better fill. The cell is thin and, once
+    stretched, its membrane triangles are long; from its surface points alone either fill can make
+    slivers spanning it from membrane to membrane that the curved membrane or the next mesh motion
     inverts, and neither fill is always the better one: worst curved element Delaunay / advancing
     front −0.07 / 0.0014–0.14 (coarse chamber at the 3.13 V shape, axial stretch 2; the fill is
-    decided by the round-off of its input), 0.087 / −0.105 (netgen chamber, stretch 1.3). A new
-    mesh with an inverted curved element (:func:`~rbc_ngs.coupling.motion.shape_quality` ≤ 0) raises
+    decided by the round-off of its input), 0.087 / −0.105 (netgen chamber, stretch 1.3). A new mesh
+    with an inverted curved element (:func:`~rbc_ngs.coupling.motion.shape_quality` ≤ 0) raises
     :class:`~rbc_ngs.coupling.motion.MeshQualityError`.
-    Surface points keep their relative order, so :func:`membrane_surface` of the new mesh lists
-    the same membrane vertices and triangles: the shell/electric identity holds. The new mesh has
-    no CAD geometry; its membrane is curved instead by the deformation ``curvature``
-    (:func:`rbc_ngs.geometry.curve_membrane`) carrying the current membrane's high-order part
-    over: the new membrane is the old (moved, order-p) membrane exactly.
+    Surface points keep their relative order, so :func:`membrane_surface` of the new mesh lists the
+    same membrane vertices and triangles: the shell/electric identity holds. The new mesh has no CAD
+    geometry; its membrane is curved instead by the deformation ``curvature``
+    (:func:`rbc_ngs.geometry.curve_membrane`) carrying the current membrane's high-order part over:
+    the new membrane is the old (moved, order-p) membrane exactly.
 
     `keep_quality`: a remesh only where the quality asks for it. If every element of the medium
-    keeps a relative quality (:meth:`~rbc_ngs.coupling.motion.MeshMotion.element_quality`) of at least this, its moved
-    tetrahedra are kept; the cell (whose interior the stretch distorts) is first its moved
-    tetrahedra improved by netgen's volume optimisation (:func:`_fill`), filled as above only if
-    that leaves a sliver (the fills are most of a remesh's cost: benchmarks/RESULTS_scaling.md).
+    keeps a relative quality (:meth:`~rbc_ngs.coupling.motion.MeshMotion.element_quality`) of at
+    least this, its moved tetrahedra are kept; the cell (whose interior the stretch distorts) is
+    first its moved tetrahedra improved by netgen's volume optimisation (:func:`_fill`), filled as
+    above only if that leaves a sliver (the fills cost most of a remesh: RESULTS_scaling.md).
     """
     from ..geometry import membrane_curvature
 

@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from .fixed_point import FixedPointError
+from .staggered import FixedPointError
 
 
 def voltage_schedule(voltage_max: float, steps: int) -> np.ndarray:

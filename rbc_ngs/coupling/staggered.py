@@ -1,4 +1,4 @@
-"""The fixed point of a potential step (paper §4.3, Fig. 4) and its accelerations.
+"""The staggered fixed point of a potential step (paper §4.3, Fig. 4) and its accelerations.
 
 The map G takes a membrane displacement x to the equilibrium under the loads of the geometry
 Γ(x); the step's state is the fixed point x = G(x), iterated until the relative change of the nodal
