@@ -68,7 +68,7 @@ def _timed(owner, name: str, record: dict):
 def worker(level: str, path: Path, quick: bool = False) -> None:
     """Run one level with the code on ``sys.path`` and write its numbers to `path`."""
     from rbc_ngs import config, coupling
-    from rbc_ngs.experiments import electrodeform, electrodeform_step
+    from rbc_ngs.experiments import electrodeform
     from rbc_ngs.io import write_json
     from rbc_ngs.mechanics import model
 
@@ -76,7 +76,7 @@ def worker(level: str, path: Path, quick: bool = False) -> None:
     _timed(coupling.MeshMotion, "_assemble", parts)     # extension operator built, factorised
     _timed(coupling.MeshMotion, "apply", parts)         # extension solve + quality check
     _timed(coupling.MeshMotion, "quality", parts)
-    _timed(electrodeform_step.ElectroDeformation, "remesh", parts)
+    _timed(coupling.MovingDomain, "remesh", parts)            # every remesh of a run goes through it
     _timed(model.ShellModel, "tangent", parts)          # element stiffness + scatter
     solves = {"factorising": {"calls": 0, "seconds": 0.0}, "krylov": {"calls": 0, "seconds": 0.0}}
     original = model.SparseLDLT.__call__

@@ -70,7 +70,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .. import timelimit
-from .model import SingularTangent, vector_dot, vector_norm
+from ..la import SingularTangent, vector_dot, vector_norm
 
 ROUNDOFF_FACTOR = 100.0  # ρ: rounded operations per element term × elements per node (docstring)
 EPS = float(np.finfo(float).eps)
