@@ -541,7 +541,7 @@ def test_recovery_fit_recovers_the_viscosity(tmp_path, monkeypatch):
     solution = tweezers.simulate(settings, stops=times, grid=settings.loading.grid(6))
     X = solution.surface.vertices
     rows = ["time_s,axial_um,transverse_um"] + [
-        f"{t!r}," + ",".join(f"{v * 1e6:.12f}" for v in diameters(X + s.u, (1, 0, 0), (0, 0, 1))[:2])
+        f"{float(t)!r}," + ",".join(f"{v * 1e6:.12f}" for v in diameters(X + s.u, (1, 0, 0), (0, 0, 1))[:2])
         for t, s in zip(times, solution.states_at(times))]
     data = tmp_path / "recovery.csv"
     data.write_text("\n".join(rows) + "\n")
