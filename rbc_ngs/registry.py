@@ -1,7 +1,7 @@
 """Which experiments exist, what they report, and the unit and label of every configuration key.
 
 The command line, studies, figures and the documentation read this module (fits read the
-experiments whose data they parse, :data:`rbc_ngs.inverse.LOAD_COLUMN`): adding an experiment or
+experiments whose data they parse, :data:`rbc_ngs.inverse.data.LOAD_COLUMN`): adding an experiment or
 an output is one entry here.
 
 - :data:`EXPERIMENTS`: name → :class:`Experiment` (the module that provides ``Settings``,

@@ -413,7 +413,8 @@ def test_study_output_folder_is_checked_before_any_computation(tmp_path, capsys,
 def test_fit_output_paths_are_checked_before_any_computation(tmp_path, capsys, monkeypatch):
     import rbc_ngs.inverse
 
-    monkeypatch.setattr(rbc_ngs.inverse, "run", lambda args: pytest.fail("started"))
+    # the name the command calls (rbc_ngs.cli calls run_from_arguments)
+    monkeypatch.setattr(rbc_ngs.inverse, "run_from_arguments", lambda args: pytest.fail("started"))
     for flags, named in _output_cases(tmp_path):
         argv = ["fit", "tweezers", "--data", str(tmp_path / "d.csv"), "--parameters", "mu0"]
         assert main([*argv, *flags]) == 2, flags

@@ -50,7 +50,7 @@ def simulate(settings: Settings, *, stops=None, on_step=None, out=None, progress
     run's outputs (:data:`~rbc_ngs.experiments.tweezers.files.OUTPUT_FILES`) is refused
     (ValueError, before any computation) unless `overwrite`. A time-dependent run lands on the
     `stops` as times (s), steps to the `grid` (s) without error control if given
-    (:class:`~rbc_ngs.inverse.RecoveryForward`) and with `out` checkpoints every state
+    (:class:`~rbc_ngs.inverse.forwards.recovery.RecoveryForward`) and with `out` checkpoints every state
     (:mod:`~rbc_ngs.experiments.tweezers.files`) for `resume`.
     """
     from ... import config
