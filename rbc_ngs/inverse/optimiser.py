@@ -71,8 +71,8 @@ def fit(forward, measurement: Measurement, parameters: list[Parameter], *, profi
     ``predict(ϑ)``, ``jacobian(ϑ)`` at the last prediction's point, ``jacobian_kind``, of which
     an inexact one adds the step test, ``jacobian_method`` as reported, the run counters) against
     `measurement` for `parameters`: the optimiser (:func:`_optimise`), the linearised statistics
-    (:func:`~rbc_ngs.inverse.statistics._statistics`), the report
-    (:func:`~rbc_ngs.inverse.report._report`) and, for one parameter, the misfit profile
+    (``statistics._statistics``), the report
+    (``report._report``) and, for one parameter, the misfit profile
     (:func:`_misfit_profile`)."""
     t0 = time.perf_counter()
     check_observations(measurement.observations.size, len(parameters))

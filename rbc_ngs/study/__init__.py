@@ -30,7 +30,7 @@ its error message and the study goes on. Results:
 - ``OUT/study.nc`` (h5netcdf): one dimension per grid key (coordinate with a ``units`` attribute),
   ``point`` for ``[[points]]``, ``component`` (x, y, z) for vector outputs, ``force_N`` for the
   per-load-step outputs of tweezers and ``voltage_V`` of electrodeform (``time_s`` for a
-  time-dependent ``[loading]``: the loading's fixed grid of :data:`~rbc_ngs.study.TIME_POINTS` times per phase,
+  time-dependent ``[loading]``: the loading's fixed grid of :data:`~rbc_ngs.study.points.TIME_POINTS` times per phase,
   at which every point's run stops, :func:`~rbc_ngs.study.time_stops`); one variable per output (``units`` attribute), ``status``
   (``ok``/``failed``), ``error`` and ``seconds`` (the point's own wall time on its worker);
 - ``OUT/study.csv``: one row per point (per point and load step for tweezers): the grid keys, the

@@ -32,7 +32,9 @@ RESOLUTIONS = {
 #: +0.033 µm; the force and the other diameters changed sign) and on 0.18, 0.13, 0.09 µm an
 #: unsteady 5.6 for the axial diameter.
 COARSER = 2.0
+#: The end-point numbers --error-estimate estimates.
 ESTIMATED = ("half_force_x_N", "axial_m", "transverse_m", "polar_m")
+#: Their assumed orders of convergence (the conservative p = 1, see above).
 ORDERS = {"half_force_x_N": 1.0, "axial_m": 1.0, "transverse_m": 1.0, "polar_m": 1.0}
 CHAMBER_MESHES = ("mirrored", "netgen")
 COUPLINGS = ("fixed-point", "newton")  # the solve of a potential step (coupling.problem)
