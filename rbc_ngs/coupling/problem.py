@@ -20,10 +20,10 @@ import numpy as np
 from ..geometry import diameters
 from ..mechanics.loads import MembraneTension, tension_nodal_loads
 from . import newton
-from .potential_steps import extrapolate
-from .staggered import fixed_point
 from .mesh import MovingDomain
 from .motion import MeshQualityError
+from .potential_steps import extrapolate
+from .staggered import fixed_point
 
 # the next step is predicted by the polynomial in Ψ² through this many + 1 converged states; on the
 # medium path, linear beat quadratic from the fourth step on (prediction errors 2.0-7.0e-2 against
@@ -34,7 +34,7 @@ PREDICTOR_DEGREE = 1
 NEAR_SINGULAR = 0.25
 # the electric solver of the fixed point (docs/validation/results/electric_reuse.md measured the
 # choice); in NGSolve's TaskManager on all the threads ngsolve.SetNumThreads allows (a study's
-# worker: its share of the cores), which on the idle 2 cores halves each solve; CG to 1e-8 of
+# worker: its share of the cores), faster on idle cores (the page above); CG to 1e-8 of
 # the cold start's preconditioned residual, five orders below the fixed point's δ = 1e-3 (at
 # paper the end point moves by 2.6e-7 relative from 1e-10; a warm solve needs 10 CG iterations
 # instead of 15, a cold one 21 instead of 28)
