@@ -9,7 +9,7 @@ import dataclasses
 import math
 
 from .canonical import added_field
-from .checks import choice, real
+from .checks import choice, integer, real
 from .units import option
 
 BOLTZMANN = 1.380649e-23  # J/K
@@ -154,6 +154,10 @@ MICROSTRUCTURAL_FIELDS = ("contour_length", "rest_length", "persistence_length",
 #: The laws whose energy has the term (K − µ)/2 (J − 1)² or (K − µ)/8 I₂²: an area stiffness
 #: that must be positive, K > µ.
 _AREA_ABOVE_SHEAR = ("neo_hookean", "skalak")
+#: The spectrin networks (:mod:`rbc_ngs.mechanics.network`), the default first.
+NETWORKS = ("regular", "random")
+#: The fields that describe a random network (refused with ``network = "regular"``).
+NETWORK_FIELDS = ("network_cv", "network_correlation_length", "network_seed")
 
 _KT296 = BOLTZMANN * 296.0
 _L0 = 75.5e-9
@@ -183,6 +187,13 @@ class MembraneParameters:
     required for those laws and refused for the microstructural one (its moduli follow from the
     network, :func:`rbc_ngs.mechanics.laws.dispatch.small_strain_moduli`). Bending, the volume penalty and
     the viscosities combine with every law.
+
+    `network` (:data:`NETWORKS`): ``"regular"`` (the default: every element has the network
+    above) or ``"random"`` (:mod:`rbc_ngs.mechanics.network`): the link contour length varies
+    over the membrane, a shifted log-normal of mean `contour_length` and coefficient of variation
+    `network_cv`, correlated over `network_correlation_length` (m), drawn with `network_seed`
+    (both `network_cv` and the length required; microstructural law only). A random network has
+    no mirror symmetry: it needs the full membrane.
     """
 
     contour_length: float = option(166.1e-9, "m", "L_max")
@@ -200,6 +211,11 @@ class MembraneParameters:
     law: str = added_field("microstructural")                      # MEMBRANE_LAWS
     shear_modulus: float | None = option(None, "N/m", "µ", added=True)  # phenomenological laws
     area_modulus: float | None = option(None, "N/m", "K", added=True)
+    network: str = added_field("regular")                          # NETWORKS
+    network_cv: float | None = option(None, "1", "CV of L_max", added=True)
+    network_correlation_length: float | None = option(None, "m", "network correlation length",
+                                                       added=True)
+    network_seed: int = option(0, "1", "network seed", added=True)
 
     def __post_init__(self):
         for name in ("contour_length", "rest_length", "persistence_length", "exponent_q",
@@ -218,6 +234,7 @@ class MembraneParameters:
         else:
             _check(self, "spontaneous_curvature")
         _check_law(self)
+        _check_network(self)
 
     @property
     def kT(self) -> float:
@@ -256,6 +273,28 @@ def _check_law(owner: MembraneParameters) -> None:
         raise ValueError(f"area_modulus must exceed shear_modulus with law = {owner.law} (its "
                          f"(K − µ) term is an area stiffness), got K = {owner.area_modulus:g} "
                          f"≤ µ = {owner.shear_modulus:g}")
+
+
+def _check_network(owner: MembraneParameters) -> None:
+    """The network and its fields (class docstring): a known network; with ``"regular"`` the
+    fields of :data:`NETWORK_FIELDS` at their defaults; with ``"random"`` the microstructural law,
+    ``network_cv`` ≥ 0, a positive correlation length and an integer seed ≥ 0."""
+    choice("network", owner.network, NETWORKS)
+    if owner.network == "regular":
+        for name in NETWORK_FIELDS:
+            if getattr(owner, name) != getattr(type(owner), name):
+                raise ValueError(f"membrane.{name} is an option of network = 'random', not of "
+                                 f"network = 'regular', got {getattr(owner, name)!r}")
+        return
+    if owner.law != "microstructural":
+        raise ValueError("network = 'random' varies the spectrin network of law = "
+                         f"'microstructural', got law = {owner.law!r}")
+    for name in ("network_cv", "network_correlation_length"):
+        if getattr(owner, name) is None:
+            raise ValueError(f"membrane.{name} is required with network = 'random'")
+    _check(owner, "network_cv", low=0.0)
+    _check(owner, "network_correlation_length", low=0.0, low_open=True)
+    object.__setattr__(owner, "network_seed", integer("network_seed", owner.network_seed, 0))
 
 
 def electrical_at(frequency, electrical, default: ElectricalParameters) -> ElectricalParameters:

@@ -29,7 +29,7 @@ from ..units import LENGTH_UNIT
 from ..la import SparseLDLT, vector_dot
 # the sparse LDLᵀ and the PCG live in rbc_ngs.la; their earlier names here stay importable
 from ..la import SingularTangent, _pcg, vector_norm  # noqa: F401
-from . import shell
+from . import network, shell
 from .laws import N_COEFFS, in_plane_response, law_coefficients, parameter_slots
 
 ENERGY = 1e-18       # J per internal energy unit (aJ = pN um)
@@ -260,7 +260,10 @@ class ShellModel:
         """Reference CST data (fact i of shell.py, :func:`cst_reference`) and the material."""
         self._M, self._A0 = cst_reference(self._X, self.triangles)
         self._material = material_vector(self.params)
-        self._coeffs = self._material[:N_COEFFS]
+        # L_max of every element (m): the network's (:mod:`rbc_ngs.mechanics.network`)
+        self.contour_lengths = network.element_contour_lengths(self.params, self.vertices,
+                                                               self.triangles)
+        self._coeffs = network.element_coefficients(self.params, self.contour_lengths)
         self._w_scale = LENGTH_UNIT**2 / ENERGY          # J/m^2 -> aJ/um^2
         self._kc = self._material[MAT_KC]
 
@@ -290,7 +293,10 @@ class ShellModel:
         """Element loop; `material` (a material vector) replaces the model's own constants."""
         coeffs, kc, J0 = self._coeffs, self._kc, self._J0
         if material is not None:
-            coeffs, kc = material[:N_COEFFS], material[MAT_KC]
+            if self.params.network != "regular":  # the material vector has one law row
+                raise ValueError("derivatives along membrane parameters (fits) need "
+                                 "membrane.network = 'regular'")
+            coeffs, kc = np.tile(material[:N_COEFFS], (len(coeffs), 1)), material[MAT_KC]
             J0 = J0 + (material[MAT_J0] - self._material[MAT_J0])
         m = len(self.patches)
         energies = np.empty((m, 2))
@@ -437,7 +443,7 @@ class ShellModel:
         """Principal Cauchy membrane tensions (N/m, descending) per element: eigenvalues of
         sigma = F S F^T / alpha with S from eq. (32) (or the law of the parameters)."""
         E = self._strain(u)
-        S = np.array([in_plane_response(e, self._coeffs)[1] for e in E])
+        S = np.array([in_plane_response(e, c)[1] for e, c in zip(E, self._coeffs)])
         C = np.stack([1 + 2 * E[:, 0], E[:, 2], E[:, 2], 1 + 2 * E[:, 1]], axis=1).reshape(-1, 2, 2)
         Sm = np.stack([S[:, 0], S[:, 2], S[:, 2], S[:, 1]], axis=1).reshape(-1, 2, 2)
         # eigenvalues of F S F^T / alpha equal those of C S / alpha (similar matrices)

@@ -16,7 +16,8 @@ import scipy.sparse as sp
 
 from ..params import MembraneParameters
 from ..units import LENGTH_UNIT
-from .laws import in_plane_response, law_coefficients
+from . import network
+from .laws import in_plane_response
 from .newton import LinearConstraints
 from .model import ENERGY, FORCE, STIFFNESS, ShellTangent, cst_reference, cst_strain
 from .viscosity import strain_terms
@@ -49,7 +50,10 @@ class PlanarMembrane:
         self.triangles = np.asarray(triangles, dtype=np.int64)
         self._X = self.vertices / LENGTH_UNIT
         self._M, self._A0 = cst_reference(self._X, self.triangles)
-        self._coeffs = law_coefficients(MembraneParameters() if params is None else params)
+        params = MembraneParameters() if params is None else params
+        # each element's law coefficients (a random network's own, rbc_ngs.mechanics.network)
+        self._coeffs = network.element_coefficients(params, network.element_contour_lengths(
+            params, self.vertices, self.triangles))
         m, n = len(self.triangles), len(self.vertices)
         self._dofs = (3 * self.triangles[:, :, None] + np.arange(3)).reshape(m, 9)
         keys, self._map = np.unique(np.repeat(self._dofs, 9, axis=1).ravel() * 3 * n
@@ -61,7 +65,8 @@ class PlanarMembrane:
         """(positions, energies (m,), A0 S (m, 3), A0 D (m, 3, 3)) in internal units."""
         x = self._X + np.asarray(u, dtype=float).reshape(-1, 3) / LENGTH_UNIT
         w_scale = LENGTH_UNIT**2 / ENERGY
-        laws = [in_plane_response(E, self._coeffs) for E in cst_strain(x, self.triangles, self._M)]
+        laws = [in_plane_response(E, c)
+                for E, c in zip(cst_strain(x, self.triangles, self._M), self._coeffs)]
         A0 = self._A0 * w_scale
         return (x, A0 * np.array([w for w, _, _ in laws]),
                 A0[:, None] * np.array([S for _, S, _ in laws]),

@@ -365,7 +365,8 @@ def assemble_elements(x, patches, M, A0, J0, coeffs, w_scale, kc, pressure, orde
                       energies, curvature, fe, Ke):
     """Loop over all elements: energies (m, 2) [in-plane, bending], curvature J (m,), for order >= 1
     element forces fe (m, 18) and for order 2 stiffness Ke (m, 18, 18), each including the volume
-    term pressure * grad V_e / hess V_e."""
+    term pressure * grad V_e / hess V_e. `coeffs` (m, N_COEFFS): each element's law coefficients
+    (:func:`rbc_ngs.mechanics.network.element_coefficients`)."""
     m = patches.shape[0]
     chunks = min(m, 64)                # one arena per chunk of elements
     for c in numba.prange(chunks):
@@ -381,7 +382,7 @@ def assemble_elements(x, patches, M, A0, J0, coeffs, w_scale, kc, pressure, orde
             g[:] = 0.0
             H[:] = 0.0
             energies[e, 0], energies[e, 1], curvature[e] = element_energy(
-                xe, M[e], A0[e], J0[e], coeffs, w_scale, kc, ws, g, H)
+                xe, M[e], A0[e], J0[e], coeffs[e], w_scale, kc, ws, g, H)
             if order >= 1:
                 _add_volume(xe, pressure, g, H)
 

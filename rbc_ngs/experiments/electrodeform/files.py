@@ -307,12 +307,14 @@ def restore(out: Path, checkpoint: Checkpoint, problem: ElectroDeformation) -> N
 def write_vtk(out: Path, problem: ElectroDeformation, state: State, index: int) -> str:
     from ...io import (DISPLACEMENT, NODAL_LOAD, TRACTION, TRANSMEMBRANE_POTENTIAL,
                       write_surface_vtk)
+    from ...mechanics.network import cell_data
 
     name = f"membrane_{index:03d}.vtp"
     traction, jump = problem.vertex_fields()
     write_surface_vtk(out / name, problem.surface.vertices + state.u, problem.surface.triangles,
                       point_data={DISPLACEMENT: state.u, TRACTION: traction,
-                                  TRANSMEMBRANE_POTENTIAL: jump, NODAL_LOAD: state.load})
+                                  TRANSMEMBRANE_POTENTIAL: jump, NODAL_LOAD: state.load},
+                      cell_data=cell_data(problem.model.params, problem.model.contour_lengths))
     return name
 
 

@@ -47,6 +47,7 @@ def write_outputs(result: Result, out) -> None:
     against time). The tensions are the elastic ones (eq. 32)."""
     from ...io import (DISPLACEMENT, PRINCIPAL_STRETCHES, TENSION, write_csv, write_pvd,
                        write_surface_vtk)
+    from ...mechanics.network import cell_data
     from ...plot import plot_diameters_in_time, plot_fig7_diameters
 
     out = Path(out)
@@ -58,7 +59,8 @@ def write_outputs(result: Result, out) -> None:
         name = f"tweezers_{k:03d}.vtp"
         write_surface_vtk(out / name, X + state.u, tri, point_data={DISPLACEMENT: state.u},
                           cell_data={PRINCIPAL_STRETCHES: model.element_principal_stretches(state.u),
-                                     TENSION: model.element_tension(state.u)})
+                                     TENSION: model.element_tension(state.u),
+                                     **cell_data(model.params, model.contour_lengths)})
         entries.append((state.time if timed else
                         state.load_factor * result.data["inputs"]["force_max_N"], name))
     write_pvd(out / "tweezers.pvd", entries)

@@ -52,6 +52,9 @@ class Settings:
             put("maxh", checks.real("maxh", self.maxh, 0.0, diameter, low_open=True,
                                     high_open=True))
         checks.choice("symmetry", self.symmetry, SYMMETRIES)
+        if self.membrane.network == "random" and self.symmetry != "none":
+            raise ValueError("membrane.network = 'random' has no mirror symmetry: it needs "
+                             f"symmetry = 'none' (--symmetry none), got {self.symmetry!r}")
         put("residual_tol", checks.real("residual_tol", self.residual_tol, 0.0, 1.0,
                                         low_open=True, high_open=True))
 
