@@ -29,6 +29,7 @@ SCRIPTS = {
     "mechanics.shell_verification": ([], []),
     "mechanics.tweezers": ([], []),
     "mechanics.membrane_laws": (["--fresh"], []),
+    "mechanics.network_heterogeneity": ([], []),
     "coupled.auto_cost": ([], []),
     "coupled.coupling_compare": ([], []),
     "coupled.critical_path": ([], []),

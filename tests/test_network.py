@@ -101,7 +101,8 @@ def test_the_random_reference_is_stress_free_element_by_element(sphere):
     model = ShellModel(X, f, RANDOM)
     lengths = model.contour_lengths
     assert lengths.std() / lengths.mean() > 0.1          # the network is heterogeneous
-    coeffs = network.element_coefficients(RANDOM, lengths)
+    again, coeffs = network.element_coefficients(RANDOM, X, f)
+    assert np.array_equal(again, lengths)
     assert np.unique(coeffs, axis=0).shape[0] == len(f)  # one row per element
     w_scale = max(np.abs(in_plane_response(np.full(3, 0.01), c)[1]).max() for c in coeffs)
     for c in coeffs:

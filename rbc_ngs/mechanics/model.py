@@ -260,10 +260,8 @@ class ShellModel:
         """Reference CST data (fact i of shell.py, :func:`cst_reference`) and the material."""
         self._M, self._A0 = cst_reference(self._X, self.triangles)
         self._material = material_vector(self.params)
-        # L_max of every element (m): the network's (:mod:`rbc_ngs.mechanics.network`)
-        self.contour_lengths = network.element_contour_lengths(self.params, self.vertices,
-                                                               self.triangles)
-        self._coeffs = network.element_coefficients(self.params, self.contour_lengths)
+        self.contour_lengths, self._coeffs = network.element_coefficients(  # L_max (m), rows
+            self.params, self.vertices, self.triangles)
         self._w_scale = LENGTH_UNIT**2 / ENERGY          # J/m^2 -> aJ/um^2
         self._kc = self._material[MAT_KC]
 
@@ -293,10 +291,8 @@ class ShellModel:
         """Element loop; `material` (a material vector) replaces the model's own constants."""
         coeffs, kc, J0 = self._coeffs, self._kc, self._J0
         if material is not None:
-            if self.params.network != "regular":  # the material vector has one law row
-                raise ValueError("derivatives along membrane parameters (fits) need "
-                                 "membrane.network = 'regular'")
-            coeffs, kc = np.tile(material[:N_COEFFS], (len(coeffs), 1)), material[MAT_KC]
+            coeffs = network.repeated(self.params, material[:N_COEFFS], len(coeffs))
+            kc = material[MAT_KC]
             J0 = J0 + (material[MAT_J0] - self._material[MAT_J0])
         m = len(self.patches)
         energies = np.empty((m, 2))

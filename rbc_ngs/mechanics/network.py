@@ -42,6 +42,7 @@ import math
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.spatial import cKDTree
 
 from ..params import MembraneParameters
 from .laws import law_coefficients
@@ -73,8 +74,6 @@ def smoothing_kernel(centroids, normals, areas, length: float):
     """The normalised smoothing operator of the field (module docstring) as a sparse matrix
     (m, m): ``unit_field`` multiplies it with the weighted white noise √A ξ. Lengths in one
     unit (that of `length`)."""
-    from scipy.spatial import cKDTree
-
     tree = cKDTree(centroids)
     pairs = tree.sparse_distance_matrix(tree, CUTOFF * length, output_type="ndarray")
     i, j, r = pairs["i"], pairs["j"], pairs["v"]
@@ -116,15 +115,26 @@ def element_contour_lengths(params: MembraneParameters, vertices, triangles) -> 
     return contour_lengths(params, unit_field(kernel, areas, params.network_seed))
 
 
-def element_coefficients(params: MembraneParameters, lengths) -> np.ndarray:
-    """The coefficient array of every element, (m, N_COEFFS), of the contour lengths `lengths`
-    (m,) (:func:`element_contour_lengths`): the one row of
+def element_coefficients(params: MembraneParameters, vertices, triangles):
+    """(L_max (m,) in m, the coefficient array of every element (m, N_COEFFS)) of the network
+    of `params` on the reference mesh (:func:`element_contour_lengths`): the one row of
     :func:`~rbc_ngs.mechanics.laws.dispatch.law_coefficients` repeated for a regular network, a
     row per element homogenised with its own L_max (and C_q, eq. 33) for a random one."""
+    lengths = element_contour_lengths(params, vertices, triangles)
     if params.network == "regular":
-        return np.tile(law_coefficients(params), (len(lengths), 1))
-    return np.stack([law_coefficients(dataclasses.replace(params, contour_length=float(L)))
-                     for L in lengths])
+        return lengths, repeated(params, law_coefficients(params), len(lengths))
+    return lengths, np.stack([law_coefficients(dataclasses.replace(params, contour_length=float(L)))
+                              for L in lengths])
+
+
+def repeated(params: MembraneParameters, row, m: int) -> np.ndarray:
+    """The coefficient row `row` of one law for each of `m` elements (m, N_COEFFS); ValueError
+    for a random network, whose elements differ (derivatives along a membrane parameter, as a
+    fit takes them, are defined for one row)."""
+    if params.network != "regular":
+        raise ValueError("derivatives along membrane parameters (fits) need "
+                         "membrane.network = 'regular'")
+    return np.tile(row, (m, 1))
 
 
 def cell_data(params: MembraneParameters, lengths) -> dict:

@@ -52,8 +52,7 @@ class PlanarMembrane:
         self._M, self._A0 = cst_reference(self._X, self.triangles)
         params = MembraneParameters() if params is None else params
         # each element's law coefficients (a random network's own, rbc_ngs.mechanics.network)
-        self._coeffs = network.element_coefficients(params, network.element_contour_lengths(
-            params, self.vertices, self.triangles))
+        self._coeffs = network.element_coefficients(params, self.vertices, self.triangles)[1]
         m, n = len(self.triangles), len(self.vertices)
         self._dofs = (3 * self.triangles[:, :, None] + np.arange(3)).reshape(m, 9)
         keys, self._map = np.unique(np.repeat(self._dofs, 9, axis=1).ravel() * 3 * n
