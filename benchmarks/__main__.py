@@ -42,6 +42,7 @@ SCRIPTS = {
     "studies.study": (["--write"], ["--write"]),
     "studies.study_spectrum": (["--run"], []),
     "fits.eds_fit": (["--data", "--fit", "--simplified"], []),
+    "fits.eds_fit_sensitivities": (["--check", "--fit", "--workers", "2", "--repeat", "2"], []),
     "fits.eds_sample": ([], []),
     "fits.inverse": ([], []),
     "fits.inverse_coverage": ([], []),

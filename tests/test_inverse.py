@@ -319,12 +319,14 @@ def test_every_finite_difference_jacobian_adds_the_step_test():
     assert isinstance(ProductForward([1.0]), inverse.Forward)
     kinds = {cls: cls.jacobian_kind for cls in (inverse.TweezersForward, inverse.RecoveryForward,
                                                 inverse.ElectrodeformForward,
-                                                inverse.SingleShellForward)}
+                                                inverse.SingleShellForward,
+                                                inverse.CoupledSensitivityForward)}
     assert kinds == {inverse.TweezersForward: inverse.SENSITIVITIES,
                      inverse.RecoveryForward: inverse.FORWARD_DIFFERENCES,
                      inverse.ElectrodeformForward: inverse.FORWARD_DIFFERENCES,
-                     inverse.SingleShellForward: inverse.CENTRAL_DIFFERENCES}
-    assert [inverse.uses_step_test(cls) for cls in kinds] == [False, True, True, True]
+                     inverse.SingleShellForward: inverse.CENTRAL_DIFFERENCES,
+                     inverse.CoupledSensitivityForward: inverse.COUPLED_SENSITIVITIES}
+    assert [inverse.uses_step_test(cls) for cls in kinds] == [False, True, True, True, True]
     with pytest.raises(TypeError, match="jacobian_kind"):
         inverse.uses_step_test(object())
 

@@ -66,15 +66,16 @@ def frequencies() -> np.ndarray:
     return np.array(tomllib.loads(study.read_text())["grid"]["frequency"], dtype=float)
 
 
-def make_data() -> None:
-    """The noise-free spectrum by the fit's forward model at TRUTH, then the noisy CSV."""
-    from rbc_ngs import config, inverse
+def truth_runs(truth: dict, config: dict) -> list[dict]:
+    """The coupled run of each frequency at VOLTAGE (``to_dict``) with the fitted parameters at
+    `truth` (SI, by NAMES) in the experiment's configuration `config`, as the fit's forward
+    model (:class:`rbc_ngs.inverse.ElectrodeformForward`) runs them."""
+    from rbc_ngs import config as configuration, inverse
     from rbc_ngs.experiments import electrodeform
-    from rbc_ngs.io import write_json
 
     f = frequencies()
-    base = config.normalise(dict(CONFIG), "electrodeform")
-    settings = config.make_settings("electrodeform", base)
+    base = configuration.normalise(dict(config), "electrodeform")
+    settings = configuration.make_settings("electrodeform", base)
     zeros = np.zeros(f.size)
     layout = inverse.Measurement("electrodeform", np.full(f.size, VOLTAGE), f,
                                  {"axial": zeros, "transverse": zeros}, None,
@@ -82,9 +83,17 @@ def make_data() -> None:
     pars = inverse.make_parameters("electrodeform", NAMES, settings.membrane, settings.electrical)
     forward = inverse.ElectrodeformForward(layout, pars, settings.membrane, settings.electrical,
                                            base)
-    truth = np.array([p.to_fitted(TRUTH[p.name]) for p in pars])
+    x = np.array([p.to_fitted(truth[p.name]) for p in pars])
+    return [electrodeform.simulate(s, stops=v).to_dict() for s, v in forward.runs(x)]
+
+
+def make_data() -> None:
+    """The noise-free spectrum by the fit's forward model at TRUTH, then the noisy CSV."""
+    from rbc_ngs.io import write_json
+
+    f = frequencies()
     t0 = time.perf_counter()
-    runs = [electrodeform.simulate(s, stops=v).to_dict() for s, v in forward.runs(truth)]
+    runs = truth_runs(TRUTH, CONFIG)
     seconds = time.perf_counter() - t0
     reference = np.array(runs[0]["reference_diameters_m"][:2])
     exact = np.array([[next(s for s in r["steps"] if np.isclose(s["voltage_V"], VOLTAGE))[k]
@@ -283,7 +292,12 @@ def main(argv=None) -> None:
         run_simplified()
     text = report()
     print(text)
-    Outputs(__file__, args.out).page("eds_fit").write_text(text + "\n")
+    page = Outputs(__file__, args.out).page("eds_fit")
+    # the page's text before its first section is this report; the sections are other scripts'
+    # (eds_fit_sensitivities, eds_sample)
+    old = page.read_text().split("\n") if page.exists() else []
+    sections = next((i for i, line in enumerate(old) if line.startswith("## ")), len(old))
+    page.write_text("\n".join([text, "", *old[sections:]]).rstrip("\n") + "\n")
 
 
 if __name__ == "__main__":

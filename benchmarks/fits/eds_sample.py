@@ -13,9 +13,9 @@ columns of 0.05 µm).
 
 - Full run: the spectra by the full coupled model (coarse, ``coupling = newton``, ``steps = 2``,
   the cell's own radius; one coupled run per cell and frequency, as
-  :class:`rbc_ngs.inverse.ElectrodeformForward` runs them at the truth), the sample fitted by the
-  full model with the simplified analysis side by side (``--model full``). Hours: each full-model
-  cell fit costs what ``eds_fit.py --fit`` costs.
+  :class:`rbc_ngs.inverse.ElectrodeformForward` runs them at the truth; kept per cell in
+  ``spectra/``, made on ``--workers`` processes), the sample fitted by the full model with
+  ``--method sensitivities`` and the simplified analysis side by side (``--model full``).
 - ``--quick``: the spectra by the simplified analysis itself (the ellipsoid of each cell's size,
   the axial diameter) and fitted by it (``--model simplified``): the whole path of the sample —
   splitting, tasks on a LocalCluster of 2 workers, per-cell fits, the population estimates, the
@@ -41,7 +41,8 @@ import time
 import numpy as np
 
 from benchmarks.common import ROOT, Outputs, add_output_options, relative, write_results_section
-from benchmarks.fits.eds_fit import CLI_SETS, CONFIG, NOISE, NAMES, THICKNESS, VOLTAGE, frequencies
+from benchmarks.fits.eds_fit import (CLI_SETS, CONFIG, NOISE, NAMES, THICKNESS, VOLTAGE,
+                                     frequencies, truth_runs)
 
 #: Mean and SD (SI) of each drawn quantity; ε_mem is drawn and C = ε₀ ε_mem/d made of it.
 POPULATION = {"radius": (3.9e-6, 0.15e-6), "membrane_permittivity": (4.5, 0.5),
@@ -76,21 +77,9 @@ def simplified_spectrum(truth: dict, f) -> dict:
 
 
 def full_spectrum(truth: dict, f) -> dict:
-    """The full coupled model's axial and transverse diameters (m) at the frequencies `f`."""
-    from rbc_ngs import config, inverse
-    from rbc_ngs.experiments import electrodeform
-
-    base = config.normalise(dict(CONFIG, cell={"radius": truth["radius"]}), "electrodeform")
-    settings = config.make_settings("electrodeform", base)
-    zeros = np.zeros(f.size)
-    layout = inverse.Measurement("electrodeform", np.full(f.size, VOLTAGE), f,
-                                 {"axial": zeros, "transverse": zeros}, None,
-                                 {"axial": 0.0, "transverse": 0.0}, None, 1)
-    pars = inverse.make_parameters("electrodeform", NAMES, settings.membrane, settings.electrical)
-    forward = inverse.ElectrodeformForward(layout, pars, settings.membrane, settings.electrical,
-                                           base)
-    x = np.array([p.to_fitted(truth[p.name]) for p in pars])
-    runs = [electrodeform.simulate(s, stops=v).to_dict() for s, v in forward.runs(x)]
+    """The full coupled model's axial and transverse diameters (m) at the frequencies `f`
+    (those of :func:`~benchmarks.fits.eds_fit.frequencies`)."""
+    runs = truth_runs(truth, dict(CONFIG, cell={"radius": truth["radius"]}))
     steps = [next(s for s in r["steps"] if np.isclose(s["voltage_V"], VOLTAGE)) for r in runs]
     reference = runs[0]["reference_diameters_m"]
     return {"axial": np.array([s["axial_m"] for s in steps]),
@@ -98,17 +87,40 @@ def full_spectrum(truth: dict, f) -> dict:
             "reference": {"axial": reference[0], "transverse": reference[1]}}
 
 
-def write_sample(path, truths: list, quick: bool) -> None:
+def spectra(truths: list, quick: bool, folder, workers: int) -> list:
+    """Each cell's noise-free spectrum: the simplified model's, or the full model's kept in
+    `folder` (``spectra/<cell>.json``, made on `workers` processes; a stopped run resumes)."""
+    f = frequencies()
+    if quick:
+        return [simplified_spectrum(truth, f) for truth in truths]
+    from concurrent.futures import ProcessPoolExecutor
+
+    from rbc_ngs.io import write_json
+
+    paths = [folder / "spectra" / f"{t['cell']}.json" for t in truths]
+    todo = [k for k, p in enumerate(paths) if not p.exists()]
+    with ProcessPoolExecutor(workers) as pool:
+        for k, spectrum in zip(todo, pool.map(full_spectrum, [truths[k] for k in todo],
+                                              [f] * len(todo))):
+            write_json(paths[k], spectrum)
+            print(f"spectrum of {truths[k]['cell']} made", file=sys.stderr, flush=True)
+    out = []
+    for p in paths:
+        stored = json.loads(p.read_text())
+        out.append({k: np.asarray(v) if k != "reference" else v for k, v in stored.items()})
+    return out
+
+
+def write_sample(path, truths: list, quick: bool, made: list) -> None:
     """The sample CSV: per cell its reference row (2R measured with noise, or the model's own
-    reference diameters) and its spectrum, noisy."""
+    reference diameters) and its spectrum `made` (:func:`spectra`), noisy."""
     f = frequencies()
     rng = np.random.default_rng(SEED + 1)
     names = ["axial"] if quick else ["axial", "transverse"]
     header = ["cell", "frequency_Hz", "voltage_V"] + [c for n in names for c in
                                                       (f"{n}_um", f"{n}_err_um")]
     rows = []
-    for truth in truths:
-        spectrum = simplified_spectrum(truth, f) if quick else full_spectrum(truth, f)
+    for truth, spectrum in zip(truths, made):
         reference = spectrum.get("reference", {n: 2 * truth["radius"] for n in names})
         for fk, v, values in [(f[0], 0.0, {n: reference[n] for n in names})] + [
                 (fk, VOLTAGE, {n: spectrum[n][k] for n in names}) for k, fk in enumerate(f)]:
@@ -128,6 +140,8 @@ def fit_sample(data, out, quick: bool, workers: int = 2) -> tuple:
     command = [sys.executable, "-m", "rbc_ngs.cli", "fit", "electrodeform", "--data",
                relative(data), "--parameters", *NAMES, *CLI_SETS, "--workers", str(workers),
                "--model", "simplified" if quick else "full", "--out", relative(out)]
+    if not quick:   # the full model by warm starts and sensitivities (eds_fit_sensitivities)
+        command += ["--method", "sensitivities"]
     t0 = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT)
     seconds = time.perf_counter() - t0
@@ -200,7 +214,7 @@ def main(argv=None) -> None:
     truths = draw(args.cells)
     data = folder / "cells_data.csv"
     if not data.exists():
-        write_sample(data, truths, args.quick)
+        write_sample(data, truths, args.quick, spectra(truths, args.quick, folder, args.workers))
     seconds, stdout, noise = fit_sample(data, folder / "fit", args.quick, args.workers)
     print(stdout)
     result = {"cells": args.cells, "quick": args.quick, "workers": args.workers,

@@ -152,6 +152,17 @@ class MovingDomain:
             self.motion.rebase()
         self.timings["motion"] += time.perf_counter() - t0
 
+    def snapshot(self) -> tuple:
+        """The electric mesh as it is, for :meth:`revert`: the domain, its motion with the base
+        configuration, the membrane's vertices on it and its solver."""
+        return self.domain, self.motion, self.membrane, self.potential, self.motion.state()
+
+    def revert(self, snapshot: tuple) -> None:
+        """Return to the mesh of `snapshot` (:meth:`snapshot`), in its base configuration: what
+        follows is then what followed it (the moved mesh depends on the base it moved from)."""
+        self.domain, self.motion, self.membrane, self.potential, state = snapshot
+        self.motion.restore(state)
+
     def remesh(self, u) -> None:
         """Re-mesh the electric volume from the current deformed surfaces
         (:func:`~rbc_ngs.coupling.remeshing.remesh`); the membrane triangulation and its order-p

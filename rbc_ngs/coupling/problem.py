@@ -260,19 +260,41 @@ class ElectroDeformation:
                 f"{rates[1]:+.2f}, {rates[2]:+.2f} per unit nodal displacement, x/y/z share "
                 f"{share[0]:.2f}/{share[1]:.2f}/{share[2]:.2f}")
 
+    def electric_load(self, x, voltage: float, electric=None) -> np.ndarray:
+        """The electric load (n, 3) on Γ(x) at potential Ψ = `voltage`: the Maxwell nodal loads
+        (42), plus those of the membrane stress (5) of the same geometry with
+        ``electrostatic_tension``; `electric`: the (Maxwell, stress) of an electric solve already
+        made on Γ(x) (:meth:`~rbc_ngs.coupling.mesh.MovingDomain.loads`), else one is made."""
+        maxwell, tension = self.loads(x, voltage) if electric is None else electric
+        if tension is None:
+            return maxwell
+        return maxwell + tension_nodal_loads(self.surface.vertices + x, self.surface.triangles,
+                                             tension)
+
+    def set_parameters(self, membrane, electrical) -> None:
+        """Go on with the membrane and electrical parameters `membrane`, `electrical` (a fit's
+        next point, warm-started from this problem's converged states): the shell model made
+        anew on the same triangulation (if its parameters change) and the electric solver anew
+        on the current mesh; the domain and its motion stay where they are."""
+        from ..mechanics import ShellModel
+
+        self.settings = dataclasses.replace(self.settings, membrane=membrane,
+                                            electrical=electrical)
+        if membrane != self.model.params:
+            self.model = ShellModel(self.surface.vertices, self.surface.triangles, membrane)
+        self.electrical = electrical
+        self.electric.potential = self.electric.solver(self.domain)
+        self.electric.last = {}
+
     def map_derivative(self, voltage: float, mech: dict, mechanics=None):
         """derivative(x, g) -> (v ↦ G'(x) v = K(g)⁻¹ L(x) v, flat), for the map of :meth:`fixed_point_map`
         whose last evaluation (`mech`) was G(x) = g: L v the forward difference of the electric
         load (Maxwell, plus the nodal loads of the membrane stress (5) of the same geometry with
         ``electrostatic_tension``), K(g) the tangent of `mechanics` (default the shell's) at g."""
-        X = self.surface.vertices
         mechanics = self.model if mechanics is None else mechanics
 
         def load(x, electric=None):
-            maxwell, tension = self.loads(x, voltage) if electric is None else electric
-            if tension is None:
-                return maxwell
-            return maxwell + tension_nodal_loads(X + x, self.surface.triangles, tension)
+            return self.electric_load(x, voltage, electric)
 
         def derivative(x, g):
             t0 = time.perf_counter()

@@ -89,13 +89,14 @@ from __future__ import annotations
 from .. import __version__  # the version a kept forward run records (cache)
 from ..params import ElectricalParameters, MembraneParameters  # importable from here before
 from .cache import RunCache
-from .cli import CELL_SIZES, add_arguments, check_time_series, run_fit, size_cell
+from .cli import CELL_SIZES, METHODS, add_arguments, check_time_series, run_fit, size_cell
 from .data import DIAMETERS, EXPERIMENTS, LOAD_COLUMN, TIME_COLUMN, Measurement, read_data
-from .forward import (ANALYTIC, CENTRAL_DIFFERENCES, FORWARD_DIFFERENCES, INEXACT,
-                      JACOBIAN_KINDS, SENSITIVITIES, Forward, forward_differences,
-                      uses_step_test)
-from .forwards import (GRID_POINTS, ElectrodeformForward, RecoveryForward, SingleShellForward,
-                       TweezersForward, diameter_derivatives, equilibrium_sensitivities)
+from .forward import (ANALYTIC, CENTRAL_DIFFERENCES, COUPLED_SENSITIVITIES,
+                      FORWARD_DIFFERENCES, INEXACT, JACOBIAN_KINDS, SENSITIVITIES, Forward,
+                      forward_differences, uses_step_test)
+from .forwards import (GRID_POINTS, CoupledSensitivityForward, ElectrodeformForward,
+                       RecoveryForward, SingleShellForward, TweezersForward,
+                       diameter_derivatives, equilibrium_sensitivities)
 from .optimiser import (CRITERIA, PROFILE_POINTS, STEP_IN_SE, STEP_STATUS, TOLERANCES, Whitened,
                         check_observations, converged, fit)
 from .parameters import (VISCOSITIES, Parameter, apply_parameters, make_parameters,
@@ -109,10 +110,12 @@ from .statistics import RANK_RTOL
 run = run_from_arguments
 
 __all__ = [
-    "ANALYTIC", "CELL_COLUMN", "CELL_SIZES", "CENTRAL_DIFFERENCES", "CRITERIA", "DIAMETERS", "EXPERIMENTS",
+    "ANALYTIC", "CELL_COLUMN", "CELL_SIZES", "CENTRAL_DIFFERENCES", "COUPLED_SENSITIVITIES",
+    "CRITERIA", "DIAMETERS", "EXPERIMENTS",
     "FORWARD_DIFFERENCES", "GRID_POINTS", "INEXACT", "JACOBIAN_KINDS", "LOAD_COLUMN",
-    "MEMBRANE_THICKNESS", "PROFILE_POINTS", "RANK_RTOL", "SENSITIVITIES", "STEP_IN_SE",
-    "STEP_STATUS", "TIME_COLUMN", "TOLERANCES", "VISCOSITIES", "ElectrodeformForward",
+    "MEMBRANE_THICKNESS", "METHODS", "PROFILE_POINTS", "RANK_RTOL", "SENSITIVITIES", "STEP_IN_SE",
+    "STEP_STATUS", "TIME_COLUMN", "TOLERANCES", "VISCOSITIES", "CoupledSensitivityForward",
+    "ElectrodeformForward",
     "FitResult", "Forward", "Measurement", "Parameter", "RecoveryForward", "RunCache",
     "SingleShellForward", "TweezersForward", "Whitened", "_permittivity_report", "add_arguments",
     "apply_parameters", "check_observations", "check_time_series", "converged",

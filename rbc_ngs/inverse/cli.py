@@ -12,6 +12,7 @@ from .. import config as configuration
 from ..canonical import plain
 from ..params import ElectricalParameters
 from .data import EXPERIMENTS, TIME_COLUMN, Measurement, read_data
+from .forwards.coupled_sensitivities import CoupledSensitivityForward
 from .forwards.electrodeform import ElectrodeformForward
 from .forwards.recovery import RecoveryForward
 from .forwards.tweezers import TweezersForward
@@ -22,6 +23,13 @@ from .report import FitResult, write_outputs
 #: The models a sample of cells is fitted with (``--model``; :mod:`rbc_ngs.inverse.sample`).
 MODELS = ("full", "simplified")
 
+
+#: How an electrodeform fit evaluates its model and Jacobian (``--method``): ``differences``, a
+#: coupled run from 0 V per frequency and forward differences of n_params more
+#: (:class:`~rbc_ngs.inverse.forwards.electrodeform.ElectrodeformForward`, the default, cached),
+#: or ``sensitivities``, warm starts and the implicit function theorem
+#: (:class:`~rbc_ngs.inverse.forwards.coupled_sensitivities.CoupledSensitivityForward`).
+METHODS = ("differences", "sensitivities")
 
 #: Where an electrodeform fit's model cell gets its size (``--cell-size``): ``config``, the
 #: configuration's (default: Table 2's R = 3.91 µm), or ``measured``, the zero-field diameters'
@@ -55,14 +63,21 @@ def size_cell(measurement: Measurement, base: dict, cell_size: str) -> str:
 
 def run_fit(experiment: str, data, parameters, *, bounds: dict | None = None,
             config: dict | None = None, client=None, profile: bool = True, cache=None,
-            progress: bool = False, cell_size: str = "config") -> FitResult:
+            progress: bool = False, cell_size: str = "config",
+            method: str = "differences") -> FitResult:
     """Fit `parameters` (names) of `experiment` to the CSV `data`. `config`: the experiment's
     configuration (:mod:`rbc_ngs.config`; ``force_max`` defaults to the largest measured force);
     `client`, `cache`, `progress`: the electrodeform forward runs' dask.distributed client, cache
     folder and progress lines
     (:class:`~rbc_ngs.inverse.forwards.electrodeform.ElectrodeformForward`); `cell_size`: where
     an electrodeform model cell's size comes from (:func:`size_cell`; the result's
-    ``cell_size``). n ≤ k is refused before any forward run."""
+    ``cell_size``); `method`: how its model and Jacobian are evaluated (:data:`METHODS`; with
+    ``sensitivities`` the result's ``forward_counts``). n ≤ k is refused before any forward run."""
+    if method not in METHODS:
+        raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method == "sensitivities" and (experiment != "electrodeform" or cache is not None):
+        raise ValueError("--method sensitivities: an electrodeform fit's, without --cache (its "
+                         "warm-started runs depend on the states they start from)")
     measurement = read_data(data, experiment)
     base = configuration.normalise(dict(config or {}), experiment)
     if experiment == "tweezers" and not measurement.timed:
@@ -77,11 +92,16 @@ def run_fit(experiment: str, data, parameters, *, bounds: dict | None = None,
         forward = RecoveryForward(measurement, pars, settings)
     elif experiment == "tweezers":
         forward = TweezersForward(measurement, pars, settings)
+    elif method == "sensitivities":
+        forward = CoupledSensitivityForward(measurement, pars, settings.membrane, electrical,
+                                            base, client, progress=progress)
     else:
         forward = ElectrodeformForward(measurement, pars, settings.membrane, electrical, base,
                                        client, cache=cache, progress=progress)
     result = fit(forward, measurement, pars, profile=profile)
     extra = {} if size is None else {"cell_size": size_record(settings.cell, size)}
+    if method == "sensitivities":
+        extra["forward_counts"] = forward.counts()
     return FitResult(result.data | extra | {"inputs": plain({
         "data": str(data), "parameters": list(parameters), "bounds": bounds or {},
         "config": base})})
@@ -148,6 +168,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--cache", metavar="DIR",
                         help="electrodeform: keep every forward run in DIR and reuse the ones "
                              "there (a stopped fit run again with the same DIR resumes)")
+    parser.add_argument("--method", choices=METHODS,
+                        help="electrodeform: a coupled run from 0 V per frequency and forward "
+                             "differences (differences, the default; cached) or warm starts "
+                             "and the implicit function theorem (sensitivities; minutes "
+                             "instead of hours, not cached)")
     parser.add_argument("--cell-size", choices=CELL_SIZES,
                         help="electrodeform: the model cell's size from the configuration "
                              "(config; default for one cell) or from the cell's zero-field "
@@ -170,9 +195,11 @@ def fit_config(args) -> tuple:
     config = configuration.layered(args.experiment, file=getattr(args, "config", None),
                                    flags=flags, sets=getattr(args, "set", None) or ())
     workers, cache = getattr(args, "workers", None), getattr(args, "cache", None)
-    if args.experiment != "electrodeform" and (workers is not None or cache is not None or
-                                               getattr(args, "cell_size", None) is not None):
-        raise ValueError("--workers, --cache and --cell-size are options of electrodeform fits")
+    if args.experiment != "electrodeform" and (
+            workers is not None or cache is not None or
+            getattr(args, "cell_size", None) is not None or getattr(args, "method", None)):
+        raise ValueError("--workers, --cache, --method and --cell-size are options of "
+                         "electrodeform fits")
     if workers is not None and workers < 1:
         raise ValueError(f"--workers must be ≥ 1, not {workers}")
     return config, workers
@@ -191,7 +218,7 @@ def run_from_arguments(args) -> dict:
                              "'cell' column)")
     options = dict(bounds=parse_bounds(getattr(args, "bounds", None)), config=config,
                    cache=cache, progress=True, cell_size=getattr(args, "cell_size", None) or
-                   "config")
+                   "config", method=getattr(args, "method", None) or "differences")
     with contextlib.ExitStack() as stack:
         if workers is not None and workers > 1:
             from distributed import Client

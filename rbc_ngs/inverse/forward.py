@@ -22,15 +22,21 @@ ANALYTIC = "analytic"
 #: Differences of predictions: one more evaluation per parameter (forward) or two (central).
 FORWARD_DIFFERENCES = "forward differences"
 CENTRAL_DIFFERENCES = "central differences"
+#: The implicit function theorem at coupled equilibria converged to the coupling tolerance, the
+#: load stiffness by differences (:mod:`rbc_ngs.coupling.sensitivity`): the predictions carry the
+#: coupling's error as the coupled runs of the differences do.
+COUPLED_SENSITIVITIES = "coupled sensitivities"
 #: The values a forward's ``jacobian_kind`` may take.
-JACOBIAN_KINDS = (SENSITIVITIES, ANALYTIC, FORWARD_DIFFERENCES, CENTRAL_DIFFERENCES)
+JACOBIAN_KINDS = (SENSITIVITIES, ANALYTIC, FORWARD_DIFFERENCES, CENTRAL_DIFFERENCES,
+                  COUPLED_SENSITIVITIES)
 #: The inexact kinds: a finite-difference Jacobian carries the truncation error of its step and,
 #: divided by the step, the error of the predictions (solver tolerances of a coupled or
 #: time-dependent run, round-off of a closed form), so the Gauss–Newton iterates approach the
 #: optimum only linearly and the relative tolerances (1e-10) may take many iterations more or
-#: never be met. Every such Jacobian adds the step test
+#: never be met; so may they where the predictions themselves carry the coupling tolerance (the
+#: coupled sensitivities: χ² fluctuates at the solvers' level). Every such Jacobian adds the step test
 #: (:data:`~rbc_ngs.inverse.optimiser.STEP_IN_SE`).
-INEXACT = (FORWARD_DIFFERENCES, CENTRAL_DIFFERENCES)
+INEXACT = (FORWARD_DIFFERENCES, CENTRAL_DIFFERENCES, COUPLED_SENSITIVITIES)
 
 
 @runtime_checkable

@@ -19,7 +19,8 @@ voltage_V = 0, and its spectrum), every cell fitted as one Dask task (:func:`run
   completes; a run again with the same DIR skips every cell whose JSON has the same identity
   (its rows, parameters, bounds and configuration) and reruns failed ones; the full model's
   coupled runs are kept in ``DIR/caches/<cell>/`` (:class:`~rbc_ngs.inverse.cache.RunCache`),
-  so an interrupted cell replays the runs it had made.
+  so an interrupted cell replays the runs it had made (not with ``--method sensitivities``,
+  whose warm-started runs are not kept: an interrupted cell starts again).
 - **The cell's own size** (:func:`~rbc_ngs.inverse.cli.size_cell`): ``--cell-size measured``
   by default for a sample, each model cell of radius half its mean zero-field diameter;
   ``--set cell.radius=…`` fixes one size for all.
@@ -118,10 +119,11 @@ def _folder(out: Path, model: str, models) -> Path:
 
 
 def prepare(path, out, parameters, *, bounds=None, config=None, models=("full", "simplified"),
-            cell_size: str = "measured") -> list:
+            cell_size: str = "measured", method: str = "differences") -> list:
     """The task of every cell and model (a dict: ``cell``, ``safe``, ``model``, ``data`` (its
-    CSV, written), ``parameters``, ``bounds``, ``config``, ``cell_size``, ``cache``,
-    ``identity``, ``json``), every cell checked first (module docstring)."""
+    CSV, written), ``parameters``, ``bounds``, ``config``, ``cell_size``, ``method``, ``cache``,
+    ``identity``, ``json``), every cell checked first (module docstring). `method`: the full
+    model's (:data:`~rbc_ngs.inverse.cli.METHODS`; ``sensitivities`` keeps no run cache)."""
     out = Path(out)
     base = configuration.normalise(dict(config or {}), "electrodeform")
     settings = configuration.make_settings("electrodeform", base)
@@ -148,10 +150,13 @@ def prepare(path, out, parameters, *, bounds=None, config=None, models=("full", 
             folder = _folder(out, model, models)
             task = {"cell": cell, "safe": safe, "model": model, "data": str(data),
                     "parameters": list(parameters), "bounds": dict(bounds or {}),
-                    "config": base, "cell_size": cell_size,
-                    "cache": str(out / "caches" / safe) if model == "full" else None}
-            task["identity"] = identity(__version__, plain({k: task[k] for k in (
-                "model", "parameters", "bounds", "config", "cell_size")}), text)
+                    "config": base, "cell_size": cell_size, "method": method,
+                    "cache": (str(out / "caches" / safe)
+                              if model == "full" and method == "differences" else None)}
+            # the method is part of a fit's identity once it is not the first one there was
+            keys = ("model", "parameters", "bounds", "config", "cell_size") + (
+                ("method",) if method != "differences" and model == "full" else ())
+            task["identity"] = identity(__version__, plain({k: task[k] for k in keys}), text)
             task["json"] = str(folder / "cells" / f"{safe}.json")
             tasks.append(task)
     return tasks
@@ -167,7 +172,8 @@ def fit_cell(experiment: str, task: dict) -> dict:
     if task["model"] == "full":
         result = run_fit(experiment, task["data"], task["parameters"], bounds=task["bounds"],
                          config=task["config"], cache=task["cache"], profile=False,
-                         cell_size=task["cell_size"]).to_dict()
+                         cell_size=task["cell_size"],
+                         method=task["method"]).to_dict()
     else:
         base = configuration.normalise(task["config"], experiment)
         source = size_cell(read_data(task["data"], experiment), base, task["cell_size"])
@@ -241,12 +247,13 @@ def _collect(client, tasks, records: dict, progress: bool) -> None:
 def run_sample(path, parameters, *, out, bounds=None, config=None, model: str = "full",
                cell_size: str = "measured", client=None, workers: int | None = None,
                scheduler: str | None = None, progress: bool = False,
-               figures: bool = True) -> dict:
+               figures: bool = True, method: str = "differences") -> dict:
     """Fit every cell of the sample CSV `path` (module docstring) and estimate the population:
     the outputs in `out`; returns the sample's result (``kind`` ``"sample"``, per model its
     ``population`` and ``cells`` table, the counts and the wall time). `model`: ``full`` (with
     the simplified analysis side by side) or ``simplified``; `client`, `scheduler`, `workers`:
-    where the tasks run (:func:`_client`); `figures`: False writes the tables and JSON only."""
+    where the tasks run (:func:`_client`); `figures`: False writes the tables and JSON only;
+    `method`: the full model's (:func:`prepare`)."""
     from .population import from_fits
 
     if model not in MODELS:
@@ -255,7 +262,7 @@ def run_sample(path, parameters, *, out, bounds=None, config=None, model: str = 
     models = MODELS if model == "full" else ("simplified",)
     out = Path(out)
     tasks = prepare(path, out, parameters, bounds=bounds, config=config, models=models,
-                    cell_size=cell_size)
+                    cell_size=cell_size, method=method)
     records = {}
     for i, task in enumerate(tasks):
         result = _finished(task)
@@ -393,7 +400,8 @@ def run_from_arguments(args) -> dict:
                       model=getattr(args, "model", None) or "full",
                       cell_size=getattr(args, "cell_size", None) or "measured",
                       workers=workers, scheduler=getattr(args, "scheduler", None),
-                      progress=getattr(args, "progress", True))
+                      progress=getattr(args, "progress", True),
+                      method=getattr(args, "method", None) or "differences")
 
 
 def summary(result: dict) -> str:

@@ -33,7 +33,7 @@ def diameter_derivatives(x, du, axes) -> np.ndarray:
     return np.einsum("dak,ak->da", du[:, kmax, :] - du[:, kmin, :], axes)   # (n_dir, n_axes)
 
 
-def _material_directions(parameters, fitted, membrane, electrical, step=1e-5):
+def material_directions(parameters, fitted, membrane, electrical, step=1e-5):
     """dz/dϑ_j (n_par, N_MATERIAL), ϑ the fitted variables, by central differences of the closed-form
     material constants (:func:`~rbc_ngs.mechanics.model.material_vector`)."""
     from ...mechanics.model import material_vector
@@ -113,7 +113,7 @@ class TweezersForward(LastPoint):
         """d(observations)/dϑ (n_obs, n_par) by sensitivities at the converged states of the load
         path at `fitted` (that of the last :meth:`predict`, else a new one)."""
         fitted, (_, solution, states, _) = self._at(fitted)
-        dz = _material_directions(self.parameters, fitted, self.membrane, self.electrical)
+        dz = material_directions(self.parameters, fitted, self.membrane, self.electrical)
         X = self.surface.vertices
         J = np.empty((len(states), len(self.which), len(self.parameters)))
         for row, state in enumerate(states):
