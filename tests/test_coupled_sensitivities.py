@@ -65,6 +65,7 @@ def frequency_model():
     return model, pars, theta, observe, settings
 
 
+@pytest.mark.slow
 def test_sensitivities_match_central_differences_of_the_coupled_equilibrium(frequency_model):
     """d(axial, transverse)/dϑ by the implicit function theorem on the coupled residual against
     central differences of warm-started coupled solves (each converged to δ = 1e-6, step 5e-2

@@ -16,10 +16,10 @@ by a minimal-residual Krylov solve that shares its space between the parameters
 (:func:`recycled_solves`, to :data:`KRYLOV_TOLERANCE`; L's action the forward difference of the
 load map, :func:`rbc_ngs.coupling.newton.load_derivative`, one electric solve per iteration). ∂q_int/∂t is the shell model's derivative along the material direction
 dz/dt (:meth:`rbc_ngs.mechanics.model.ShellModel.internal_force_derivative`); ∂q_e/∂t of an
-electrical parameter is the central difference of the electric load at the fixed geometry Γ(u),
-two electric solves with the parameters at t ± h (the load is smooth in them; the solves, CG to
-1e-8, leave an error ~1e-8/h against a truncation error ~h²: h = :data:`ELECTRIC_STEP` in the
-fitted variable). Where K − L is close to singular (a critical point of the path) du/dt grows
+electrical parameter is the forward difference of the electric load at the fixed geometry Γ(u),
+one electric solve with the parameters at t + h (the load is smooth in them; the solves, CG to
+1e-8, leave an error ~1e-8/h against a truncation error ~h: h = :data:`ELECTRIC_STEP` in the
+fitted variable, both ~1e-3 of the derivative at most, the accuracy of L's action). Where K − L is close to singular (a critical point of the path) du/dt grows
 without bound and the Krylov solve needs more iterations: its relative residual is returned.
 """
 from __future__ import annotations
@@ -30,42 +30,39 @@ import numpy as np
 
 from . import newton
 
-#: The relative residual of a sensitivity solve: below the load derivative's own error (~1e-3 of
-#: L), so that the Krylov solve adds nothing measurable; a fit's Gauss–Newton steps and standard
-#: errors need far less.
-KRYLOV_TOLERANCE = 1e-4
+#: The relative residual of a sensitivity solve: that of the load derivative's own error (~1e-3
+#: of L); a fit's Gauss–Newton steps and standard errors need far less.
+KRYLOV_TOLERANCE = 1e-3
 MAX_KRYLOV = 40           # new Krylov directions (electric solves) per parameter
-ELECTRIC_STEP = 1e-3      # step h of the central difference of the electric load (module docstring)
+ELECTRIC_STEP = 1e-3      # step h of the difference of the electric load (module docstring)
 
 
 @dataclasses.dataclass(frozen=True)
 class Direction:
     """A path t of the parameters through the current ones: `material`, dz/dt of the shell
     model's material vector (:func:`rbc_ngs.mechanics.model.material_vector`; None: the
-    membrane does not change), `electrical`, the electrical parameters at t = ±h
-    (:class:`~rbc_ngs.params.ElectricalParameters` pair for h = `step`; None: they do not
-    change)."""
+    membrane does not change), `electrical`, the electrical parameters at t = h
+    (:class:`~rbc_ngs.params.ElectricalParameters` for h = `step`; None: they do not change)."""
 
     material: np.ndarray | None = None
-    electrical: tuple | None = None
+    electrical: object | None = None
     step: float = ELECTRIC_STEP
 
 
-def electric_load_derivative(problem, u, voltage: float, pair, step: float) -> np.ndarray:
+def electric_load_derivative(problem, u, voltage: float, q, electrical,
+                             step: float) -> np.ndarray:
     """∂q_e/∂t (n, 3) at the fixed geometry Γ(u) of `problem`
-    (:class:`~rbc_ngs.coupling.problem.ElectroDeformation`): the central difference of its
-    electric load with the electrical parameters `pair` = (those at t + h, at t − h), h = `step`.
+    (:class:`~rbc_ngs.coupling.problem.ElectroDeformation`): the forward difference of its
+    electric load, `q` at t, with the electrical parameters `electrical` at t + h, h = `step`.
     The problem's own solver and last solve are kept."""
     kept = problem.electrical, problem.electric.potential, problem.electric.last
-    loads = []
     try:
-        for electrical in pair:
-            problem.electrical = electrical
-            problem.electric.potential = problem.electric.solver(problem.domain)
-            loads.append(problem.electric_load(u, voltage))
+        problem.electrical = electrical
+        problem.electric.potential = problem.electric.solver(problem.domain)
+        shifted = problem.electric_load(u, voltage)
     finally:
         problem.electrical, problem.electric.potential, problem.electric.last = kept
-    return (loads[0] - loads[1]) / (2.0 * step)
+    return (shifted - q) / step
 
 
 def recycled_solves(apply, rhs, *, rtol: float = KRYLOV_TOLERANCE,
@@ -125,8 +122,8 @@ def equilibrium_sensitivities(problem, u, voltage: float, directions) -> tuple[n
         if direction.material is not None:
             force = force - problem.model.internal_force_derivative(u, direction.material)
         if direction.electrical is not None:
-            force = force + electric_load_derivative(problem, u, voltage, direction.electrical,
-                                                     direction.step)
+            force = force + electric_load_derivative(problem, u, voltage, q,
+                                                     direction.electrical, direction.step)
         rhs.append(solve(force.ravel()))
     du, residuals = recycled_solves(coupled_tangent, rhs)
     return np.array([d.reshape(X.shape) for d in du]), residuals

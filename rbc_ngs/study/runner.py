@@ -53,8 +53,10 @@ def local_cluster(workers, threads_per_worker):
     environ.update({name: threads for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                                                "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")})
     with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+        # the scheduler's HTTP server on a free port: the default 8787 of another cluster on the
+        # machine made distributed warn on stderr (library noise in a fit's output)
         return LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                            dashboard_address=None)
+                            dashboard_address=":0")
 
 
 def run(study, client=None, *, out=None, workers: int | None = None, threads_per_worker: int = 1,

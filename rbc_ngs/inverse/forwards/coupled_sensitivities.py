@@ -39,20 +39,23 @@ def directions(parameters, fitted, membrane, electrical) -> list:
     """The :class:`~rbc_ngs.coupling.sensitivity.Direction` of each fitted variable ϑ_j at
     `fitted`: dz/dϑ_j of the shell's material vector
     (:func:`~rbc_ngs.inverse.forwards.tweezers.material_directions`) and the electrical
-    parameters at ϑ ± h e_j (h = :data:`~rbc_ngs.coupling.sensitivity.ELECTRIC_STEP`), each None
+    parameters at ϑ + h e_j (h = :data:`~rbc_ngs.coupling.sensitivity.ELECTRIC_STEP`), each None
     where ϑ_j does not change them; `membrane`, `electrical`: the parameters the fitted values
     are substituted into (:func:`~rbc_ngs.inverse.parameters.apply_parameters`)."""
     from ...coupling.sensitivity import ELECTRIC_STEP, Direction
 
     fitted = np.asarray(fitted, dtype=float)
     dz = material_directions(parameters, fitted, membrane, electrical)
-    out = []
+
+    def electrical_at(x):
+        values = [p.from_fitted(v) for p, v in zip(parameters, x)]
+        return apply_parameters(parameters, values, membrane, electrical)[1]
+
+    here, out = electrical_at(fitted), []
     for j, unit in enumerate(np.eye(fitted.size)):
-        pair = tuple(apply_parameters(parameters, [p.from_fitted(v) for p, v in zip(
-            parameters, fitted + sign * ELECTRIC_STEP * unit)], membrane, electrical)[1]
-            for sign in (1.0, -1.0))
+        shifted = electrical_at(fitted + ELECTRIC_STEP * unit)
         out.append(Direction(dz[j] if np.any(dz[j]) else None,
-                             None if pair[0] == pair[1] else pair))
+                             None if shifted == here else shifted))
     return out
 
 
