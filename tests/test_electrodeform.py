@@ -546,3 +546,42 @@ def test_stops_on_step_and_outputs_of_the_entry_style():
         result.to_dict()["reference_diameters_m"][0]
     with pytest.raises(ValueError, match="stops"):
         simulate(Settings(**TINY), stops=[2.0])
+
+
+@pytest.mark.slow  # 28 s (a tiny run's mesh, one step and the end state's G)
+def test_a_path_following_that_reaches_voltage_max_is_the_runs_result(tmp_path, monkeypatch):
+    """When the steps fail and the path-following reaches Ψ_max, its end state is the run's
+    result (critical.end_state: the map G evaluated once more there), the record saying that
+    the continuation reached it; a resume of that folder has no step left. Stand-ins: the
+    second step fails, and the path is one state at Ψ_max."""
+    from types import SimpleNamespace
+
+    from rbc_ngs.coupling.arclength import Path, PathState
+    from rbc_ngs.experiments.electrodeform import critical, simulation
+
+    solve = simulation._Run.step
+
+    def step(run, current, voltage):
+        if voltage > 0.25:
+            raise coupling.FixedPointError("stand-in: no fixed point")
+        return solve(run, current, voltage)
+
+    def analyse(problem, state, voltage_max, out):
+        system = SimpleNamespace(seed=state, size=problem.cell_size, lam_ref=voltage_max ** 2)
+        u = state.u.ravel() / system.size
+        path = Path([PathState(u, 1.0, np.zeros(u.size + 1), 0.1)], [])
+        return "stand-in finding", {"kind": None}, critical.end_state(problem, system, path)
+
+    monkeypatch.setattr(simulation._Run, "step", step)
+    monkeypatch.setattr(critical, "analyse", analyse)
+    settings = Settings(**dict(TINY, coupling="newton", max_splits=0))
+    result = run(settings, out=tmp_path)
+    first, last = result["steps"]
+    assert first["coupling_used"] == "newton" and last["coupling_used"] == "continuation"
+    assert last["voltage_V"] == 1.0 and last["half_force_x_N"] > 5 * first["half_force_x_N"] > 0
+    assert result["path_following"] == "stand-in finding"
+    assert result["critical_point"] == {"kind": None}
+    assert (tmp_path / "electrodeform.csv").read_text().count("\n") == 3  # header, two steps
+    monkeypatch.setattr(simulation._Run, "step", lambda *a: pytest.fail("a step was solved"))
+    resumed = run(settings, out=tmp_path, resume=True)
+    assert np.array_equal(_table(resumed["steps"]), _table(result["steps"]))

@@ -1,6 +1,7 @@
 """The coupled tangent of the continuation (rbc_ngs.coupling.stability) from an Arnoldi run of
 the preconditioned tangent I − K⁻¹L: dense checks of its pieces."""
 import numpy as np
+import pytest
 
 from rbc_ngs.coupling.stability import arnoldi, projected_tangent
 
@@ -44,7 +45,8 @@ def test_a_failed_runs_path_following_is_reported_in_one_sentence(monkeypatch):
     monkeypatch.setattr(stability, "follow", lambda *a, **k: (found["path"], system))
     problem = SimpleNamespace(describe_mode=lambda u, mode: "a polar mode")
     state = SimpleNamespace(voltage=1.4)
-    sentence, numbers = critical.analyse(problem, state, 2.0, None)
+    sentence, numbers, end = critical.analyse(problem, state, 2.0, None)
+    assert end is None  # the path did not reach Ψ_max
     assert sentence.startswith("path-following from Ψ = 1.4 V: a limit point at Ψ = 1.6 V")
     assert "between" not in sentence and "1.4142 and 1.6733 V" in sentence
     assert "0 → 1" in sentence and "-1e-09 N/m" in sentence and "a polar mode" in sentence
@@ -52,5 +54,79 @@ def test_a_failed_runs_path_following_is_reported_in_one_sentence(monkeypatch):
                              "1.549 V)")
     assert numbers["voltage_V"] == 1.6 and numbers["inertia"] == [0, 1]
     found["path"] = arclength.Path(states, [])
-    sentence, numbers = critical.analyse(problem, state, 2.0, None)
+    sentence, numbers, _ = critical.analyse(problem, state, 2.0, None)
     assert "does not change up to Ψ = 1.549 V" in sentence and numbers["kind"] is None
+
+
+
+class CoupledStandIn:
+    """In place of rbc_ngs.coupling.stability.CoupledPath: the pitchfork of test_arclength
+    (u₁(1 − λ − u₂/2) + u₁³ = 0, u₂ = λ², a bifurcation at λ_c = √3 − 1) and u₃ = λ, dense,
+    its accepted states the seeds (as the coupled path's shell equilibria are)."""
+
+    size = 1.0
+
+    def __init__(self, problem, state, lam_ref):
+        from rbc_ngs.coupling.arclength import System
+
+        self.lam_ref, self.seed, self.dense = lam_ref, state, System()
+        self.dense.residual = lambda u, lam: np.array(
+            [u[0] * (1 - lam - 0.5 * u[1]) + u[0] ** 3, u[1] - lam ** 2, u[2] - lam])
+        self.dense.jacobian = lambda u, lam: np.array(
+            [[1 - lam - 0.5 * u[1] + 3 * u[0] ** 2, -0.5 * u[0], 0.0], [0.0, 1.0, 0.0],
+             [0.0, 0.0, 1.0]])
+        self.dense.parameter_derivative = lambda u, lam: np.array([-u[0], -2 * lam, -1.0])
+
+    def __getattr__(self, name):
+        return getattr(self.dense, name)
+
+    def accept(self, u, lam):
+        from rbc_ngs.coupling.problem import State
+
+        self.seed = State(float(np.sqrt(lam * self.lam_ref)), np.reshape(u, (1, 3)),
+                          np.zeros((1, 3)))
+
+
+def test_a_stopped_and_resumed_path_following_takes_the_same_path(monkeypatch, tmp_path):
+    """A run's path-following checkpointed at every state (critical.PATH_CHECKPOINT: tangent,
+    step length, branch, seed, critical points so far) and interrupted after the bifurcation
+    continues, on the run's resume, the same path: the same states bit for bit, the same
+    critical point, the same end at Ψ_max."""
+    from types import SimpleNamespace
+
+    from rbc_ngs.coupling import stability
+    from rbc_ngs.coupling.problem import State
+    from rbc_ngs.experiments.electrodeform import critical
+
+    monkeypatch.setattr(stability, "CoupledPath", CoupledStandIn)
+    monkeypatch.setattr(stability, "write_mode", lambda *a: None)
+    monkeypatch.setattr(critical, "end_state", lambda problem, system, path: path.states[-1])
+    problem = SimpleNamespace(describe_mode=lambda u, mode: "the mode",
+                              _prepare_mesh=lambda u: None)
+    start = State(0.2, np.array([[0.0, 0.04, 0.04]]), np.zeros((1, 3)))
+    written, real = [], critical.write_path
+
+    def write(out, first, state, seed, found):
+        real(out, first, state, seed, found)
+        written.append((state, len(found)))
+        if out.name == "stopped" and len(written) == 9:
+            raise KeyboardInterrupt  # a kill after the checkpoint of the 9th state
+
+    monkeypatch.setattr(critical, "write_path", write)
+    whole = critical.analyse(problem, start, 1.0, tmp_path)
+    states = [s for s, _ in written]
+    assert whole[1]["kind"] == "bifurcation" and whole[2].lam == 1.0
+    assert abs(whole[1]["voltage_V"] ** 2 - (3 ** 0.5 - 1)) < 1e-4
+    assert written[8][1] == 1 and states[8].branch == 1  # the 9th state is past the switch
+    (tmp_path / "stopped").mkdir()
+    written.clear()
+    with pytest.raises(KeyboardInterrupt):
+        critical.analyse(problem, start, 1.0, tmp_path / "stopped")
+    written.clear()
+    resumed = critical.analyse(problem, start, 1.0, tmp_path / "stopped")
+    assert "resumed at" in resumed[0] and resumed[1] == whole[1]
+    assert len(states) >= 12 and [s for s, _ in written] == states[9:]  # 3 or more resumed
+    assert resumed[2] == whole[2]
+    # a checkpoint from another converged step is not this path's
+    other = State(0.3, start.u, start.load)
+    assert critical.read_path(tmp_path / "stopped", other) is None

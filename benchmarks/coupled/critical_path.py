@@ -105,7 +105,7 @@ def main(argv=None) -> None:
         try:
             path, system = stability.follow(problem, last, args.voltage_max, step=args.step,
                                             max_steps=args.max_path,
-                                            on_state=lambda s: states.append(s.to_json()))
+                                            on_state=lambda s, seed: states.append(s.to_json()))
             stopped = None
         except Exception as exc:  # the path's own failure is a result, recorded
             path, stopped = None, f"{type(exc).__name__}: {' '.join(str(exc).split())}"

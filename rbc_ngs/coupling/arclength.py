@@ -30,7 +30,8 @@ leave det J's sign, so they are reported as such with the bracket only.
 
 A continuation is resumable: :class:`PathState` (point, tangent, step length, branch, count,
 test value) is a plain dataclass that round-trips through JSON, and :func:`follow` from it
-takes the same path.
+takes the same path; the critical points found before it round-trip too
+(:meth:`Critical.to_dict`) and are handed back to :func:`follow` (`critical`).
 """
 from __future__ import annotations
 
@@ -159,6 +160,25 @@ class Critical:
     branch: int
     tangent: np.ndarray
 
+    def to_dict(self) -> dict:
+        """The JSON-ready form (arrays as lists, the eigenvalue as [re, im])."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out.update(u=np.asarray(self.u, dtype=float).tolist(),
+                   mode=np.asarray(self.mode, dtype=float).tolist(),
+                   tangent=np.asarray(self.tangent, dtype=float).tolist(),
+                   eigenvalue=[self.eigenvalue.real, self.eigenvalue.imag],
+                   bracket=list(self.bracket), counts=list(self.counts))
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Critical":
+        """The inverse of :meth:`to_dict`."""
+        re, im = data["eigenvalue"]
+        return cls(str(data["kind"]), float(data["lam"]), np.array(data["u"], dtype=float),
+                   complex(re, im), np.array(data["mode"], dtype=float), tuple(data["bracket"]),
+                   tuple(data["counts"]), int(data["branch"]),
+                   np.array(data["tangent"], dtype=float))
+
 
 @dataclasses.dataclass
 class Path:
@@ -235,16 +255,19 @@ def _advance(system, state: PathState, sigma: float, options: dict) -> PathState
 def follow(system: System, state: PathState, *, lam_stop: float | None = None,
            max_steps: int = 100, max_step: float | None = None, min_step: float = 1e-8,
            tol: float = 1e-10, max_iterations: int = 8, switch: bool = False,
-           locate_tol: float = 1e-12, on_state: Callable | None = None) -> Path:
+           locate_tol: float = 1e-12, on_state: Callable | None = None,
+           critical: list | None = None) -> Path:
     """Follow the path from `state` for up to `max_steps` converged states, or until λ passes
     `lam_stop` (then the last state is the one at λ = lam_stop exactly), monitoring the
     stability (module docstring). With `switch`, at the first bifurcation the path continues
     on the crossing branch (along +φ). `on_state(state)` after each converged state (a
-    :class:`PathState`, e.g. to checkpoint it). Raises :class:`ContinuationError` when the
+    :class:`PathState`, e.g. to checkpoint it). `critical`: the list of the critical points
+    found before `state` (a resumed path's); it is the Path's own list, so the caller sees each
+    new one when its state is passed to `on_state`. Raises :class:`ContinuationError` when the
     corrector fails at `min_step`."""
     options = dict(tol=tol, max_iterations=max_iterations,
                    max_step=state.step if max_step is None else max_step)
-    path = Path([state], [])
+    path = Path([state], [] if critical is None else critical)
     if state.count is None:
         state.test = system.test(np.array(state.u), state.lam)
         state.count = system.inertia(np.array(state.u), state.lam)

@@ -311,8 +311,9 @@ def record(problem: ElectroDeformation, state: State, changes: list, iterations:
     """The reported numbers of `problem`'s converged step (Fig. 10 and the acceptance quantities);
     `stability` (:class:`rbc_ngs.coupling.newton.Stability`, Newton only): the eigenvalue of the
     preconditioned coupled tangent of smallest real part, ``coupled_stability``;
-    `coupling_used`: the solve that converged (``"fixed-point"`` or ``"newton"``, None for an
-    unloaded step)."""
+    `coupling_used`: the solve that converged (``"fixed-point"`` or ``"newton"``,
+    ``"continuation"`` for the end state of a run's path-following, None for an unloaded
+    step)."""
     x = problem.surface.vertices + state.u
     axial, transverse, polar = diameters(x, np.eye(3)[problem.domain.field_axis],
                                          problem.polar_axis)

@@ -162,21 +162,29 @@ MIN_STEP = 1e-4
 
 
 def follow(problem, state, voltage_stop: float, *, step: float = 0.05, max_steps: int = 40,
-           switch: bool = True, resume=None, on_state=None):
+           switch: bool = True, resume=None, critical=None, on_state=None):
     """Pseudo-arclength continuation (:func:`rbc_ngs.coupling.arclength.follow`) of the coupled
     equilibrium of `problem` from its converged `state` (Ψ > 0) towards Ψ = `voltage_stop`
-    (λ scaled by its square), switching at a bifurcation with `switch`; `resume`: a
-    :class:`~rbc_ngs.coupling.arclength.PathState` to continue from (the same path);
-    `on_state(path_state)` after each converged state. Returns (Path, the CoupledPath)."""
+    (λ scaled by its square), switching at a bifurcation with `switch`. `resume`: a
+    :class:`~rbc_ngs.coupling.arclength.PathState` to continue from (the same path), `state`
+    then the shell equilibrium accepted there (the seed of its shell solves; the electric mesh
+    is moved to it first), `critical` the critical points found before it (the list the path
+    appends to). `on_state(path_state, seed)` after each converged state, `seed` its accepted
+    equilibrium (a :class:`~rbc_ngs.coupling.problem.State`): what a resume needs. Returns
+    (Path, the CoupledPath)."""
     from . import arclength
 
     lam_ref = float(voltage_stop) ** 2
     system = CoupledPath(problem, state, lam_ref)
+    if resume is not None:
+        problem._prepare_mesh(state.u)
     first = resume or arclength.start(system, state.u.ravel() / system.size,
                                       state.voltage ** 2 / lam_ref, step)
     path = arclength.follow(system, first, lam_stop=1.0, max_steps=max_steps, max_step=4 * step,
                             min_step=MIN_STEP, max_iterations=6, switch=switch,
-                            locate_tol=1e-4, on_state=on_state)
+                            locate_tol=1e-4, critical=critical,
+                            on_state=None if on_state is None else
+                            (lambda s: on_state(s, system.seed)))
     return path, system
 
 

@@ -116,6 +116,8 @@ def summary(result: dict) -> str:
                      f"{len(negative)} of {len(result['steps'])} steps): the shell under the frozen "
                      "loads or the coupled equilibrium is past a critical point "
                      "(benchmarks/coupled/eds_stability.py tells which)")
+    if "path_following" in result:  # the last step was reached by the path-following
+        lines.append(result["path_following"])
     t = result["wall_times_s"]
     lines.append(f"wall time {t['total']:.1f} s: mesh {t['mesh']:.1f}, electric "
                  f"{t['electric']:.1f}, mechanics {t['mechanics']:.1f}, mesh motion "

@@ -6,31 +6,116 @@ point or a bifurcation) with its voltage, eigenvalue and mode (``critical_mode.v
 run's folder), and the state beyond it where the path reaches one; or that the inertia did not
 change (the step's solve lost the path, the cell did not lose its stability); or where the
 continuation itself stopped. Complex pairs of eigenvalues (flutter) are not located.
+
+Where the path reaches ``voltage_max`` its end state is the run's result (:func:`end_state`,
+its record's ``coupling_used`` ``"continuation"``). With a folder, every converged state of the
+path is checkpointed (:data:`PATH_CHECKPOINT`: its
+:class:`~rbc_ngs.coupling.arclength.PathState` — point, tangent, step length, branch, count —,
+the shell equilibrium accepted there and the critical points found so far), and a resumed run
+whose failed step fails again continues that path from it (:func:`read_path`) instead of
+starting anew: the same path as the uninterrupted run's.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 #: Path states the continuation takes at most after a failed step.
 MAX_PATH_STATES = 20
+#: The path-following's checkpoint in the run's folder.
+PATH_CHECKPOINT = "path_state.json"
 
 
-def analyse(problem, state, voltage_max: float, out: Path | None) -> tuple[str, dict]:
-    """(the sentence, its numbers) of the continuation from the converged `state` of
-    `problem` towards `voltage_max` (module docstring)."""
+def write_path(out: Path, start, path_state, seed, critical: list) -> None:
+    """The checkpoint of the path from the converged step `start` (a
+    :class:`~rbc_ngs.coupling.problem.State`) at its converged `path_state`, `seed` the shell
+    equilibrium accepted there, `critical` the critical points found so far."""
+    import dataclasses
+
+    from ...io import write_json
+
+    write_json(Path(out) / PATH_CHECKPOINT, {
+        "from_V": start.voltage, "state": dataclasses.asdict(path_state),
+        "seed": {"voltage_V": seed.voltage, "u_m": seed.u, "load_N": seed.load},
+        "critical": [c.to_dict() for c in critical]})
+
+
+def read_path(out: Path | None, start):
+    """(PathState, seed State, critical points) of the folder's path checkpoint if it continues
+    from the converged step `start` (the same potential), else None (no folder, no checkpoint,
+    or one of an earlier failure that a later step got past)."""
+    import json
+
+    from ...coupling.arclength import Critical, PathState
+    from ...coupling.problem import State
+
+    path = None if out is None else Path(out) / PATH_CHECKPOINT
+    if path is None or not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        if data["from_V"] != start.voltage:
+            return None
+        s = data["seed"]
+        seed = State(float(s["voltage_V"]), np.array(s["u_m"], dtype=float),
+                     np.array(s["load_N"], dtype=float))
+        return (PathState(**data["state"]), seed,
+                [Critical.from_dict(c) for c in data["critical"]])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"--resume: {path} cannot be read ({type(exc).__name__}: {exc}); "
+                         "remove it to start the path-following anew") from None
+
+
+def end_state(problem, system, path):
+    """The converged State at the end of `path` (at Ψ_max), the result of the run: the map G of
+    Fig. 4 evaluated once more there (its electric solve gives the reported fields), its record
+    that of a step reached by continuation (``coupling_used`` ``"continuation"``, the path's
+    converged states as its coupled iterations)."""
+    from ...coupling import stability
+    from ...coupling.problem import State, record
+
+    last = path.states[-1]
+    voltage = stability.voltage(system, last.lam)
+    G, mech = problem.fixed_point_map(system.seed, voltage)
+    u = G(np.reshape(last.u, (-1, 3)) * system.size)
+    new = State(voltage, u, mech["load"])
+    problem.electric.report_fields()
+    new.record = record(problem, new, changes=[], iterations=len(path.states) - 1,
+                        newton_iterations=mech["newton"], coupling_used="continuation")
+    return new
+
+
+def analyse(problem, state, voltage_max: float, out: Path | None) -> tuple[str, dict, object]:
+    """(the sentence, its numbers, the end State at `voltage_max` or None) of the continuation
+    from the converged `state` of `problem` towards `voltage_max` (module docstring)."""
     from ...coupling import stability
     from ...coupling.arclength import ContinuationError
 
-    start = f"path-following from Ψ = {state.voltage:.4g} V"
+    resumed = read_path(out, state)
+    seed, resume, critical = (state, None, []) if resumed is None else (
+        resumed[1], resumed[0], resumed[2])
+    start = f"path-following from Ψ = {state.voltage:.4g} V" + (
+        "" if resumed is None else f" (resumed at Ψ = {voltage_max * resume.lam ** 0.5:.4g} V)")
+    checkpoint = None if out is None else (
+        lambda s, accepted: write_path(out, state, s, accepted, critical))
     try:
-        path, system = stability.follow(problem, state, voltage_max,
-                                        max_steps=MAX_PATH_STATES)
+        path, system = stability.follow(problem, seed, voltage_max, max_steps=MAX_PATH_STATES,
+                                        resume=resume, critical=critical, on_state=checkpoint)
     except (ContinuationError, ArithmeticError, RuntimeError, ValueError) as exc:
         # (StepFailure is an ArithmeticError; a failed inner solve ends the path there)
         stopped = getattr(exc, "state", None)
         reached = state.voltage if stopped is None else voltage_max * max(stopped.lam, 0.0) ** 0.5
         return (f"{start}: no critical point bracketed before it stopped at Ψ = {reached:.4g} V "
-                f"({exc})", {"kind": None, "reached_V": reached})
+                f"({exc})", {"kind": None, "reached_V": reached}, None)
+    end = end_state(problem, system, path) if path.states[-1].lam == 1.0 else None
+    return (*_finding(problem, system, path, start, out), end)
+
+
+def _finding(problem, system, path, start: str, out: Path | None) -> tuple[str, dict]:
+    """The sentence and numbers of a `path` that ended without an error."""
+    from ...coupling import stability
+
     last = stability.voltage(system, path.states[-1].lam)
     if not path.critical:
         return (f"{start}: the inertia of K − L does not change up to Ψ = {last:.4g} V "

@@ -50,6 +50,7 @@ ELECTRIC_FILES = r"electrodeform_electric_\d{3,}\.npz"
 SOLVER_CONTROLS = ("acceleration", "coupling", "max_iterations", "max_splits", "locate_critical")
 #: Every file a run writes to its folder (`overwrite` removes these and nothing else).
 OUTPUT_FILES = re.compile(r"(state\.json(\.tmp)?|electrodeform\.(csv|pvd)|fig10\.png"
+                          r"|path_state\.json(\.tmp)?|critical_mode\.vtu"
                           r"|membrane_\d{3,}\.vtp|electric_mesh_\d{3,}\.vol"
                           r"|electrodeform_state\.json(\.tmp)?|" + TIME_STATES.pattern
                           + "|" + ELECTRIC_FILES + r"(\.tmp\.npz)?)\Z")

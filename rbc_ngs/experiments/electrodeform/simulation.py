@@ -184,7 +184,9 @@ def _simulate_steps(settings: Settings, stops, on_step, out, progress: bool, res
     try:
         with tqdm(total=len(voltages), initial=done, desc="potential steps",
                   disable=not progress) as run.bar:
-            coupling.continuation(run.step, run.state, voltages[done:],
+            # (a run that reached Ψ_max by the path-following has no step left)
+            coupling.continuation(run.step, run.state,
+                                  [v for v in voltages[done:] if v > run.state.voltage],
                                   max_splits=settings.max_splits, on_step=run.converged,
                                   failures=failures)
     except failures as exc:
@@ -193,7 +195,12 @@ def _simulate_steps(settings: Settings, stops, on_step, out, progress: bool, res
                 and not settings.electrostatic_tension:
             from .critical import analyse
 
-            note, numbers = analyse(run.problem, run.state, settings.voltage_max, out)
+            note, numbers, end = analyse(run.problem, run.state, settings.voltage_max, out)
+            if end is not None:  # the path reached Ψ_max: its end state is the result
+                run.converged(end, True)
+                result = run.finish()
+                result.data.update(critical_point=numbers, path_following=note)
+                return result
         partial = run.finish()
         if note is not None and partial is not None:
             partial.data["critical_point"] = numbers
