@@ -38,6 +38,7 @@ SCRIPTS = {
     "coupled.electrodeform_symmetry": ([], []),
     "coupled.electrodeform_tension": ([], []),
     "coupled.load_derivative_step": ([], []),
+    "coupled.stability_map": ([], []),
     "studies.eds_spectra": (["--run"], []),
     "studies.study": (["--write"], ["--write"]),
     "studies.study_spectrum": (["--run"], []),
