@@ -165,7 +165,7 @@ def table(records) -> list:
                          f"{c['inertia'][0]} → {c['inertia'][1]} | "
                          f"{c['eigenvalue_N_per_m']:.3g} | {seconds} |")
         else:
-            lines.append(f"{head} none up to {r['reached_V']:.3g} V | — | > "
+            lines.append(f"{head} none bracketed up to {r['reached_V']:.3g} V | — | ≥ "
                          f"{r['reached_V'] / r['gap_m'] / 1e3:.4g} | — | "
                          f"{r.get('end_inertia', '—')} | — | {seconds} |")
     return lines
