@@ -24,9 +24,10 @@ def figure() -> Figure:
             ax.errorbar([f], [c["voltage_V"] * kv], yerr=[[c["voltage_V"] * kv - low],
                                                           [high - c["voltage_V"] * kv]],
                         fmt="o", color="C3", capsize=3)
-        else:  # hollow: a count of the steps' end point that the continuation did not confirm
-            ax.plot([f], [r["reached_V"] * kv], "^", color="C2", ms=8,
-                    mfc="none" if r.get("end_inertia") else "C2")
+        else:  # hollow: the steps' end point counted ≥ 1, the path's states 0 (up to its end)
+            doubt = bool(r.get("end_inertia"))
+            ax.plot([f], [r["path_end_V" if doubt else "reached_V"] * kv], "^", color="C2",
+                    ms=8, mfc="none" if doubt else "C2")
         cap = r["voltage_max_V"] * kv
     ax.fill_between([90, 310], 0, cap, color="C2", alpha=0.08)
     ax.axhline(ASSAY_FIELD_KV_M, color="k", lw=1, ls="--")
@@ -35,11 +36,11 @@ def figure() -> Figure:
     ax.text(95, cap * 0.95, f"cap of the map: {cap:g} kV/m", fontsize=7, va="top")
     ax.plot([], [], "^", color="C2", label="no critical point bracketed up to here (lower bound)")
     ax.plot([], [], "^", color="C2", mfc="none",
-            label="same; the steps' end point counted 1, the path's states 0")
+            label="the path's last state counted 0; the steps' 5 V end point ≥ 1")
     ax.plot([], [], "o", color="C3", label="critical point (bracket)")
     ax.set(xlabel="frequency (kHz)", ylabel="critical field Ψ_c / gap (kV/m)", xlim=(90, 310),
            ylim=(0, cap * 1.15), title="usable window (coarse, σ_medium = 0.05 S/m)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="center right")
+    ax.legend(fontsize=7, loc="lower right", bbox_to_anchor=(1.0, 0.18))
     fig.tight_layout()
     return fig
