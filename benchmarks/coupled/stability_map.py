@@ -164,9 +164,10 @@ def table(records) -> list:
                          f"{c['bracket_V'][0]:.4g}–{c['bracket_V'][1]:.4g} | "
                          f"{c['inertia'][0]} → {c['inertia'][1]} | "
                          f"{c['eigenvalue_N_per_m']:.3g} | {seconds} |")
-        else:
-            lines.append(f"{head} none bracketed up to {r['reached_V']:.3g} V | — | ≥ "
-                         f"{r['reached_V'] / r['gap_m'] / 1e3:.4g} | — | "
+        else:  # where the steps' end counted ≥ 1, the bound is the continuation's last state
+            top = r["path_end_V"] if r.get("end_inertia") else r["reached_V"]
+            lines.append(f"{head} none bracketed up to {top:.3g} V | — | ≥ "
+                         f"{top / r['gap_m'] / 1e3:.4g} | — | "
                          f"{r.get('end_inertia', '—')} | — | {seconds} |")
     return lines
 
