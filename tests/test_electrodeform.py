@@ -585,3 +585,17 @@ def test_a_path_following_that_reaches_voltage_max_is_the_runs_result(tmp_path, 
     monkeypatch.setattr(simulation._Run, "step", lambda *a: pytest.fail("a step was solved"))
     resumed = run(settings, out=tmp_path, resume=True)
     assert np.array_equal(_table(resumed["steps"]), _table(result["steps"]))
+
+
+def test_a_run_stopped_by_its_time_limit_says_that_no_critical_point_was_looked_for():
+    """A time limit (a study's --timeout) stops a run inside a step: not a failed step (no
+    split, no path-following), and its message says so, where it stopped and what was kept."""
+    from rbc_ngs import timelimit
+
+    with timelimit.limit(0.0), pytest.raises(timelimit.TimeLimitExceeded) as info:
+        simulate(Settings(**TINY))
+    message = str(info.value)
+    assert message.startswith("the time limit of 0 s was reached (")
+    assert "in the step to Ψ = 0.25 V; no critical point was looked for" in message
+    assert message.endswith("stopped before the first step converged")
+    assert info.value.solution is None

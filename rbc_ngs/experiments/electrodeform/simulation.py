@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ... import coupling
+from ...timelimit import TimeLimitExceeded
 from ...geometry import diameters
 from ...mechanics.dynamics import TimeState
 from ...coupling.problem import ElectroDeformation, State
@@ -205,6 +206,14 @@ def _simulate_steps(settings: Settings, stops, on_step, out, progress: bool, res
         if note is not None and partial is not None:
             partial.data["critical_point"] = numbers
         error = _failed(exc, settings, run.attempt, voltages, run.steps, out, note)
+        error.solution = partial
+        raise error from exc
+    except TimeLimitExceeded as exc:  # not a step's failure: no split, no path-following
+        partial = run.finish()
+        error = TimeLimitExceeded(
+            f"{exc}, in the step to Ψ = {run.attempt.get('voltage', 0.0):.4g} V; no critical "
+            "point was looked for (the path-following starts where a step fails after its "
+            "splits); " + run.interruption(len(voltages)).replace("interrupted", "stopped", 1))
         error.solution = partial
         raise error from exc
     except KeyboardInterrupt as exc:
