@@ -546,3 +546,56 @@ def test_stops_on_step_and_outputs_of_the_entry_style():
         result.to_dict()["reference_diameters_m"][0]
     with pytest.raises(ValueError, match="stops"):
         simulate(Settings(**TINY), stops=[2.0])
+
+
+@pytest.mark.slow  # 28 s (a tiny run's mesh, one step and the end state's G)
+def test_a_path_following_that_reaches_voltage_max_is_the_runs_result(tmp_path, monkeypatch):
+    """When the steps fail and the path-following reaches Ψ_max, its end state is the run's
+    result (critical.end_state: the map G evaluated once more there), the record saying that
+    the continuation reached it; a resume of that folder has no step left. Stand-ins: the
+    second step fails, and the path is one state at Ψ_max."""
+    from types import SimpleNamespace
+
+    from rbc_ngs.coupling.arclength import Path, PathState
+    from rbc_ngs.experiments.electrodeform import critical, simulation
+
+    solve = simulation._Run.step
+
+    def step(run, current, voltage):
+        if voltage > 0.25:
+            raise coupling.FixedPointError("stand-in: no fixed point")
+        return solve(run, current, voltage)
+
+    def analyse(problem, state, voltage_max, out):
+        system = SimpleNamespace(seed=state, size=problem.cell_size, lam_ref=voltage_max ** 2)
+        u = state.u.ravel() / system.size
+        path = Path([PathState(u, 1.0, np.zeros(u.size + 1), 0.1)], [])
+        return "stand-in finding", {"kind": None}, critical.end_state(problem, system, path)
+
+    monkeypatch.setattr(simulation._Run, "step", step)
+    monkeypatch.setattr(critical, "analyse", analyse)
+    settings = Settings(**dict(TINY, coupling="newton", max_splits=0))
+    result = run(settings, out=tmp_path)
+    first, last = result["steps"]
+    assert first["coupling_used"] == "newton" and last["coupling_used"] == "continuation"
+    assert last["voltage_V"] == 1.0 and last["half_force_x_N"] > 5 * first["half_force_x_N"] > 0
+    assert result["path_following"] == "stand-in finding"
+    assert result["critical_point"] == {"kind": None}
+    assert (tmp_path / "electrodeform.csv").read_text().count("\n") == 3  # header, two steps
+    monkeypatch.setattr(simulation._Run, "step", lambda *a: pytest.fail("a step was solved"))
+    resumed = run(settings, out=tmp_path, resume=True)
+    assert np.array_equal(_table(resumed["steps"]), _table(result["steps"]))
+
+
+def test_a_run_stopped_by_its_time_limit_says_that_no_critical_point_was_looked_for():
+    """A time limit (a study's --timeout) stops a run inside a step: not a failed step (no
+    split, no path-following), and its message says so, where it stopped and what was kept."""
+    from rbc_ngs import timelimit
+
+    with timelimit.limit(0.0), pytest.raises(timelimit.TimeLimitExceeded) as info:
+        simulate(Settings(**TINY))
+    message = str(info.value)
+    assert message.startswith("the time limit of 0 s was reached (")
+    assert "in the step to Ψ = 0.25 V; no critical point was looked for" in message
+    assert message.endswith("stopped before the first step converged")
+    assert info.value.solution is None

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ... import coupling
+from ...timelimit import TimeLimitExceeded
 from ...geometry import diameters
 from ...mechanics.dynamics import TimeState
 from ...coupling.problem import ElectroDeformation, State
@@ -184,7 +185,9 @@ def _simulate_steps(settings: Settings, stops, on_step, out, progress: bool, res
     try:
         with tqdm(total=len(voltages), initial=done, desc="potential steps",
                   disable=not progress) as run.bar:
-            coupling.continuation(run.step, run.state, voltages[done:],
+            # (a run that reached Ψ_max by the path-following has no step left)
+            coupling.continuation(run.step, run.state,
+                                  [v for v in voltages[done:] if v > run.state.voltage],
                                   max_splits=settings.max_splits, on_step=run.converged,
                                   failures=failures)
     except failures as exc:
@@ -193,11 +196,24 @@ def _simulate_steps(settings: Settings, stops, on_step, out, progress: bool, res
                 and not settings.electrostatic_tension:
             from .critical import analyse
 
-            note, numbers = analyse(run.problem, run.state, settings.voltage_max, out)
+            note, numbers, end = analyse(run.problem, run.state, settings.voltage_max, out)
+            if end is not None:  # the path reached Ψ_max: its end state is the result
+                run.converged(end, True)
+                result = run.finish()
+                result.data.update(critical_point=numbers, path_following=note)
+                return result
         partial = run.finish()
         if note is not None and partial is not None:
             partial.data["critical_point"] = numbers
         error = _failed(exc, settings, run.attempt, voltages, run.steps, out, note)
+        error.solution = partial
+        raise error from exc
+    except TimeLimitExceeded as exc:  # not a step's failure: no split, no path-following
+        partial = run.finish()
+        error = TimeLimitExceeded(
+            f"{exc}, in the step to Ψ = {run.attempt.get('voltage', 0.0):.4g} V; no critical "
+            "point was looked for (the path-following starts where a step fails after its "
+            "splits); " + run.interruption(len(voltages)).replace("interrupted", "stopped", 1))
         error.solution = partial
         raise error from exc
     except KeyboardInterrupt as exc:
