@@ -155,7 +155,8 @@ EXPERIMENTS = {e.name: e for e in (
         (_out("half_force_x_N", "N", "half-cell force, x"),
          _out("half_force_norm_N", "N", "half-cell force, norm"),
          _out("applied_half_force_x_N", "N", "applied half-cell load, x"),
-         _out("half_force_vector_N", "N", "half-cell force", vector=True)) + _DIAMETERS
+         _out("half_force_vector_N", "N", "half-cell force", vector=True),
+         _out("nucleus_half_force_x_N", "N", "half-envelope force, x")) + _DIAMETERS
         + (_out("axial_stretch", "1", "axial stretch"),
            _out("deformation_index", "1", "deformation index"),
            _out("area_change", "1", "area change"),

@@ -34,7 +34,8 @@ class MovingDomain:
     its electric solve and the membrane loads of that solve (:meth:`loads`).
 
     Attributes: `surface` (the shared membrane triangulation, the shell's reference), `membrane`
-    (its vertices in the current mesh), `curvature` (the membrane's order-p geometry, carried onto
+    (its vertices in the current mesh), `curvature` (the order-p geometry of the membrane and of a
+    nucleus's envelope, :func:`~rbc_ngs.geometry.curvature.interface_curvatures`, carried onto
     remeshed meshes), `motion` (:class:`~rbc_ngs.coupling.motion.MeshMotion`), `potential` (the
     electric solver of the current mesh, ``solver(domain)``), `remeshed` (the last remesh:
     {"displacement": u, "file": its .vol once saved}, or None) and `rebase_quality` (None: the
@@ -47,15 +48,15 @@ class MovingDomain:
 
     def __init__(self, domain, solver, *, maxh: float, tension: bool, timings: dict,
                  counts: dict):
-        from ..geometry import membrane_curvature, membrane_surface
+        from ..geometry import interface_curvatures, membrane_surface
 
         self.domain, self.solver, self.maxh = domain, solver, maxh
         self.timings, self.counts = timings, counts
         self.potential = solver(domain)
         self.surface = membrane_surface(domain.mesh)   # the shell's reference
         self.membrane = self.surface                   # its vertices in the current mesh
-        # the membrane's order-p geometry, carried onto remeshed (straight) meshes
-        self.curvature = membrane_curvature(domain.mesh, self.surface.vertex_numbers, domain.order)
+        # the interfaces' order-p geometry, carried onto remeshed (straight) meshes
+        self.curvature = interface_curvatures(domain.mesh, domain.order)
         self.motion = MeshMotion(domain.mesh, self.surface.vertex_numbers,
                                  curvature=domain.curvature)
         self.remeshed = None
@@ -104,13 +105,23 @@ class MovingDomain:
         return load, tension
 
     def report_fields(self) -> None:
-        """Half-cell resultant of the last electric solve: reported per converged step, not
-        needed by the iteration."""
+        """Half-cell resultant of the last electric solve (and, in a nucleated cell, the
+        half-envelope's, on the same rule): reported per converged step, not needed by the
+        iteration."""
+        from ngsolve import TaskManager
+
+        from ..electric import MembraneFields, half_cell_force
+
         t0 = time.perf_counter()
         sample = self.last["sample"]
         self.last["half_force"] = sample.half_cell_force(self.domain)
         self.last["applied_half_force"] = sample.nodal_loads(
             self.membrane, self.domain.positive_faces).sum(axis=0)[self.domain.field_axis]
+        if self.domain.has_nucleus:
+            envelope = MembraneFields(self.last["fields"].solution, interface="envelope")
+            with TaskManager():
+                self.last["nucleus_half_force"] = half_cell_force(
+                    envelope.traction(), self.domain, self.load_order, "envelope")
         self.timings["post"] += time.perf_counter() - t0
 
     def vertex_fields(self) -> tuple[np.ndarray, np.ndarray]:
@@ -177,9 +188,9 @@ class MovingDomain:
         """Continue on a remeshed electric mesh saved as netgen ``.vol`` (resume)."""
         from ngsolve import Mesh
 
-        from ..geometry import curve_membrane, membrane_surface
+        from ..geometry import curve_interfaces
 
         mesh = Mesh(str(path))
-        curvature = curve_membrane(mesh, membrane_surface(mesh).vertex_numbers, self.curvature)
+        curvature = curve_interfaces(mesh, self.curvature)
         self._use(dataclasses.replace(self.domain, mesh=mesh, curvature=curvature), u)
         self.remeshed["file"] = Path(path).name

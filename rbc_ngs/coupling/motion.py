@@ -5,7 +5,8 @@ mesh (:func:`rbc_ngs.geometry.membrane_surface`), and the electric domain follow
 The membrane displacement is extended into the electric volume as an order-1 vector H1
 field (Dirichlet data: the membrane displacement, zero on the outer boundary — on a symmetry plane
 of the one-eighth model only the normal component, so that its vertices slip in the plane) and
-applied with ``mesh.SetDeformation``. The electric mesh is curved to order p (by ``Curve``, or, for a
+applied with ``mesh.SetDeformation``; a nucleus translates with the cell's centre
+(:func:`centre_displacement`). The electric mesh is curved to order p (by ``Curve``, or, for a
 mesh without CAD geometry — mirrored or remeshed — by an order-p deformation of its straight
 elements, :func:`rbc_ngs.geometry.curve_membrane`, to which the extension is added): the deformed
 membrane is the reference (curved) surface plus the piecewise linear interpolant of the vertex
@@ -26,6 +27,21 @@ import numpy as np
 from ..units import LENGTH_UNIT
 
 EXTENSIONS = ("harmonic", "stiffened")
+
+
+def centre_displacement(displacement) -> np.ndarray:
+    """The displacement (3,) of the cell's centre: the mean of the membrane vertices'
+    `displacement` (n, 3) — by which a nucleus, not yet deformable, moves rigidly."""
+    return np.asarray(displacement, dtype=float).mean(axis=0)
+
+
+def _envelope_vertices(mesh) -> np.ndarray | None:
+    """The NGSolve vertex numbers of the nuclear envelope of `mesh`; None without a nucleus."""
+    from ..geometry import membrane_elements
+
+    if "nucleus" not in mesh.GetMaterials():
+        return None
+    return np.unique(membrane_elements(mesh.ngmesh, "envelope")[1])
 
 
 class MeshQualityError(RuntimeError):
@@ -78,6 +94,11 @@ class MeshMotion:
       every element valid at the paper's 2.5 V shape (axial stretch 1.8, applied affinely), where
       the harmonic extension inverts elements of the medium.
 
+    A nucleus (the region ``nucleus`` of a nucleated cell) moves rigidly with the cell: its
+    envelope is Dirichlet data too, the translation by the cell's :func:`centre_displacement`, so
+    that the extension inside it, of constant data, is that translation (to round-off: a
+    constant field has no energy in either extension); the nucleus does not deform.
+
     `displacement` (n, 3), m: the membrane displacement the mesh already contains (a mesh made by
     :func:`~rbc_ngs.coupling.remeshing.remesh`); later displacements are measured from the same
     membrane reference.
@@ -116,6 +137,9 @@ class MeshMotion:
         outer = {f.bcname for f in faces if f.domin == 0 or f.domout == 0}  # not interior cuts
         # a symmetry plane x_c = 0 fixes the normal component only: its vertices slip in-plane
         fixed = (outer | {bcname}) - {f"symmetry_{c}" for c in "xyz"}
+        self._envelope = _envelope_vertices(mesh)  # Dirichlet data too: the nucleus is rigid
+        if self._envelope is not None:
+            fixed |= {"envelope"}
         self.space = VectorH1(mesh, order=1, **{
             f"dirichlet{c}": "|".join(sorted(fixed | ({f"symmetry_{c}"} & outer))) for c in "xyz"})
         # the mesh's deformation: the extension's P1 field, plus the curvature of a mesh without
@@ -230,6 +254,9 @@ class MeshMotion:
             raise ValueError(f"displacement must be a finite ({len(self.vertex_numbers)}, 3) array")
         values = np.zeros((3, self.mesh.nv))
         values[:, self.vertex_numbers] = (d - self._base_displacement).T / self.unit
+        if self._envelope is not None:
+            values[:, self._envelope] = centre_displacement(d - self._base_displacement)[:, None] \
+                / self.unit
         increment = self._increment
         increment.vec.FV().NumPy()[:] = values.ravel()
         residual = increment.vec.CreateVector()

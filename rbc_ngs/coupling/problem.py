@@ -239,7 +239,8 @@ class ElectroDeformation:
         u, newton, load = self.equilibrium(np.zeros_like(state.u), start, state.load,
                                            mechanics=mechanics)
         self.last.update(fields=None, potentials=None, quality=None, half_force=np.zeros(3),
-                         applied_half_force=0.0, ndof=self.potential.fes.ndof)
+                         applied_half_force=0.0, ndof=self.potential.fes.ndof,
+                         nucleus_half_force=np.zeros(3))
         new = State(0.0, u, load)
         new.record = record(self, new, changes=[], iterations=0, newton_iterations=newton)
         return new
@@ -312,7 +313,8 @@ def record(problem: ElectroDeformation, state: State, changes: list, iterations:
     `stability` (:class:`rbc_ngs.coupling.newton.Stability`, Newton only): the eigenvalue of the
     preconditioned coupled tangent of smallest real part, ``coupled_stability``;
     `coupling_used`: the solve that converged (``"fixed-point"`` or ``"newton"``, None for an
-    unloaded step)."""
+    unloaded step). A nucleated cell's record has ``nucleus_half_force_x_N`` too (the envelope's
+    half x > 0, signed like ``half_force_x_N``)."""
     x = problem.surface.vertices + state.u
     axial, transverse, polar = diameters(x, np.eye(3)[problem.domain.field_axis],
                                          problem.polar_axis)
@@ -330,4 +332,7 @@ def record(problem: ElectroDeformation, state: State, changes: list, iterations:
             "area_change": problem.model.area(state.u) / problem.model.reference_area - 1.0,
             "volume_change": problem.model.volume(state.u) / problem.model.reference_volume - 1.0,
             "coupled_stability": None if stability is None else stability.eigenvalue.real,
-            "coupling_used": coupling_used}
+            "coupling_used": coupling_used,
+            **({"nucleus_half_force_x_N": float(
+                problem.last["nucleus_half_force"][problem.domain.field_axis])}
+               if problem.domain.has_nucleus else {})}

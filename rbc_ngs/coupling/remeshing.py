@@ -1,7 +1,9 @@
 """Remeshing the moved electric domain (paper §4.3): a new volume mesh from the deformed surface
 mesh of the current configuration, its surface elements (membrane, outer faces, interior cuts)
 kept, so that the membrane triangulation — the shell's — is unchanged and the shell/electric
-identity holds.
+identity holds. A nucleus (the domains of material ``nucleus``) is filled with the medium, its
+envelope kept at its moved place and curved by its moved order-p geometry as the membrane is
+(:func:`~rbc_ngs.geometry.curvature.interface_curvatures`).
 """
 from __future__ import annotations
 
@@ -59,9 +61,9 @@ def remesh(domain, motion: MeshMotion, *, maxh: float, grading: float = 0.3,
     first its moved tetrahedra improved by netgen's volume optimisation (:func:`_fill`), filled as
     above only if that leaves a sliver (the fills cost most of a remesh: docs/validation/results/scaling.md).
     """
-    from ..geometry import membrane_curvature
+    from ..geometry import interface_curvatures
 
-    curvature = membrane_curvature(domain.mesh, motion.vertex_numbers, domain.order)
+    curvature = interface_curvatures(domain.mesh, domain.order)
     points, faces, index, triangles = _moved_surface(domain, motion)
     materials = domain.mesh.GetMaterials()
     cell = {k + 1 for k, name in enumerate(materials) if name == "cell"}
@@ -137,11 +139,12 @@ def _moved_part(domain, motion: MeshMotion, domains, n_surface: int):
 
 def _assemble(domain, motion, curvature, faces, index, triangles, materials, points, parts):
     """The ElectricDomain of the surface elements and the volume `parts` ((tetrahedra, domains,
-    interior points) of :func:`_fill`), its membrane curved by `curvature`."""
+    interior points) of :func:`_fill`), its interfaces curved by `curvature`
+    (:func:`~rbc_ngs.geometry.curvature.interface_curvatures`)."""
     import netgen.meshing as nm
     from ngsolve import Mesh
 
-    from ..geometry import ElectricDomain, curve_membrane, membrane_surface
+    from ..geometry import ElectricDomain, curve_interfaces, membrane_surface
 
     new = nm.Mesh(dim=3)
     ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in np.concatenate([points, parts[-1][2]])]
@@ -156,15 +159,15 @@ def _assemble(domain, motion, curvature, faces, index, triangles, materials, poi
         for k, tet in zip(domains, tets):
             new.Add(nm.Element3D(int(k), [ids[i] for i in tet]))
     mesh = Mesh(new)
-    vertex_numbers = membrane_surface(mesh).vertex_numbers
-    if len(vertex_numbers) != len(motion.vertex_numbers):
+    if len(membrane_surface(mesh).vertex_numbers) != len(motion.vertex_numbers):
         raise RuntimeError("remeshing changed the membrane vertices")
-    deformation = curve_membrane(mesh, vertex_numbers, curvature)
+    deformation = curve_interfaces(mesh, curvature)
     mesh.SetDeformation(deformation)
     return ElectricDomain(mesh=mesh, order=domain.order, field_axis=domain.field_axis,
                           symmetric=domain.symmetric, half_lengths=domain.half_lengths,
                           unit=domain.unit, curvature=deformation,
-                          positive_faces=domain.positive_faces)
+                          positive_faces=domain.positive_faces,
+                          nucleus_positive_faces=domain.nucleus_positive_faces)
 
 
 def _fill(points, faces, index, triangles, domains, parameters, volume=None):

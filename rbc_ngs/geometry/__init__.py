@@ -24,14 +24,16 @@ The modules, each re-exported here (``from rbc_ngs.geometry import chamber_domai
 - :mod:`~rbc_ngs.geometry.surface`: the membrane triangulation
   (:func:`~rbc_ngs.geometry.membrane_surface`, :func:`~rbc_ngs.geometry.cell_surface`) and the
   diameters of Fig. 5;
-- :mod:`~rbc_ngs.geometry.curvature`: the curved membrane of meshes without CAD geometry;
+- :mod:`~rbc_ngs.geometry.curvature`: the curved membrane (and envelope) of meshes without CAD
+  geometry;
 - :mod:`~rbc_ngs.geometry.testmeshes`: netgen-free meshes for the shell's verification.
 """
 from __future__ import annotations
 
 from ..units import LENGTH_UNIT
 from .chamber import chamber_domain
-from .curvature import MembraneCurvature, curve_membrane, membrane_curvature
+from .curvature import (MembraneCurvature, curve_interfaces, curve_membrane, interface_curvatures,
+                        membrane_curvature)
 from .domains import (BOUNDARY_NAMES, REGION_NAMES, ElectricDomain, electric_domain,
                       ellipsoid_domain, positive_faces, reuse_meshes)
 from .meshing import MeshingError
@@ -48,8 +50,8 @@ __all__ = [
     "NUCLEUS_SHAPES", "nucleus_axes", "RBC_COEFFICIENTS", "RBC_RADIUS",
     "REGION_NAMES", "CellShape", "ElectricDomain", "MembraneCurvature", "MembraneSurface",
     "MeshingError", "biconcave_profile", "biconcave_solid", "cell_surface", "chamber_domain",
-    "check_rotation", "curve_membrane", "diameters", "electric_domain", "ellipsoid_domain",
-    "ellipsoid_solid", "icosphere", "icosphere_cell", "membrane_curvature", "membrane_elements",
+    "check_rotation", "curve_interfaces", "curve_membrane", "diameters", "electric_domain", "ellipsoid_domain",
+    "ellipsoid_solid", "icosphere", "icosphere_cell", "interface_curvatures", "membrane_curvature", "membrane_elements",
     "membrane_surface", "mirror_octant", "mirrored_chamber_domain", "octant_reflections",
     "positive_faces", "reuse_meshes", "rotated", "smooth_displacement",
 ]

@@ -17,7 +17,8 @@ def chamber_domain(*, cell: CellShape | None = None, electrode_size: float = 50e
     walls insulated. `cell` is a :class:`~rbc_ngs.geometry.CellShape` (default: the biconcave
     cell of eq. (58)). Unrotated, the biconcave cell's symmetry axis is z and its disc plane
     contains the field axis x, so the axial diameter grows along the field. `rotation` (3×3)
-    turns the cell about its centre; remaining keyword arguments go to
+    turns the cell (and its nucleus, ``cell.nucleus``, centred) about its centre; remaining
+    keyword arguments go to
     :func:`~rbc_ngs.geometry.electric_domain`.
     """
     cell = cell or CellShape()
@@ -29,6 +30,10 @@ def chamber_domain(*, cell: CellShape | None = None, electrode_size: float = 50e
                          f"electrode_size={electrode_size:.3g} m")
     half = np.full(3, 0.5 * electrode_size)
     half[field_axis] = 0.5 * gap
-    solid = cell.solid() if rotation is None else rotated(cell.solid(), rotation)
-    return electric_domain(solid, half, field_axis=field_axis, shape=f"the {cell.shape} cell",
+    solid, nucleus = cell.solid(), cell.nucleus_solid()
+    if rotation is not None:
+        solid = rotated(solid, rotation)
+        nucleus = None if nucleus is None else rotated(nucleus, rotation)
+    shape = f"the {cell.shape} cell" + ("" if nucleus is None else f" with a {cell.nucleus} nucleus")
+    return electric_domain(solid, half, field_axis=field_axis, shape=shape, nucleus=nucleus,
                            **kwargs)

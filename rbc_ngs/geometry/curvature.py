@@ -111,3 +111,31 @@ def curve_membrane(mesh, vertex_numbers, curvature: MembraneCurvature, *, source
             bump *= np.where(points[list(target)].mean(axis=0) < 0.0, -1.0, 1.0)[:, None]
         values[:, dofs] = bump
     return gf
+
+
+def interface_curvatures(mesh, order: int) -> dict:
+    """The curved geometry (:func:`membrane_curvature`, of order `order`) of each interface of
+    `mesh` as it is now, by name: the membrane, and the nuclear envelope of a nucleated cell
+    (:data:`~rbc_ngs.geometry.surface.INTERFACES`)."""
+    from .surface import membrane_surface
+
+    names = ("membrane", "envelope") if "nucleus" in mesh.GetMaterials() else ("membrane",)
+    return {name: membrane_curvature(mesh, membrane_surface(mesh, name).vertex_numbers, order,
+                                     name) for name in names}
+
+
+def curve_interfaces(mesh, curvatures: dict):
+    """One deformation curving every interface of `curvatures` (:func:`interface_curvatures` of
+    a mesh with the same interface triangulations, vertex order kept: a remesh) on the straight
+    `mesh`: the sum of their :func:`curve_membrane` (each zero off its interface)."""
+    from .surface import membrane_surface
+
+    total = None
+    for name, curvature in curvatures.items():
+        gf = curve_membrane(mesh, membrane_surface(mesh, name).vertex_numbers, curvature,
+                            bcname=name)
+        if total is None:
+            total = gf
+        else:
+            total.vec.data += gf.vec
+    return total

@@ -15,7 +15,7 @@ import numpy as np
 from .chamber import chamber_domain
 from .curvature import curve_membrane, membrane_curvature
 from .domains import ElectricDomain, positive_faces
-from .surface import membrane_surface
+from .surface import INTERFACES, membrane_surface
 
 
 def octant_reflections(order: str = "xyz") -> np.ndarray:
@@ -57,10 +57,18 @@ def mirror_octant(points, tol: float, order: str = "xyz"):
     return signs, copies[first], merged, origin
 
 
+#: The materials of the mirrored chamber's domains 1, 2, ...: the cell and the nucleus split by
+#: the plane normal to the field (x_f > 0 first), the medium one domain.
+MIRRORED_MATERIALS = ("cell", "cell", "medium", "nucleus", "nucleus")
+
+
 def _mirrored_domain(materials, field_axis: int, d: int, s) -> int:
     """The domain number in the mirrored mesh of octant domain `d` reflected by the signs `s`:
-    1 cell (x_f > 0), 2 cell (x_f < 0), 3 medium (0: none)."""
-    return 0 if d == 0 else 3 if materials[d] != "cell" else 1 if s[field_axis] > 0 else 2
+    1 cell (x_f > 0), 2 cell (x_f < 0), 3 medium, 4 nucleus (x_f > 0), 5 nucleus (x_f < 0)
+    (0: none)."""
+    if d == 0 or materials[d] == "medium":
+        return 3 * (d != 0)
+    return (1 if materials[d] == "cell" else 4) + (s[field_axis] < 0)
 
 
 def _mirror_faces(new, ngmesh, signs, ids, merged, materials, field_axis: int) -> None:
@@ -93,16 +101,21 @@ def _mirror_faces(new, ngmesh, signs, ids, merged, materials, field_axis: int) -
             domout = _mirrored_domain(materials, field_axis, fd.domout, s)
             if name.startswith("symmetry_"):
                 # a cut plane is interior to the mirrored mesh; only the one through the cell
-                # normal to the field is kept (once), as the cut between the two half cells
+                # (and the nucleus) normal to the field is kept (once), as the cut between the
+                # two half cells (half nuclei)
                 if name != split or s[field_axis] < 0 or 3 in (domin, domout):
                     continue
-                name, domin, domout = "cell_interior", domin or 2, domout or 2
+                half = domin or domout  # 1 the cell's, 4 the nucleus's positive half
+                name = "cell_interior" if half == 1 else "nucleus_interior"
+                domin, domout = domin or half + 1, domout or half + 1
             elif name == "electrode_2" and s[field_axis] < 0:
                 name = "electrode_1"
-            # membrane_surface reverses the triangles whose domout is the cell: the permutation
-            # keeps its first edge the mirror image of the original's
+            # membrane_surface reverses the triangles whose domout is the interface's inside
+            # (the cell, the nucleus): the permutation keeps its first edge the mirror image of
+            # the original's
             if odd:
-                tri = tri[[2, 1, 0]] if materials[fd.domout] == "cell" else tri[[1, 0, 2]]
+                inside = INTERFACES.get(name, INTERFACES["membrane"])[0]
+                tri = tri[[2, 1, 0]] if materials[fd.domout] == inside else tri[[1, 0, 2]]
             new.Add(nm.Element2D(face(name, domin, domout), [ids[merged[k, i]] for i in tri]))
 
 
@@ -119,7 +132,8 @@ def mirrored_chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6
     to the field axis (``cell_interior``), as with ``split_axis=field_axis``. Mirrored triangles
     list their vertices so that the first edge (the shell's lattice axis, eq. 48) is the mirror
     image of the original's. The membrane is curved to `order` by the octant's curved geometry,
-    reflected (:func:`~rbc_ngs.geometry.curve_membrane`; order ≤ 3).
+    reflected (:func:`~rbc_ngs.geometry.curve_membrane`; order ≤ 3). A nucleus (``cell.nucleus``)
+    is split and curved likewise (``nucleus_interior``, the envelope).
     """
     import netgen.meshing as nm
     from ngsolve import Mesh
@@ -138,7 +152,7 @@ def mirrored_chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6
 
     new = nm.Mesh(dim=3)
     ids = [new.Add(nm.MeshPoint(nm.Pnt(*p))) for p in images]
-    for k, name in enumerate(("cell", "cell", "medium")):
+    for k, name in enumerate(MIRRORED_MATERIALS[:5 if octant.has_nucleus else 3]):
         new.SetMaterial(k + 1, name)
     _mirror_faces(new, ngmesh, signs, ids, merged, materials, field_axis)
     volume = ngmesh.Elements3D().NumPy()
@@ -149,14 +163,25 @@ def mirrored_chamber_domain(*, electrode_size: float = 50e-6, gap: float = 20e-6
             new.Add(nm.Element3D(_mirrored_domain(materials, field_axis, int(index), s),
                                  [ids[merged[k, i]] for i in tet]))
     mesh = Mesh(new)
-    source = membrane_surface(octant.mesh)
-    local = np.full(len(points), -1)
-    local[source.vertex_numbers] = np.arange(len(source.vertex_numbers))
-    vertex_numbers = membrane_surface(mesh).vertex_numbers
-    curvature = curve_membrane(mesh, vertex_numbers,
-                               membrane_curvature(octant.mesh, source.vertex_numbers, order),
-                               source=local[origin[vertex_numbers]])
+    curvature = _mirrored_curvature(octant.mesh, mesh, origin, order, "membrane")
+    if octant.has_nucleus:
+        curvature.vec.data += _mirrored_curvature(octant.mesh, mesh, origin, order,
+                                                  "envelope").vec
     mesh.SetDeformation(curvature)
     return ElectricDomain(mesh=mesh, order=int(order), field_axis=field_axis, symmetric=False,
                           half_lengths=octant.half_lengths, curvature=curvature,
-                          positive_faces=positive_faces(new, field_axis))
+                          positive_faces=positive_faces(new, field_axis),
+                          nucleus_positive_faces=(positive_faces(new, field_axis, "envelope")
+                                                  if octant.has_nucleus else None))
+
+
+def _mirrored_curvature(octant_mesh, mesh, origin, order: int, bcname: str):
+    """The deformation curving the interface `bcname` of the mirrored `mesh` by the octant's
+    curved geometry, reflected (`origin[j]`: the octant point that point j is an image of)."""
+    source = membrane_surface(octant_mesh, bcname)
+    local = np.full(len(octant_mesh.ngmesh.Coordinates()), -1)
+    local[source.vertex_numbers] = np.arange(len(source.vertex_numbers))
+    vertex_numbers = membrane_surface(mesh, bcname).vertex_numbers
+    return curve_membrane(mesh, vertex_numbers,
+                          membrane_curvature(octant_mesh, source.vertex_numbers, order, bcname),
+                          source=local[origin[vertex_numbers]], bcname=bcname)

@@ -240,7 +240,7 @@ class CellShape:
         """ValueError unless the cell has no nucleus: `experiment` does not model one."""
         if self.nucleus != "none":
             raise ValueError(f"cell.nucleus must be 'none': {experiment} does not model a nucleus "
-                             f"(the ellipsoid experiment does), got {self.nucleus!r}")
+                             f"(the ellipsoid and electrodeform experiments do), got {self.nucleus!r}")
 
     def nucleus_solid(self):
         """The OCC solid of the nucleus (mesh units), None without one."""

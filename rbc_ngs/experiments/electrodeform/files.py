@@ -341,6 +341,8 @@ def write_outputs(result: Result, out: Path) -> None:
 
     steps = result.data["steps"]
     key, columns = ("time_s", TIME_COLUMNS) if "time_s" in steps[0] else ("voltage_V", CSV_COLUMNS)
+    if "nucleus_half_force_x_N" in steps[0]:  # a nucleated cell
+        columns = (*columns, "nucleus_half_force_x_N")
     write_csv(out / "electrodeform.csv", {c: [s[c] for s in steps] for c in columns})
     if key == "time_s":
         plot_diameters_in_time(result.data, out / "fig10.png", load="voltage_V")

@@ -104,8 +104,7 @@ class Settings:
         put("electrical", electrical)
         put("frequency", electrical.frequency)
         registry.check_sections(self)
-        self.cell.check_no_nucleus("electrodeform")
-        electrical.check_nucleus(False, "cell.nucleus")
+        electrical.check_nucleus(self.cell.nucleus != "none", "cell.nucleus")
         if self.loading.time_dependent and self.membrane.shear_viscosity == 0.0:
             raise ValueError(f"loading.kind {self.loading.kind!r} needs membrane.shear_viscosity "
                              "> 0 (N s/m; t_c = η_s/µ0 of 0.1–0.3 s is the accepted range): an "
