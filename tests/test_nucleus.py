@@ -119,3 +119,20 @@ def test_nucleus_in_a_biconcave_cell_is_refused_by_the_command_line(capsys):
                  "--set", "cell.nucleus_radius=1e-6"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nucleus" in err[0]
+
+
+def test_the_shipped_spectrum_studies_sweep_the_two_cells_on_the_same_frequencies():
+    from rbc_ngs import study
+
+    rbc, nucleated = (study.load(study.shipped(name))
+                      for name in ("spectrum_rbc", "spectrum_nucleated"))
+    assert rbc["grid"]["frequency"] == nucleated["grid"]["frequency"]
+    assert len(rbc["grid"]["frequency"]) == 17
+    for spec in (rbc, nucleated):
+        assert spec["experiment"] == "ellipsoid"
+        assert {"cm_factor_re", "cm_factor_im", "analytic_cm_factor_re",
+                "analytic_cm_factor_im"} <= set(spec["outputs"])
+    assert "nucleus" not in rbc["base"]
+    assert nucleated["base"]["nucleus"] == "sphere" and "nucleus_half_force_x_N" in \
+        nucleated["outputs"]
+
