@@ -32,9 +32,11 @@ def runs():
 
 
 @pytest.fixture(scope="module")
-def domain(runs):
-    """The mirrored chamber of the nucleated cell (the run's, done with)."""
-    return runs[0].problem.domain
+def domain():
+    """The mirrored chamber of the nucleated cell."""
+    from rbc_ngs.geometry import mirrored_chamber_domain
+
+    return mirrored_chamber_domain(cell=CELL, **CHAMBER, **MESH)
 
 
 def _nucleus_vertices(mesh) -> np.ndarray:
@@ -114,6 +116,7 @@ def change_of(result, key: str) -> float:
         DIAMETERS.index(key)]
 
 
+@pytest.mark.slow  # two coupled runs: 15-30 s
 def test_a_transparent_nucleus_deforms_the_cell_as_none(runs):
     """Nucleoplasm = cytoplasm, envelope 1e9 S/m²: the diameter changes and the half-cell force
     of the run without a nucleus (the same membrane triangulation) within 0.1 %; the envelope's
