@@ -1,5 +1,5 @@
 """Figures (matplotlib): the paper's Fig. 7 and Fig. 10, diameters in time, a fit, a sample of
-cells' fits and a study.
+cells' fits, a study and a cell's dielectric spectrum.
 
 Matplotlib is imported here only, and a figure is rendered by the Agg canvas, with no pyplot and
 no display, so that the caller's backend (e.g. a notebook's inline one) is left alone.
@@ -150,6 +150,38 @@ def plot_fit(result: dict, path=None):
         axes[2].set_ylabel("misfit χ² = Σ r²")
     for ax in axes:
         ax.grid(alpha=0.3)
+    return _finished(fig, path)
+
+
+def plot_cm_spectrum(spectra: dict, path=None, title: str | None = None):
+    """The dielectric spectrum of cells: Re K (dielectrophoresis, left) and Im K
+    (electrorotation, right) of the Clausius–Mossotti factor against frequency (log axis), one
+    colour per cell. `spectra` maps a cell's label to ``{"frequency_Hz": f, "cm_factor": K}``
+    (arrays; K complex: a line) with optional ``"meshed": (f, K)`` (points, e.g. from the dipole
+    moment of meshed cells, :func:`rbc_ngs.electric.dipole.cm_factor`) and ``"crossovers_Hz"``
+    (marked on Re K = 0). Saved to `path` if given. Returns the matplotlib figure."""
+    fig = _figure((9, 3.6))
+    left, right = fig.subplots(1, 2)
+    for k, (label, spectrum) in enumerate(spectra.items()):
+        color = f"C{k}"
+        f, K = np.asarray(spectrum["frequency_Hz"]), np.asarray(spectrum["cm_factor"])
+        left.semilogx(f, K.real, color=color, label=label)
+        right.semilogx(f, K.imag, color=color, label=label)
+        if "meshed" in spectrum:
+            fm, Km = (np.asarray(v) for v in spectrum["meshed"])
+            left.plot(fm, Km.real, "o", mfc="none", color=color, label=f"{label}, meshed")
+            right.plot(fm, Km.imag, "o", mfc="none", color=color)
+        for fc in spectrum.get("crossovers_Hz", ()):
+            left.plot(fc, 0.0, "s", color=color, ms=4)
+    left.set_ylabel("Re K (dielectrophoresis)")
+    right.set_ylabel("Im K (electrorotation)")
+    for ax in (left, right):
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_xlabel("frequency (Hz)")
+        ax.grid(alpha=0.3)
+    left.legend(fontsize=8)
+    if title is not None:
+        fig.suptitle(title, fontsize=10)
     return _finished(fig, path)
 
 

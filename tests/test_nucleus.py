@@ -136,3 +136,15 @@ def test_the_shipped_spectrum_studies_sweep_the_two_cells_on_the_same_frequencie
     assert nucleated["base"]["nucleus"] == "sphere" and "nucleus_half_force_x_N" in \
         nucleated["outputs"]
 
+
+def test_the_spectrum_figure_draws_both_parts_of_k():
+    from rbc_ngs.plot import plot_cm_spectrum
+
+    f = np.geomspace(1e4, 1e8, 5)
+    k = -0.5 + 1.5 * f / (f + 1e6) + 0.2j * np.sin(np.log(f))
+    fig = plot_cm_spectrum({"cell": {"frequency_Hz": f, "cm_factor": k,
+                                     "meshed": (f[:2], k[:2]), "crossovers_Hz": [3e5]}})
+    left, right = fig.axes
+    assert np.allclose(left.lines[0].get_ydata(), k.real)
+    assert np.allclose(right.lines[0].get_ydata(), k.imag)
+    assert np.allclose(left.lines[1].get_ydata(), k[:2].real)
