@@ -21,7 +21,8 @@ TESTS = ("test_newton.py", "test_shell.py", "test_constitutive.py", "test_coupli
          "test_tweezers.py", "test_electrodeform.py", "test_inverse.py", "test_coupled.py",
          "test_viscosity.py", "test_dynamics.py", "test_electrodeform_time.py", "test_laws.py",
          "test_coupled_auto.py", "test_arclength.py", "test_stability.py", "test_population.py",
-         "test_shells.py", "test_nucleus.py")
+         "test_shells.py", "test_nucleus.py", "test_network.py", "test_nucleus_electrodeform.py",
+         "test_coupled_sensitivities.py")
 
 PROBE = r"""
 import ctypes, glob, os
