@@ -63,9 +63,14 @@ class FrequencyModel:
     """The coupled problem of one measured frequency between a fit's evaluations: the run
     settings `settings` (:class:`rbc_ngs.experiments.electrodeform.Settings`) stopping at the
     measured voltages `stops`; its states at the stops and those where the sensitivities were
-    last computed (the anchor, with the fitted variables there and du/dϑ)."""
+    last computed (the anchor, with the fitted variables there and du/dϑ). `threads`: NGSolve's
+    threads for the process (an actor's worker; None: leave them)."""
 
-    def __init__(self, settings, stops):
+    def __init__(self, settings, stops, threads: int | None = None):
+        if threads is not None:   # an actor on a worker: its share of the cores (as a study's
+            import ngsolve        # point, rbc_ngs.study.points; more threads wait for each other)
+
+            ngsolve.SetNumThreads(int(threads))
         self.settings, self.stops = settings, np.sort(np.asarray(stops, dtype=float))
         self.problem, self.states, self.anchor = None, None, None
         self.counts = {"ramps": 0, "warm_solves": 0, "warm_failures": 0}
@@ -206,7 +211,7 @@ class CoupledSensitivityForward(ElectrodeformForward):
             self.models = [FrequencyModel(*run) for run in runs]
             return
         workers = sorted(self.client.scheduler_info()["workers"])
-        futures = [self.client.submit(FrequencyModel, *run, actor=True,
+        futures = [self.client.submit(FrequencyModel, *run, 1, actor=True,
                                       workers=[workers[k % len(workers)]])
                    for k, run in enumerate(runs)]
         self.models = [future.result() for future in futures]
