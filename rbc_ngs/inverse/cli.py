@@ -171,8 +171,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--method", choices=METHODS,
                         help="electrodeform: a coupled run from 0 V per frequency and forward "
                              "differences (differences, the default; cached) or warm starts "
-                             "and the implicit function theorem (sensitivities; minutes "
-                             "instead of hours, not cached)")
+                             "and the implicit function theorem (sensitivities; not "
+                             "cached)")
     parser.add_argument("--cell-size", choices=CELL_SIZES,
                         help="electrodeform: the model cell's size from the configuration "
                              "(config; default for one cell) or from the cell's zero-field "
