@@ -57,7 +57,7 @@ def test_kernel_matches_numpy_reference(rbc):
     x = (X + u) / 1e-6
     for e in (0, 17, 500, 1000):
         P = model.patches[e]
-        args = (model._M[e], model._A0[e], model._J0[e], model._coeffs, model._w_scale, model._kc)
+        args = (model._M[e], model._A0[e], model._J0[e], model._coeffs[e], model._w_scale, model._kc)
         wm, wb, J, g, H = element(x[P], args, 2)
         ref = shell.reference_element(X[P], X[P] + u[P], params, J0=model._J0[e] / 1e-6)
         assert wm * 1e-18 == pytest.approx(ref["in_plane"], rel=1e-11)

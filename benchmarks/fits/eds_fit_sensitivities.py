@@ -1,4 +1,4 @@
-"""The full-model EDS fit in minutes (issue 30): warm starts and the sensitivities of the coupled
+"""The full-model EDS fit by warm starts and sensitivities (issue 30): warm starts and the sensitivities of the coupled
 equilibrium (``rbc-ngs fit --method sensitivities``) against the finite-difference fit of
 ``benchmarks/fits/eds_fit.py`` on the same synthetic spectrum.
 
@@ -10,7 +10,7 @@ equilibrium (``rbc-ngs fit --method sensitivities``) against the finite-differen
    fitted variables (log C, log µ0, log σ_cell) by the implicit function theorem
    (:class:`rbc_ngs.inverse.forwards.coupled_sensitivities.FrequencyModel`) against central
    differences of whole coupled runs from 0 V (:func:`rbc_ngs.experiments.electrodeform.simulate`,
-   step :data:`CHECK_STEP`, truncation ~h²/6 of the second derivative's scale); stored in
+   step :data:`CHECK_STEP`, truncation ~h²/6 of the third derivative's scale); stored in
    ``eds_fit_sensitivity_check.json``.
 2. ``--fit``: ``rbc-ngs fit electrodeform ... --method sensitivities --workers N`` on
    ``eds_fit_spectrum.csv`` from the defaults, `--repeat` times in fresh processes (the process

@@ -286,6 +286,8 @@ class ElectroDeformation:
         self.electrical = electrical
         self.electric.potential = self.electric.solver(self.domain)
         self.electric.last = {}
+        # the solve anew too: auto's choice of the last ramp must not decide the next point's
+        self.solve = StepSolve(self, self.settings.coupling)
 
     def map_derivative(self, voltage: float, mech: dict, mechanics=None):
         """derivative(x, g) -> (v ↦ G'(x) v = K(g)⁻¹ L(x) v, flat), for the map of :meth:`fixed_point_map`

@@ -33,8 +33,10 @@ from . import newton
 #: The relative residual of a sensitivity solve: that of the load derivative's own error (~1e-3
 #: of L); a fit's Gauss–Newton steps and standard errors need far less.
 KRYLOV_TOLERANCE = 1e-3
-MAX_KRYLOV = 40           # new Krylov directions (electric solves) per parameter
-ELECTRIC_STEP = 1e-3      # step h of the difference of the electric load (module docstring)
+#: New Krylov directions (electric solves) per parameter at most.
+MAX_KRYLOV = 40
+#: The step h, in the fitted variable, of the difference of the electric load (module docstring).
+ELECTRIC_STEP = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)

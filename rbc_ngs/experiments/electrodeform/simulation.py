@@ -185,9 +185,10 @@ def _simulate_steps(settings: Settings, stops, on_step, out, progress: bool, res
     try:
         with tqdm(total=len(voltages), initial=done, desc="potential steps",
                   disable=not progress) as run.bar:
-            # (a run that reached Ψ_max by the path-following has no step left)
+            # (a resumed run that reached Ψ_max by the path-following has no step left)
             coupling.continuation(run.step, run.state,
-                                  [v for v in voltages[done:] if v > run.state.voltage],
+                                  [v for v in voltages[done:]
+                                   if not run.steps or v > run.state.voltage],
                                   max_splits=settings.max_splits, on_step=run.converged,
                                   failures=failures)
     except failures as exc:

@@ -31,9 +31,6 @@ from ..parameters import apply_parameters
 from .electrodeform import ElectrodeformForward
 from .tweezers import diameter_derivatives, material_directions
 
-#: The number of the two observed diameters in a step's record (:data:`rbc_ngs.inverse.DIAMETERS`).
-OBSERVED = tuple(f"{name}_m" for name in DIAMETERS)
-
 
 def directions(parameters, fitted, membrane, electrical) -> list:
     """The :class:`~rbc_ngs.coupling.sensitivity.Direction` of each fitted variable ϑ_j at
@@ -73,7 +70,8 @@ class FrequencyModel:
             ngsolve.SetNumThreads(int(threads))
         self.settings, self.stops = settings, np.sort(np.asarray(stops, dtype=float))
         self.problem, self.states, self.anchor = None, None, None
-        self.counts = {"ramps": 0, "warm_solves": 0, "warm_failures": 0}
+        self.counts = {"ramps": 0, "warm_solves": 0, "warm_failures": 0,
+                       "largest_krylov_residual": 0.0}
         self.failures = []   # why each failed warm solve failed (its error, one line)
         self.solver_counts = {"electric_solves": 0, "mechanical_solves": 0,
                               "load_derivatives": 0}
@@ -152,7 +150,9 @@ class FrequencyModel:
         axes = self._axes()
         du_all, out = [], []
         for state in self.states:
-            du, _ = equilibrium_sensitivities(problem, state.u, state.voltage, directions)
+            du, residuals = equilibrium_sensitivities(problem, state.u, state.voltage, directions)
+            self.counts["largest_krylov_residual"] = max(self.counts["largest_krylov_residual"],
+                                                         *residuals)
             du_all.append(du)
             out.append(diameter_derivatives(X + state.u, du, axes).T)
         self.anchor = (np.asarray(fitted, dtype=float), list(self.states), du_all,
@@ -181,7 +181,10 @@ class FrequencyModel:
 
     def report(self) -> dict:
         """The counts so far: ramps, warm solves (and their failures, with the reasons), electric
-        and shell solves, the load-derivative solves among the electric ones."""
+        and shell solves, the load-derivative solves among the electric ones, and the largest
+        relative residual a sensitivity solve was left with (above
+        :data:`~rbc_ngs.coupling.sensitivity.KRYLOV_TOLERANCE`: it stopped at
+        :data:`~rbc_ngs.coupling.sensitivity.MAX_KRYLOV`, near a critical point)."""
         counts = dict(self.solver_counts)
         if self.problem is not None:
             for key in counts:
@@ -265,7 +268,9 @@ class CoupledSensitivityForward(ElectrodeformForward):
         wall time spent in them (s)."""
         reports = self._gather("report", [()] * len(self.models)) if self.models else []
         total = {key: sum(r[key] for r in reports) for key in (reports[0] if reports else {})
-                 if key != "warm_failure_reasons"}
+                 if key not in ("warm_failure_reasons", "largest_krylov_residual")}
+        total["largest_krylov_residual"] = max((r["largest_krylov_residual"] for r in reports),
+                                               default=0.0)
         total["warm_failure_reasons"] = {f"{f:g}": r["warm_failure_reasons"]
                                          for f, r in zip(self.frequencies, reports)
                                          if r["warm_failure_reasons"]}
