@@ -14,7 +14,7 @@ import pytest
 from rbc_ngs.coupling import MeshMotion
 from rbc_ngs.electric import (MembraneFields, PotentialSolver, half_cell_force, membrane_sample,
                               nodal_loads, resultant, solve_potential)
-from rbc_ngs.electric.solver import two_level_preconditioner, vertex_patches
+from rbc_ngs.electric.preconditioners import two_level_preconditioner, vertex_patches
 from rbc_ngs.geometry import chamber_domain, membrane_surface
 from rbc_ngs.params import ElectricalParameters
 
@@ -121,6 +121,50 @@ def test_refresh_rebuilds_the_preconditioner_and_the_start_scales(chamber):
         PotentialSolver(domain, PARAMS, preconditioner="ilu")
     with pytest.raises(ValueError, match="refresh_iterations"):
         PotentialSolver(domain, PARAMS, refresh_iterations=-1)
+
+
+def test_changed_parameters_equal_a_fresh_solver(chamber):
+    """set_parameters keeps the spaces, forms and preconditioner: its solves meet the accuracy
+    criterion of a solve by a fresh solver made with the new parameters (measured in that one's
+    fresh preconditioner), also when changed back, and the fields use the new admittance; a
+    change of the space's structure is refused."""
+    import dataclasses
+
+    domain, _, _ = chamber
+    changed = dataclasses.replace(PARAMS, membrane_capacitance=1.3 * PARAMS.membrane_capacitance,
+                                  sigma_cell=0.7 * PARAMS.sigma_cell, frequency=2e6)
+
+    def residual_ratio(params, solution):
+        fresh = PotentialSolver(domain, params, solver="cg", parallel=False)
+        fresh.solve(potentials(1.0))                        # assembles the forms
+        pre = two_level_preconditioner(fresh._a, fresh.fes, fresh._free)
+
+        def norm(vector):
+            r = fresh._f.vec.CreateVector()
+            r.data = fresh._f.vec - fresh._a.mat * vector
+            w = r.CreateVector()
+            w.data = pre * r
+            return np.sqrt(abs(w.InnerProduct(r, conjugate=False)))
+
+        zero = solution.gfu.vec.CreateVector()
+        zero[:] = 0
+        return norm(solution.gfu.vec) / norm(zero)
+
+    solver = PotentialSolver(domain, PARAMS, solver="cg", refresh_iterations=KEPT,
+                             parallel=False)
+    first = solver.solve(potentials(1.0))
+    solver.set_parameters(changed)
+    solution = solver.solve(potentials(1.0))
+    assert residual_ratio(changed, solution) <= 2 * TOL
+    assert residual_ratio(PARAMS, solution) > 1e3 * TOL   # the parameters did change (16)
+    assert difference(solution, first) > 1e-2
+    assert solution.params is changed
+    assert solution.admittance(domain.mesh(0, 0, 0)) == pytest.approx(changed.membrane_admittance)
+    solver.set_parameters(PARAMS)
+    assert residual_ratio(PARAMS, solver.solve(potentials(1.0))) <= 2 * TOL
+    assert solver.stats["preconditioner_builds"] == 1
+    with pytest.raises(ValueError, match="ideal_electrodes"):
+        solver.set_parameters(dataclasses.replace(PARAMS, electrode_capacitance=float("inf")))
 
 
 def test_vertex_patches_cover_the_free_dofs(chamber):

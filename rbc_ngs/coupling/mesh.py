@@ -165,15 +165,17 @@ class MovingDomain:
 
     def snapshot(self) -> tuple:
         """The electric mesh as it is, for :meth:`revert`: the domain, its motion with the base
-        configuration, the membrane's vertices on it, its solver and the last remesh."""
+        configuration (and its factorised operator), the membrane's vertices on it, its solver
+        and the last remesh."""
         return (self.domain, self.motion, self.membrane, self.potential, self.remeshed,
-                self.motion.state())
+                self.motion.state(), self.motion.operator())
 
     def revert(self, snapshot: tuple) -> None:
         """Return to the mesh of `snapshot` (:meth:`snapshot`), in its base configuration: what
         follows is then what followed it (the moved mesh depends on the base it moved from)."""
-        self.domain, self.motion, self.membrane, self.potential, self.remeshed, state = snapshot
-        self.motion.restore(state)
+        (self.domain, self.motion, self.membrane, self.potential, self.remeshed, state,
+         operator) = snapshot
+        self.motion.restore(state, operator)
 
     def remesh(self, u) -> None:
         """Re-mesh the electric volume from the current deformed surfaces

@@ -296,13 +296,23 @@ class MeshMotion:
         return {"deformation": self._base.vec.FV().NumPy().reshape(3, -1).copy(),
                 "displacement": self._base_displacement.copy()}
 
-    def restore(self, state: dict) -> None:
-        """Return to a base configuration saved by :meth:`state` (the mesh is left in it)."""
+    def operator(self) -> tuple:
+        """The extension operator of the current base and its factorisation, for
+        :meth:`restore` of this base's :meth:`state`."""
+        return self._matrix, self._inverse
+
+    def restore(self, state: dict, operator: tuple | None = None) -> None:
+        """Return to a base configuration saved by :meth:`state` (the mesh is left in it);
+        `operator`: that base's :meth:`operator` (else it is assembled and factorised anew)."""
         self._base.vec.FV().NumPy()[:] = np.asarray(state["deformation"], dtype=float).ravel()
         self.deformation.vec.data = self._base.vec
         self._displacement = np.array(state["displacement"], dtype=float)
         self._base_displacement = self._displacement
-        self._assemble()
+        if operator is None:
+            self._assemble()
+        else:
+            self._matrix, self._inverse = operator
+            self.mesh.SetDeformation(self.deformation)
 
 
 def project_membrane(domain, motion: MeshMotion, projection, *, bcname: str = "membrane"):

@@ -275,8 +275,10 @@ class ElectroDeformation:
     def set_parameters(self, membrane, electrical) -> None:
         """Go on with the membrane and electrical parameters `membrane`, `electrical` (a fit's
         next point, warm-started from this problem's converged states): the shell model made
-        anew on the same triangulation (if its parameters change) and the electric solver anew
-        on the current mesh; the domain and its motion stay where they are."""
+        anew on the same triangulation (if its parameters change), the electric solver's
+        coefficients changed in place (its preconditioner and warm start kept,
+        :meth:`~rbc_ngs.electric.solver.PotentialSolver.set_parameters`); the domain and its
+        motion stay where they are."""
         from ..mechanics import ShellModel
 
         self.settings = dataclasses.replace(self.settings, membrane=membrane,
@@ -284,7 +286,7 @@ class ElectroDeformation:
         if membrane != self.model.params:
             self.model = ShellModel(self.surface.vertices, self.surface.triangles, membrane)
         self.electrical = electrical
-        self.electric.potential = self.electric.solver(self.domain)
+        self.electric.potential.set_parameters(electrical)
         self.electric.last = {}
         # the solve anew too: auto's choice of the last ramp must not decide the next point's
         self.solve = StepSolve(self, self.settings.coupling)

@@ -55,15 +55,17 @@ def electric_load_derivative(problem, u, voltage: float, q, electrical,
                              step: float) -> np.ndarray:
     """∂q_e/∂t (n, 3) at the fixed geometry Γ(u) of `problem`
     (:class:`~rbc_ngs.coupling.problem.ElectroDeformation`): the forward difference of its
-    electric load, `q` at t, with the electrical parameters `electrical` at t + h, h = `step`.
-    The problem's own solver and last solve are kept."""
-    kept = problem.electrical, problem.electric.potential, problem.electric.last
+    electric load, `q` at t, with the electrical parameters `electrical` at t + h, h = `step`,
+    solved by the problem's own solver (its parameters set back afterwards; its last solve
+    kept)."""
+    kept, last = problem.electrical, problem.electric.last
     try:
         problem.electrical = electrical
-        problem.electric.potential = problem.electric.solver(problem.domain)
+        problem.electric.potential.set_parameters(electrical)
         shifted = problem.electric_load(u, voltage)
     finally:
-        problem.electrical, problem.electric.potential, problem.electric.last = kept
+        problem.electrical, problem.electric.last = kept, last
+        problem.electric.potential.set_parameters(kept)
     return (shifted - q) / step
 
 

@@ -17,8 +17,9 @@ from .spectrum import cm_factor_direct, cm_factor_smeared, crossover_frequencies
 from .fields import (MembraneFields, MembraneSample, element_means, evaluate, half_cell_force,
                      maxwell_traction, membrane_points, membrane_quadrature, membrane_sample,
                      nodal_loads, outward_normal, resultant, vertex_values, volume_quadrature)
+from .preconditioners import two_level_preconditioner
 from .solver import (LinearSolverError, PotentialSolution, PotentialSolver, si_coordinates,
-                     solve_potential, two_level_preconditioner)
+                     solve_potential)
 
 __all__ = [
     "CoatedEllipsoid", "depolarization", "ellipsoidal_xi",

@@ -18,12 +18,13 @@ Forms are assembled in mesh units (µm): with x = L x', (16) divided by L reads
 
 Solvers: a sparse direct factorisation for small systems; otherwise conjugate gradients for the
 complex-symmetric matrix (``conjugate=False``) with a two-level additive Schwarz preconditioner,
-:func:`two_level_preconditioner`. :class:`PotentialSolver` solves repeatedly on a moving mesh
-(warm start, kept preconditioner); :func:`solve_potential` is its one-shot form. Static
-condensation is used for p ≥ 4 (tetrahedra of order ≤ 3 have no interior dofs).
+:func:`~rbc_ngs.electric.preconditioners.two_level_preconditioner`. :class:`PotentialSolver`
+solves repeatedly on a moving mesh (warm start, kept preconditioner, parameters changed in
+place); :func:`solve_potential` is its one-shot form. Static condensation is used for p ≥ 4 (tetrahedra of order ≤ 3 have no interior dofs).
 """
 from __future__ import annotations
 
+import cmath
 import contextlib
 import dataclasses
 import math
@@ -35,11 +36,16 @@ import numpy as np
 from .. import timelimit
 from ..geometry import ElectricDomain
 from ..params import ElectricalParameters
+from .preconditioners import two_level_preconditioner, vertex_patches
 
 ELECTRODES = ("electrode_1", "electrode_2")
 # ndof up to which solver="auto" factorises: on the ellipsoid (2 cores) sparsecholesky and CG
 # broke even near 2e4 dofs (p = 3); at 5e4 (p = 4) CG was twice as fast
 DIRECT_LIMIT = 25_000
+#: The coefficients of (15)–(16) that :meth:`PotentialSolver.set_parameters` changes: the
+#: :class:`~rbc_ngs.params.ElectricalParameters` properties of those names.
+COEFFICIENTS = ("sigma_star_cell", "sigma_star_medium", "sigma_star_nucleus",
+                "membrane_admittance", "envelope_admittance", "electrode_admittance")
 
 
 class LinearSolverError(RuntimeError):
@@ -183,21 +189,22 @@ def _space(domain: ElectricDomain, plane, dirichlet_medium):
     return FESpace([cell, medium, nucleus])
 
 
-def _volume_and_interfaces(fes, domain: ElectricDomain, params: ElectricalParameters, Y,
+def _volume_and_interfaces(fes, domain: ElectricDomain, coefficients: dict, Y,
                            envelope_admittance):
     """The volume terms and one jump term per interface of eq. (16), divided by the length unit
-    L: σ* ∇'Ψ·∇'Φ dV' + (L Y)[Ψ][Φ] dA' (the envelope's if `envelope_admittance` is not None)."""
+    L: σ* ∇'Ψ·∇'Φ dV' + (L Y)[Ψ][Φ] dA' (the envelope's if `envelope_admittance` is not None);
+    `coefficients`: the σ* of :data:`COEFFICIENTS` (NGSolve Parameters)."""
     from ngsolve import ds, dx, grad
 
     unit = domain.unit
     trial, test = fes.TnT()
     (uc, um), (vc, vm) = trial[:2], test[:2]
-    s1, s2 = params.sigma_star_cell, params.sigma_star_medium
+    s1, s2 = coefficients["sigma_star_cell"], coefficients["sigma_star_medium"]
     form = s1 * grad(uc) * grad(vc) * dx("cell") + s2 * grad(um) * grad(vm) * dx("medium")
     form += unit * Y * (um - uc) * (vm - vc) * ds("membrane")
     if envelope_admittance is not None:
         un, vn = trial[2], test[2]
-        form += params.sigma_star_nucleus * grad(un) * grad(vn) * dx("nucleus")
+        form += coefficients["sigma_star_nucleus"] * grad(un) * grad(vn) * dx("nucleus")
         form += unit * envelope_admittance * (uc - un) * (vc - vn) * ds("envelope")
     return form
 
@@ -216,11 +223,12 @@ class PotentialSolver:
       solution is linear in them), otherwise from zero. The stopping criterion does not depend
       on the start: CG stops when the preconditioned residual norm ``|r·Cr|^½`` is below `tol`
       times that of the zero start (the relative residual of a cold start);
-    - `preconditioner`: ``"two_level"`` (:func:`two_level_preconditioner` with Jacobi),
+    - `preconditioner`: ``"two_level"``
+      (:func:`~rbc_ngs.electric.preconditioners.two_level_preconditioner` with Jacobi),
       ``"two_level_patches"`` (the same with block Jacobi on the vertex patches,
-      :func:`vertex_patches`) or ``"factorisation"`` (a sparse Cholesky factorisation of the
-      whole matrix), built on the matrix of an earlier solve and kept while CG needs at most
-      `refresh_iterations` iterations (0: rebuilt for every solve); it is rebuilt before the next
+      :func:`~rbc_ngs.electric.preconditioners.vertex_patches`) or ``"factorisation"`` (a
+      sparse Cholesky factorisation of the whole matrix), built on the matrix of an earlier
+      solve and kept while CG needs at most `refresh_iterations` iterations (0: rebuilt for every solve); it is rebuilt before the next
       solve once a solve needed more;
     - `parallel`: assemble and solve in NGSolve's TaskManager (all cores). On a machine whose
       cores are busy with other work it is several times slower than one thread (its workers
@@ -247,10 +255,16 @@ class PotentialSolver:
         self.boundary_potential = boundary_potential
         mesh, unit, p = domain.mesh, domain.unit, domain.order
         boundaries = set(mesh.GetBoundaries())
-        self.admittance = _admittance_cf(params.membrane_admittance, admittance)
-        self.envelope_admittance = (_admittance_cf(params.envelope_admittance, envelope_admittance,
-                                                   "envelope_admittance")
-                                    if domain.has_nucleus else None)
+        # the parameters' coefficients enter the forms as Parameters (set_parameters)
+        self._coefficients = {name: ParameterC(0j) for name in COEFFICIENTS}
+        self._given = {"admittance": admittance, "envelope_admittance": envelope_admittance}
+        self.set_parameters(params)
+        Y = (self._coefficients["membrane_admittance"] if admittance is None
+             else _admittance_cf(None, admittance))
+        Y_env = None
+        if domain.has_nucleus:
+            Y_env = (self._coefficients["envelope_admittance"] if envelope_admittance is None
+                     else _admittance_cf(None, envelope_admittance, "envelope_admittance"))
         if electrodes is None:
             electrodes = [name for name in ELECTRODES
                           if name in boundaries or domain.symmetric]
@@ -270,9 +284,9 @@ class PotentialSolver:
         fes = _space(domain, self._plane, dirichlet_medium)
         self.condense = p >= 4
         a = BilinearForm(fes, symmetric=True, condense=self.condense)
-        a += _volume_and_interfaces(fes, domain, params, self.admittance, self.envelope_admittance)
+        a += _volume_and_interfaces(fes, domain, self._coefficients, Y, Y_env)
         f = LinearForm(fes)
-        Ye = unit * params.electrode_admittance
+        Ye = unit * self._coefficients["electrode_admittance"]
         um, vm = fes.TrialFunction()[1], fes.TestFunction()[1]
         for name in (name for name in electrodes if name not in self._dirichlet):  # eq. (15)
             a += Ye * um * vm * ds(name)
@@ -303,6 +317,26 @@ class PotentialSolver:
         if not (isinstance(refresh_iterations, numbers.Integral) and refresh_iterations >= 0):
             raise ValueError(f"refresh_iterations must be an integer ≥ 0, "
                              f"got {refresh_iterations!r}")
+
+    def set_parameters(self, params: ElectricalParameters) -> None:
+        """Go on with the electrical parameters `params` on the same mesh, spaces and forms (a
+        fit's next point): the preconditioner and the warm start are kept (CG's stopping test
+        does not depend on them). ValueError where `params` changes the problem's structure (the
+        ideal electrodes)."""
+        if params.ideal_electrodes != self.params.ideal_electrodes:
+            raise ValueError("set_parameters: ideal_electrodes cannot change (it decides the "
+                             "Dirichlet faces of the space)")
+        self.params = params
+        for name, value in self._coefficients.items():
+            number = getattr(params, name)
+            value.Set(number if cmath.isfinite(number) else 0j)   # an ideal electrode: unused
+        # what a solution's fields use: the admittances of its own solve
+        given = self._given
+        self.admittance = _admittance_cf(params.membrane_admittance, given["admittance"])
+        self.envelope_admittance = (_admittance_cf(params.envelope_admittance,
+                                                   given["envelope_admittance"],
+                                                   "envelope_admittance")
+                                    if self.domain.has_nucleus else None)
 
     def reset(self) -> None:
         """Forget the last solution and the preconditioner: the next solve is that of a new
@@ -425,52 +459,3 @@ class PotentialSolver:
         if self.preconditioner == "two_level_patches" and self._patches is None:
             self._patches = vertex_patches(self.fes, self._free)  # the dofs do not move
         return two_level_preconditioner(self._a, self.fes, self._free, self._patches)
-
-
-def vertex_dofs(fes):
-    """BitArray of the vertex (P1) dofs of a (compound) H1 space.
-
-    In NGSolve's hierarchical H1 basis the vertex functions are the barycentric hat functions and
-    every higher-order function vanishes at the vertices, so these dofs span P1 exactly.
-    """
-    from ngsolve import VERTEX, BitArray, NodeId
-
-    mask = BitArray(fes.ndof)
-    mask.Clear()
-    for v in range(fes.mesh.nv):
-        for dof in fes.GetDofNrs(NodeId(VERTEX, v)):
-            if dof >= 0:
-                mask.Set(dof)
-    return mask
-
-
-def vertex_patches(fes, free) -> list:
-    """The free dofs of each vertex patch of an H1 space: the vertex's own dofs and those of the
-    edges at it (every dof of p = 2; for p ≥ 3 the face and cell dofs are left out), one list
-    per vertex that has any."""
-    from ngsolve import VERTEX, NodeId
-
-    mesh = fes.mesh
-    patches = [[d for d in fes.GetDofNrs(NodeId(VERTEX, v)) if d >= 0 and free[d]]
-               for v in range(mesh.nv)]
-    for edge in mesh.edges:
-        dofs = [d for d in fes.GetDofNrs(edge) if d >= 0 and free[d]]
-        for v in edge.vertices:
-            patches[v.nr].extend(dofs)
-    return [sorted(set(patch)) for patch in patches if patch]
-
-
-def two_level_preconditioner(a, fes, free, patches=None):
-    """Two-level additive Schwarz preconditioner for the assembled (condensed) form `a`.
-
-    C = R₀ᵀ A₀⁻¹ R₀ + Σ_j R_jᵀ A_j⁻¹ R_j: the coarse space is the P1 space of the vertex dofs
-    (A₀ is the sub-matrix of A on them, factorised once); the local spaces are the single free
-    dofs (Jacobi) or, given `patches` (lists of free dofs, e.g. :func:`vertex_patches`), those
-    blocks (block Jacobi, each block inverted once). The coarse solve removes the h-dependence of
-    the local solves; the vertex patches couple the higher-order dofs of an edge with its
-    vertices, which Jacobi leaves to the iteration (on the chamber mesh at p = 2 they cut the CG
-    iterations about three-fold).
-    """
-    coarse = a.mat.Inverse(free & vertex_dofs(fes), inverse="sparsecholesky")
-    local = a.mat.CreateSmoother(free) if patches is None else a.mat.CreateBlockSmoother(patches)
-    return coarse + local

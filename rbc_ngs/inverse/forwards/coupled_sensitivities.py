@@ -155,6 +155,8 @@ class FrequencyModel:
                                                          *residuals)
             du_all.append(du)
             out.append(diameter_derivatives(X + state.u, du, axes).T)
+        # the mesh motion based where the next warm solve starts (as its step would make it)
+        problem.electric.prepare(self.states[0].u)
         self.anchor = (np.asarray(fitted, dtype=float), list(self.states), du_all,
                        problem.electric.snapshot())
         return np.array(out)
