@@ -17,10 +17,12 @@ by a minimal-residual Krylov solve that shares its space between the parameters
 load map, :func:`rbc_ngs.coupling.newton.load_derivative`, one electric solve per iteration). ∂q_int/∂t is the shell model's derivative along the material direction
 dz/dt (:meth:`rbc_ngs.mechanics.model.ShellModel.internal_force_derivative`); ∂q_e/∂t of an
 electrical parameter is the forward difference of the electric load at the fixed geometry Γ(u),
-one electric solve with the parameters at t + h (the load is smooth in them; the solves, CG to
-1e-8, leave an error ~1e-8/h against a truncation error ~h: h = :data:`ELECTRIC_STEP` in the
-fitted variable, both ~1e-3 of the derivative at most, the accuracy of L's action). Where K − L is close to singular (a critical point of the path) du/dt grows
-without bound and the Krylov solve needs more iterations: its relative residual is returned.
+one electric solve with the parameters at t + h and one at t for all of them (the load is smooth
+in them; a truncation error ~h, h = :data:`ELECTRIC_STEP` in the fitted variable; the solves'
+error ~tol/h, so CG goes to :data:`DIFFERENCE_TOLERANCE` there: where the load hardly depends
+on a parameter, as on C at 15 MHz, the coupled solve's 1e-8 is not enough). Where K − L is
+close to singular (a critical point of the path) du/dt grows without bound and the Krylov solve
+needs more iterations: its relative residual is returned.
 """
 from __future__ import annotations
 
@@ -37,6 +39,10 @@ KRYLOV_TOLERANCE = 1e-3
 MAX_KRYLOV = 40
 #: The step h, in the fitted variable, of the difference of the electric load (module docstring).
 ELECTRIC_STEP = 1e-3
+#: CG's tolerance for the electric solves of that difference: their error, ~tol/h of the load,
+#: is the derivative's (at the coupled solve's 1e-8 it was 7 % of dD/d log C at 15 MHz, where
+#: the load hardly depends on C; at 1e-12 the check's central differences agree to 1e-3).
+DIFFERENCE_TOLERANCE = 1e-12
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,22 +57,34 @@ class Direction:
     step: float = ELECTRIC_STEP
 
 
-def electric_load_derivative(problem, u, voltage: float, q, electrical,
-                             step: float) -> np.ndarray:
+def electric_load_derivatives(problem, u, voltage: float, directions) -> list:
     """∂q_e/∂t (n, 3) at the fixed geometry Γ(u) of `problem`
-    (:class:`~rbc_ngs.coupling.problem.ElectroDeformation`): the forward difference of its
-    electric load, `q` at t, with the electrical parameters `electrical` at t + h, h = `step`,
-    solved by the problem's own solver (its parameters set back afterwards; its last solve
-    kept)."""
-    kept, last = problem.electrical, problem.electric.last
+    (:class:`~rbc_ngs.coupling.problem.ElectroDeformation`) along each :class:`Direction` of
+    `directions` (None where its electrical parameters do not change): the forward difference of
+    the electric load, at t and with the direction's parameters at t + h, both solved by the
+    problem's own solver to CG's :data:`DIFFERENCE_TOLERANCE` (its parameters, tolerance and
+    last solve set back afterwards)."""
+    if all(d.electrical is None for d in directions):
+        return [None] * len(directions)
+    solver = problem.electric.potential
+    kept, last, tol = problem.electrical, problem.electric.last, solver.tol
+    out = []
     try:
-        problem.electrical = electrical
-        problem.electric.potential.set_parameters(electrical)
-        shifted = problem.electric_load(u, voltage)
+        solver.tol = DIFFERENCE_TOLERANCE
+        q = problem.electric_load(u, voltage)
+        for direction in directions:
+            if direction.electrical is None:
+                out.append(None)
+                continue
+            problem.electrical = direction.electrical
+            solver.set_parameters(direction.electrical)
+            out.append((problem.electric_load(u, voltage) - q) / direction.step)
+            problem.electrical = kept
+            solver.set_parameters(kept)
     finally:
-        problem.electrical, problem.electric.last = kept, last
-        problem.electric.potential.set_parameters(kept)
-    return (shifted - q) / step
+        problem.electrical, problem.electric.last, solver.tol = kept, last, tol
+        solver.set_parameters(kept)
+    return out
 
 
 def recycled_solves(apply, rhs, *, rtol: float = KRYLOV_TOLERANCE,
@@ -121,13 +139,11 @@ def equilibrium_sensitivities(problem, u, voltage: float, directions) -> tuple[n
         return v - solve(action(v))
 
     rhs = []
-    for direction in directions:
-        force = np.zeros_like(X)
+    electric = electric_load_derivatives(problem, u, voltage, directions)
+    for direction, dq in zip(directions, electric):
+        force = np.zeros_like(X) if dq is None else dq
         if direction.material is not None:
             force = force - problem.model.internal_force_derivative(u, direction.material)
-        if direction.electrical is not None:
-            force = force + electric_load_derivative(problem, u, voltage, q,
-                                                     direction.electrical, direction.step)
         rhs.append(solve(force.ravel()))
     du, residuals = recycled_solves(coupled_tangent, rhs)
     return np.array([d.reshape(X.shape) for d in du]), residuals
