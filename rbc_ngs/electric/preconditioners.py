@@ -1,6 +1,7 @@
-"""Preconditioners of the potential problem (16) for :class:`~rbc_ngs.electric.solver.PotentialSolver`'s
-conjugate gradients: a two-level additive Schwarz method whose coarse space is the P1 space of
-the vertex dofs and whose local solves are Jacobi or block Jacobi on the vertex patches.
+"""Preconditioners of the potential problem (16) for the conjugate gradients of
+:class:`~rbc_ngs.electric.solver.PotentialSolver`: a two-level additive Schwarz method whose
+coarse space is the P1 space of the vertex dofs and whose local solves are Jacobi or block
+Jacobi on the vertex patches.
 """
 from __future__ import annotations
 

@@ -20,7 +20,8 @@ Solvers: a sparse direct factorisation for small systems; otherwise conjugate gr
 complex-symmetric matrix (``conjugate=False``) with a two-level additive Schwarz preconditioner,
 :func:`~rbc_ngs.electric.preconditioners.two_level_preconditioner`. :class:`PotentialSolver`
 solves repeatedly on a moving mesh (warm start, kept preconditioner, parameters changed in
-place); :func:`solve_potential` is its one-shot form. Static condensation is used for p ≥ 4 (tetrahedra of order ≤ 3 have no interior dofs).
+place); :func:`solve_potential` is its one-shot form. Static condensation is used for p ≥ 4
+(tetrahedra of order ≤ 3 have no interior dofs).
 """
 from __future__ import annotations
 
@@ -228,8 +229,8 @@ class PotentialSolver:
       ``"two_level_patches"`` (the same with block Jacobi on the vertex patches,
       :func:`~rbc_ngs.electric.preconditioners.vertex_patches`) or ``"factorisation"`` (a
       sparse Cholesky factorisation of the whole matrix), built on the matrix of an earlier
-      solve and kept while CG needs at most `refresh_iterations` iterations (0: rebuilt for every solve); it is rebuilt before the next
-      solve once a solve needed more;
+      solve and kept while CG needs at most `refresh_iterations` iterations (0: rebuilt for
+      every solve); it is rebuilt before the next solve once a solve needed more;
     - `parallel`: assemble and solve in NGSolve's TaskManager (all cores). On a machine whose
       cores are busy with other work it is several times slower than one thread (its workers
       wait for each other at every vector operation), see docs/validation/results/electric_reuse.md.
