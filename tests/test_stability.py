@@ -130,3 +130,80 @@ def test_a_stopped_and_resumed_path_following_takes_the_same_path(monkeypatch, t
     # a checkpoint from another converged step is not this path's
     other = State(0.3, start.u, start.load)
     assert critical.read_path(tmp_path / "stopped", other) is None
+
+
+class LinearShell:
+    """A stand-in ElectroDeformation at its unloaded state (G(x) = 0): the shell tangent K = I
+    and the load stiffness L = I − A, so that the coupled tangent K − L is the given A; the
+    rigid motions held by the 3-2-1 constraints (node 0: x, y, z; node 1: y, z; node 2: z)."""
+
+    cell_size = 1.0
+
+    def __init__(self, points, A):
+        from types import SimpleNamespace
+
+        from rbc_ngs.mechanics.newton import LinearConstraints
+
+        n = 3 * len(points)
+        self.settings = SimpleNamespace(electrostatic_tension=False)
+        self.surface = SimpleNamespace(vertices=points)
+        self.constraints = LinearConstraints.from_dofs(n, fixed=[0, 1, 2, 4, 5, 8])
+        T = self.constraints.T
+        K = np.eye(n)
+        reduced = T.T @ (T.T @ K).T
+        tangent = SimpleNamespace(toarray=lambda: K, solver=lambda transform: (
+            lambda b: T @ np.linalg.solve(reduced, T.T @ b)))
+        self.model = SimpleNamespace(tangent=lambda g: tangent)
+        self.L = K - A
+
+    def fixed_point_map(self, seed, voltage):
+        return (lambda x: np.zeros_like(x)), {"electric": (np.zeros_like(self.surface.vertices),)}
+
+    def map_derivative(self, voltage, mech):
+        solve = self.model.tangent(None).solver(transform=self.constraints.T)
+        return lambda x, g: (lambda v: solve(self.L @ v))
+
+
+def test_the_inertia_counts_the_deformation_not_the_held_rigid_motions_nor_a_null_mode():
+    """K − L with, on the deformation modes (orthogonal to the six rigid motions, zero at the
+    held dofs), one known negative eigenvalue −1 and an exact null mode, and a field torque
+    that makes the two rotations off the field axis unstable (−γ) while the rotation about it
+    is a null mode: the count on the full Arnoldi space is 1 — the constrained matrix itself
+    has two more negative eigenvalues, the nearly rigid motions of the held cell."""
+    from rbc_ngs.coupling.stability import CoupledPath, deflated, rigid_motions
+
+    rng = np.random.default_rng(7)
+    points = rng.standard_normal((8, 3))
+    n = points.size
+    rigid = np.linalg.qr(rigid_motions(points - points.mean(axis=0)))[0]
+    # the six rigid motions move every pair of points rigidly (to first order)
+    i, j = np.triu_indices(len(points), 1)
+    for r in rigid_motions(points).T:
+        r = r.reshape(-1, 3)
+        np.testing.assert_allclose(np.sum((points[i] - points[j]) * (r[i] - r[j]), axis=1), 0,
+                                   atol=1e-12)
+    held = np.zeros(n, dtype=bool)
+    held[[0, 1, 2, 4, 5, 8]] = True
+    # two deformation modes: orthogonal to the rigid motions and zero at the held dofs
+    modes = np.linalg.svd(np.vstack([rigid.T, np.eye(n)[held]]))[2][12:14].T
+    basis = np.linalg.qr(np.column_stack([rigid, modes, rng.standard_normal((n, n - 8))]))[0]
+    gamma = 0.3
+    spectrum = [0, 0, 0, 0, -gamma, -gamma, -1.0, 0.0] + list(np.linspace(1.0, 5.0, n - 8))
+    A = basis @ np.diag(spectrum) @ basis.T
+    A = A + 0.05 * basis[:, 8:] @ rng.standard_normal((n - 8, n - 8)) @ basis[:, 8:].T
+    problem = LinearShell(points, A)
+    T = problem.constraints.T
+    raw = np.linalg.eigvals(T.T @ A @ T)
+    assert np.sum(raw.real < 0) >= 2  # the held rotations count without the compression
+    path = CoupledPath(problem, None, 1.0, krylov=n)
+    u = np.full(n, 0.1)
+    assert path.inertia(u, 1.0) == 1
+    value, mode = path.mode(u, 1.0)
+    assert abs(value) < 1e-10  # the null mode, not counted
+    # the compression's spectrum: its part on the complement, and the shift on the rest
+    Q = np.linalg.qr(rng.standard_normal((5, 2)))[0]
+    B = np.diag([1.0, 2.0, 3.0, 4.0, 5.0])
+    values = np.sort(np.linalg.eigvals(deflated(B, Q, 9.0)).real)
+    np.testing.assert_allclose(values[-2:], 9.0)
+    Z = np.linalg.svd(np.eye(5) - Q @ Q.T)[0][:, :3]
+    np.testing.assert_allclose(values[:3], np.sort(np.linalg.eigvalsh(Z.T @ B @ Z)), atol=1e-12)

@@ -19,6 +19,16 @@ the constrained K_r = TᵀKT is dense at coarse, and the inertia is the number o
 K_r − Tᵀ L̃ T with negative real part (a dense count). det(K_r − Tᵀ L̃ T) = det K_r · det H, the
 parity rule of ``benchmarks/coupled/eds_stability.py``. The test function ψ = sign(det)·min|eig|
 of the same matrix; the mode is its eigenvector of smallest modulus, in displacements.
+
+The count is that of the deformation, not of the cell's rigid-body motions: the six minimal
+constraints (:func:`~rbc_ngs.coupling.problem.minimal_constraints`) pin single nodes, so the
+constrained space holds nearly rigid motions (a rigid motion less its few pinned components)
+whose eigenvalues are of the order of the shell's softest deformation modes and of either sign
+(the field's torque on the held cell; a rotation about the field axis is a null mode of K − L).
+So the matrix is compressed to the complement of the six rigid motions of the deformed cell
+(:func:`rigid_motions`, :func:`deflated`: they get the eigenvalue s, the shell's stiffness scale
+max|diag K_r|), and an eigenvalue counts as negative only below −NULL·s: one within round-off
+of zero (an exact symmetry's) counts on no CPU.
 """
 from __future__ import annotations
 
@@ -30,6 +40,11 @@ from .motion import MeshQualityError
 from .staggered import centred, relative_change
 
 KRYLOV = 20   # Arnoldi steps of the inertia count (electric solves per converged state)
+#: Eigenvalues of the coupled tangent with real part above −NULL·s (s the shell's stiffness
+#: scale, max|diag K_r|) are not counted as negative (module docstring): far above the
+#: round-off of the dense eigenvalues (~1e-15 s), far below the softest deformation modes
+#: (~1e-4 s at coarse; measured in ``benchmarks/coupled/inertia_reference.py``).
+NULL = 1e-7
 
 
 class CoupledPath(System):
@@ -109,8 +124,9 @@ class CoupledPath(System):
         self.problem._prepare_mesh(g)
 
     def _analysis(self, u, lam):
-        """(eigenvalues, eigenvectors in reduced coordinates) of K_r − Tᵀ L̃ T (module
-        docstring), cached per point."""
+        """(eigenvalues, eigenvectors in reduced coordinates, stiffness scale s) of
+        K_r − Tᵀ L̃ T on the complement of the rigid motions (module docstring), cached per
+        point."""
         key = (np.asarray(u).tobytes(), float(lam))
         if key not in self.analysed:
             apply, _ = self._linear(u, lam)
@@ -119,21 +135,27 @@ class CoupledPath(System):
             start = T @ (T.T @ (x.ravel() if np.any(x) else np.ones(x.size)))
             V, H = arnoldi(apply, start, self.krylov)
             K = self.problem.model.tangent(g).toarray()
-            values, vectors = np.linalg.eig(projected_tangent(T.T @ (T.T @ K).T, T.T @ V, H))
-            self.analysed = {key: (values, vectors)}
+            reduced = T.T @ (T.T @ K).T
+            scale = float(np.max(np.abs(np.diag(reduced))))
+            rigid = T.T @ rigid_motions(self.problem.surface.vertices + g)
+            coupled = projected_tangent(reduced, T.T @ V, H)
+            values, vectors = np.linalg.eig(deflated(coupled, np.linalg.qr(rigid)[0], scale))
+            self.analysed = {key: (values, vectors, scale)}
         return self.analysed[key]
 
     def test(self, u, lam):
-        values, _ = self._analysis(u, lam)
-        sign = np.prod(np.sign(values.real[np.abs(values.imag) < 1e-12 * np.abs(values)]))
+        """ψ = (−1)^(the real eigenvalues counted negative) · min|eig| / max|eig|."""
+        values, _, scale = self._analysis(u, lam)
+        real = values.real[np.abs(values.imag) < 1e-12 * np.abs(values)]
+        sign = (-1.0) ** np.sum(real < -NULL * scale)
         return float(sign * np.min(np.abs(values)) / np.max(np.abs(values)))
 
     def inertia(self, u, lam):
-        values, _ = self._analysis(u, lam)
-        return int(np.sum(values.real < 0))
+        values, _, scale = self._analysis(u, lam)
+        return int(np.sum(values.real < -NULL * scale))
 
     def mode(self, u, lam):
-        values, vectors = self._analysis(u, lam)
+        values, vectors, _ = self._analysis(u, lam)
         k = int(np.argmin(np.abs(values)))
         full = self.problem.constraints.T @ np.real(vectors[:, k])
         return complex(values[k]), full / np.linalg.norm(full)
@@ -144,6 +166,22 @@ def projected_tangent(K, V, H) -> np.ndarray:
     the Arnoldi space V (orthonormal columns) of I − K⁻¹L, H = Vᵀ(I − K⁻¹L)V (module docstring;
     exact, K − L, when V spans the whole space)."""
     return K - K @ V @ (np.eye(H.shape[0]) - H) @ V.T
+
+
+def rigid_motions(points) -> np.ndarray:
+    """The six rigid-body motions (3n, 6) of `points` (n, 3): the translations along the axes
+    and the rotations about the axes through their centroid (flat, node-major)."""
+    arm = points - np.mean(points, axis=0)
+    return np.column_stack([np.tile(e, len(points)) for e in np.eye(3)]
+                           + [np.cross(e, arm).ravel() for e in np.eye(3)])
+
+
+def deflated(A, Q, shift: float) -> np.ndarray:
+    """(I − QQᵀ) A (I − QQᵀ) + shift QQᵀ, Q (n, k) orthonormal: in the basis [Q⊥, Q] the
+    block diagonal of A compressed to the complement of range Q and shift·I on range Q, so
+    its eigenvalues are those of the compression and k times `shift`."""
+    P = np.eye(len(A)) - Q @ Q.T
+    return P @ A @ P + shift * (Q @ Q.T)
 
 
 def arnoldi(apply, start, steps: int):
