@@ -17,8 +17,10 @@ I − K⁻¹L gives V (orthonormal) and H = Vᵀ(I − K⁻¹L)V, so that L ≈ 
 Krylov space (the space of K⁻¹L's dominant eigenvalues, the ones that make K − L singular);
 the constrained K_r = TᵀKT is dense at coarse, and the inertia is the number of eigenvalues of
 K_r − Tᵀ L̃ T with negative real part (a dense count). det(K_r − Tᵀ L̃ T) = det K_r · det H, the
-parity rule of ``benchmarks/coupled/eds_stability.py``. The test function ψ = sign(det)·min|eig|
-of the same matrix; the mode is its eigenvector of smallest modulus, in displacements.
+parity rule of ``benchmarks/coupled/eds_stability.py``. The test function ψ = ±min|eig|/max|eig|
+of the same matrix, its sign (−1) to the number of its real eigenvalues counted negative (the
+sign of det where none is near zero); the mode is its eigenvector of smallest modulus, in
+displacements.
 
 The count is that of the deformation, not of the cell's rigid-body motions: the six minimal
 constraints (:func:`~rbc_ngs.coupling.problem.minimal_constraints`) pin single nodes, so the
@@ -26,8 +28,9 @@ constrained space holds nearly rigid motions (a rigid motion less its few pinned
 whose eigenvalues are of the order of the shell's softest deformation modes and of either sign
 (the field's torque on the held cell; a rotation about the field axis is a null mode of K − L).
 So the matrix is compressed to the complement of the six rigid motions of the deformed cell
-(:func:`rigid_motions`, :func:`deflated`: they get the eigenvalue s, the shell's stiffness scale
-max|diag K_r|), and an eigenvalue counts as negative only below −NULL·s: one within round-off
+(:func:`~rbc_ngs.coupling.stability.rigid_motions`,
+:func:`~rbc_ngs.coupling.stability.deflated`: they get the eigenvalue s, the shell's stiffness
+scale max|diag K_r|), and an eigenvalue counts as negative only below −NULL·s: one within round-off
 of zero (an exact symmetry's) counts on no CPU.
 """
 from __future__ import annotations
