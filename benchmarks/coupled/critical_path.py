@@ -75,7 +75,9 @@ def main(argv=None) -> None:
     used = [s.record["coupling_used"] for s in converged]
     last = converged[-1]
     lines = [f"## Critical path: {args.resolution}, {args.frequency:g} Hz, to "
-             f"{args.voltage_max:g} V (coupling auto, Aitken)", "",
+             f"{args.voltage_max:g} V (coupling auto, Aitken)"
+             + ("" if args.follow_from is None else
+                f", path-following from {args.follow_from:g} V"), "",
              f"`python -m benchmarks.coupled.critical_path --frequency {args.frequency:g} "
              f"--voltage-max {args.voltage_max:g} --steps {args.steps} --resolution "
              f"{args.resolution} --step {args.step:g} --max-path {args.max_path}"

@@ -6,7 +6,8 @@ frequencies 100-300 kHz).
 Each point is the run's potential steps (as ``rbc-ngs electrodeform``); a step that fails after
 its splits hands over to the path-following of the run (``locate_critical``,
 :func:`rbc_ngs.experiments.electrodeform.critical.analyse`), which reports a critical point only
-where two converged states bracket a change of the inertia of K − L. A point whose steps reach
+where two converged states bracket a change of the inertia of K − L (where it finds none, the
+count at the last converged step is recorded beside). A point whose steps reach
 5 V has the inertia counted at its end point: 0 is "no critical point up to 5 V" (the path from
 the unloaded, stable cell keeps K − L's count); a positive count is bracketed among the
 converged steps (counted backwards to the last stable one) and located by the continuation
@@ -63,6 +64,12 @@ def run_point(settings, folder) -> dict:
         sentence, numbers, _ = analyse(problem, converged[-1], settings.voltage_max, folder)
         record.update(path=sentence, critical=numbers if numbers["kind"] else None,
                       reached_V=numbers["reached_V"])
+        counted = None if numbers["kind"] else _count(problem, converged, len(converged) - 1)
+        if counted is not None:  # where the path-following could not start: the last step's
+            record.update(end_inertia=counted[0], end_eigenvalue_N_per_m=counted[1])
+            record["path"] += (f"; the inertia of K − L at the last converged step, "
+                               f"Ψ = {converged[-1].voltage:.4g} V: {counted[0]} (its eigenvalue"
+                               f" nearest zero {counted[1]:.3g} N/m)")
     else:
         record.update(end_point(problem, converged, folder), reached_V=converged[-1].voltage)
     record["analysis_s"] = time.perf_counter() - t0
@@ -165,7 +172,7 @@ def table(records) -> list:
                          f"{c['inertia'][0]} → {c['inertia'][1]} | "
                          f"{c['eigenvalue_N_per_m']:.3g} | {seconds} |")
         else:  # where the steps' end counted ≥ 1, the bound is the continuation's last state
-            top = r["path_end_V"] if r.get("end_inertia") else r["reached_V"]
+            top = r.get("path_end_V", r["reached_V"])
             lines.append(f"{head} none bracketed up to {top:.3g} V | — | ≥ "
                          f"{top / r['gap_m'] / 1e3:.4g} | — | "
                          f"{r.get('end_inertia', '—')} | — | {seconds} |")

@@ -26,7 +26,7 @@ def figure() -> Figure:
                         fmt="o", color="C3", capsize=3)
         else:  # hollow: the steps' end point counted ≥ 1, the path's states 0 (up to its end)
             doubt = bool(r.get("end_inertia"))
-            ax.plot([f], [r["path_end_V" if doubt else "reached_V"] * kv], "^", color="C2",
+            ax.plot([f], [r.get("path_end_V", r["reached_V"]) * kv], "^", color="C2",
                     ms=8, mfc="none" if doubt else "C2")
         cap = r["voltage_max_V"] * kv
     ax.fill_between([90, 310], 0, cap, color="C2", alpha=0.08)
