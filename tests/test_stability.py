@@ -29,6 +29,22 @@ def test_an_invariant_krylov_space_stops_the_arnoldi_run():
     np.testing.assert_allclose(np.sort(np.linalg.eigvals(H).real), [1.0, 2.0], rtol=1e-12)
 
 
+def test_one_arnoldi_run_gives_the_spaces_of_each_size():
+    """stability.krylov_spaces: the (V, H) after 3 and 6 steps of one run are those of runs of
+    3 and 6 steps (the doubling of the inertia count's space costs no restart)."""
+    from rbc_ngs.coupling.stability import krylov_spaces
+
+    rng = np.random.default_rng(5)
+    A = rng.standard_normal((9, 9))
+    b = rng.standard_normal(9)
+    spaces = list(krylov_spaces(lambda v: A @ v, b, [3, 6]))
+    assert [V.shape[1] for V, _ in spaces] == [3, 6]
+    for (V, H), steps in zip(spaces, (3, 6)):
+        W, G = arnoldi(lambda v: A @ v, b, steps)
+        np.testing.assert_array_equal(V, W)
+        np.testing.assert_array_equal(H, G)
+
+
 def test_a_failed_runs_path_following_is_reported_in_one_sentence(monkeypatch):
     """rbc_ngs.experiments.electrodeform.critical: the continuation's finding (here a stand-in
     path with a limit point, and one without) in the words of the run's failure message."""

@@ -8,7 +8,9 @@ load, as the Newton–Krylov solve's action), the eigenvalues of K_r − Tᵀ L 
   electric solve each; all reduced dofs if `--modes` ≥ their number), the matrix
   K_r − Tᵀ L W Wᵀ (exact where L's action on the stiffer modes of K_r is negligible against
   their stiffness, and exact with all modes);
-- the Arnoldi counts of :class:`rbc_ngs.coupling.stability.CoupledPath` with 20, 40 and 80 steps;
+- the Arnoldi counts (:func:`rbc_ngs.coupling.stability.projected_tangent`) with 20, 40 and 80
+  steps, without and with the rigid motions deflated, and the count of
+  :class:`rbc_ngs.coupling.stability.CoupledPath` (its Arnoldi space doubled until it repeats);
 - for the eigenvalues nearest zero: the share of their eigenvector (in displacements) in the
   six rigid-body motions of the deformed cell, and how far each rigid motion lies from the
   constrained space (range T).
@@ -19,7 +21,8 @@ Usage: python -m benchmarks.coupled.inertia_reference [--frequency 1.2e5] [--mod
 Writes its section of docs/validation/results/eds_stability.md (or DIR/eds_stability.md) and
 the numbers (``inertia_reference/<case>_<modes>.json``); the columns L W are cached beside
 (``<case>_L<modes>.npz``, not committed: a rerun resumes from them).
-``--quick``: the 300 kHz point to 1 V in 2 steps, 20 modes.
+``--quick``: the 300 kHz point to 1 V in 2 steps, 20 modes. ``--frequency``: a point of the
+study (Hz).
 """
 from __future__ import annotations
 
@@ -88,10 +91,11 @@ def analyse(problem, state, modes: int, cache):
     apply, _ = system._linear(u, 1.0)
     for krylov in KRYLOVS:
         V, H = stability.arnoldi(apply, start, krylov)
-        raw = np.linalg.eigvals(stability.projected_tangent(Kr, T.T @ V, H))
-        out["arnoldi_raw"][krylov] = summary(raw, 0.0)
-        system.krylov, system.analysed = krylov, {}
-        out["arnoldi"][krylov] = summary(system._analysis(u, 1.0)[0], scale)
+        coupled = stability.projected_tangent(Kr, T.T @ V, H)
+        out["arnoldi_raw"][krylov] = summary(np.linalg.eigvals(coupled), 0.0)
+        out["arnoldi"][krylov] = summary(
+            np.linalg.eigvals(stability.deflated(coupled, Q, scale)), scale)
+    out["count"] = summary(system._analysis(u, 1.0)[0], scale)
     R = np.linalg.qr(stability.rigid_motions(problem.surface.vertices + g))[0]
     values, vectors = np.linalg.eig(reference)
     order = np.argsort(np.abs(values))[:6]
@@ -173,8 +177,9 @@ def page_lines(out, settings, stored, command) -> list:
              row("reference, rigid motions deflated", out["reference"])]
     for krylov in out["arnoldi"]:
         lines += [row(f"Arnoldi {krylov}, K_r − TᵀL̃T", out["arnoldi_raw"][krylov]),
-                  row(f"Arnoldi {krylov}, rigid motions deflated (the count)",
-                      out["arnoldi"][krylov])]
+                  row(f"Arnoldi {krylov}, rigid motions deflated", out["arnoldi"][krylov])]
+    lines.append(row(f"the count (`CoupledPath.inertia`: Arnoldi from {KRYLOVS[0]} steps, "
+                     "doubled until the count repeats; deflated)", out["count"]))
     lines += ["", "Eigenvectors of the reference K_r − TᵀLT nearest zero: their share (of the "
               "squared norm) in the rigid motions of the deformed cell (above 1 %):", ""]
     for z in out["near_zero"]:

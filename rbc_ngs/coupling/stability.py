@@ -13,7 +13,8 @@ converged where a potential step would (the fixed point's test to the settings' 
 
 Stability is that of K − L, not of K (the shell under frozen loads may buckle while the load
 stiffness stabilises the mode): at each converged state an Arnoldi run of `krylov` steps on
-I − K⁻¹L gives V (orthonormal) and H = Vᵀ(I − K⁻¹L)V, so that L ≈ L̃ = K V (I − H) Vᵀ on the
+I − K⁻¹L (doubled, up to 4 `krylov`, until the count below is that of the space half its
+size) gives V (orthonormal) and H = Vᵀ(I − K⁻¹L)V, so that L ≈ L̃ = K V (I − H) Vᵀ on the
 Krylov space (the space of K⁻¹L's dominant eigenvalues, the ones that make K − L singular);
 the constrained K_r = TᵀKT is dense at coarse, and the inertia is the number of eigenvalues of
 K_r − Tᵀ L̃ T with negative real part (a dense count). det(K_r − Tᵀ L̃ T) = det K_r · det H, the
@@ -42,7 +43,9 @@ from .arclength import StepFailure, System
 from .motion import MeshQualityError
 from .staggered import centred, relative_change
 
-KRYLOV = 20   # Arnoldi steps of the inertia count (electric solves per converged state)
+#: Arnoldi steps of the inertia count at first (electric solves per converged state); the
+#: space is doubled (up to 4 KRYLOV) until the count is that of the space half its size.
+KRYLOV = 20
 #: Eigenvalues of the coupled tangent with real part above −NULL·s (s the shell's stiffness
 #: scale, max|diag K_r|) are not counted as negative (module docstring): far above the
 #: round-off of the dense eigenvalues (~1e-15 s), far below the softest deformation modes
@@ -136,13 +139,18 @@ class CoupledPath(System):
             x, g, _, _ = self._map(u, lam)
             T = self.problem.constraints.T
             start = T @ (T.T @ (x.ravel() if np.any(x) else np.ones(x.size)))
-            V, H = arnoldi(apply, start, self.krylov)
             K = self.problem.model.tangent(g).toarray()
             reduced = T.T @ (T.T @ K).T
             scale = float(np.max(np.abs(np.diag(reduced))))
-            rigid = T.T @ rigid_motions(self.problem.surface.vertices + g)
-            coupled = projected_tangent(reduced, T.T @ V, H)
-            values, vectors = np.linalg.eig(deflated(coupled, np.linalg.qr(rigid)[0], scale))
+            rigid = np.linalg.qr(T.T @ rigid_motions(self.problem.surface.vertices + g))[0]
+            count = None
+            for V, H in krylov_spaces(apply, start, [self.krylov * 2 ** k for k in range(3)]):
+                coupled = projected_tangent(reduced, T.T @ V, H)
+                values, vectors = np.linalg.eig(deflated(coupled, rigid, scale))
+                new = int(np.sum(values.real < -NULL * scale))
+                if new == count:
+                    break  # the doubled space counts the same
+                count = new
             self.analysed = {key: (values, vectors, scale)}
         return self.analysed[key]
 
@@ -190,12 +198,20 @@ def deflated(A, Q, shift: float) -> np.ndarray:
 def arnoldi(apply, start, steps: int):
     """`steps` steps of :func:`rbc_ngs.coupling.newton.arnoldi` from `start` (fewer where the
     Krylov space is invariant): the orthonormal basis V (n, m) and H = Vᵀ A V (m, m)."""
+    return list(krylov_spaces(apply, start, [steps]))[-1]
+
+
+def krylov_spaces(apply, start, sizes):
+    """(V, H) as :func:`arnoldi` gives them after each of the increasing step numbers `sizes`,
+    of one Arnoldi run (it ends early, with a last pair, where the Krylov space is
+    invariant)."""
     scale = float(np.linalg.norm(start))
-    for j, basis, H in newton.arnoldi(apply, start, steps):
-        if H[j + 1, j] <= 1e-12 * scale:
-            break
-    m = j + 1
-    return np.column_stack(basis[:m]), H[:m, :m]
+    for j, basis, H in newton.arnoldi(apply, start, sizes[-1]):
+        invariant = H[j + 1, j] <= 1e-12 * scale
+        if invariant or j + 1 in sizes:
+            yield np.column_stack(basis[:j + 1]), H[:j + 1, :j + 1].copy()
+        if invariant:
+            return
 
 
 #: The smallest arclength step (scaled unknowns) before the continuation gives up.
