@@ -64,12 +64,16 @@ def run_point(settings, folder) -> dict:
         sentence, numbers, _ = analyse(problem, converged[-1], settings.voltage_max, folder)
         record.update(path=sentence, critical=numbers if numbers["kind"] else None,
                       reached_V=numbers["reached_V"])
-        counted = None if numbers["kind"] else _count(problem, converged, len(converged) - 1)
-        if counted is not None:  # where the path-following could not start: the last step's
-            record.update(end_inertia=counted[0], end_eigenvalue_N_per_m=counted[1])
-            record["path"] += (f"; the inertia of K − L at the last converged step, "
-                               f"Ψ = {converged[-1].voltage:.4g} V: {counted[0]} (its eigenvalue"
-                               f" nearest zero {counted[1]:.3g} N/m)")
+        if not numbers["kind"]:  # no change bracketed: the count at the last converged step
+            counted = _count(problem, converged, len(converged) - 1)
+            record["path"] += (f"; the inertia of K − L at the last converged step, Ψ = "
+                               f"{converged[-1].voltage:.4g} V: " + (
+                                   "not counted (the shell under its loads has no equilibrium "
+                                   "at the state from either seed)" if counted is None else
+                                   f"{counted[0]} (its eigenvalue nearest zero "
+                                   f"{counted[1]:.3g} N/m)"))
+            if counted is not None:
+                record.update(end_inertia=counted[0], end_eigenvalue_N_per_m=counted[1])
     else:
         record.update(end_point(problem, converged, folder), reached_V=converged[-1].voltage)
     record["analysis_s"] = time.perf_counter() - t0
