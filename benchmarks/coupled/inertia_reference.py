@@ -73,6 +73,7 @@ def analyse(problem, state, modes: int, cache):
     action = newton.load_derivative(load, x, load(x, mech["electric"]), system.size)
     done = dict(np.load(cache)) if cache.exists() else {}
     LW = done.get("LW", np.zeros((len(shell), 0)))
+    cached = LW.shape[1]
     t0 = time.perf_counter()
     for k in range(LW.shape[1], W.shape[1]):
         LW = np.column_stack([LW, T.T @ action(T @ W[:, k])])
@@ -82,7 +83,7 @@ def analyse(problem, state, modes: int, cache):
     scale = float(np.max(np.abs(np.diag(Kr))))
     Q = np.linalg.qr(T.T @ stability.rigid_motions(problem.surface.vertices + g))[0]
     out = {"voltage_V": voltage, "reduced_dofs": len(shell), "modes": W.shape[1],
-           "reference_s": time.perf_counter() - t0, "scale_N_per_m": scale,
+           "reference_s": time.perf_counter() - t0, "cached_columns": cached, "scale_N_per_m": scale,
            "shell_smallest_N_per_m": shell[:6].tolist(),
            "reference_raw": summary(np.linalg.eigvals(reference), 0.0),
            "reference": summary(np.linalg.eigvals(stability.deflated(reference, Q, scale)),
@@ -171,7 +172,8 @@ def page_lines(out, settings, stored, command) -> list:
              f"{out['scale_N_per_m']:.3g} N/m; smallest eigenvalues of K_r: "
              + ", ".join(f"{v:.3g}" for v in out["shell_smallest_N_per_m"][:4]) + " N/m. "
              f"Reference: L on {out['modes']} eigenvectors of K_r "
-             f"({out['modes']} electric solves, {out['reference_s']:.0f} s).", "",
+             f"({out['modes'] - out['cached_columns']} electric solves in {out['reference_s']:.0f}"
+             f" s, {out['cached_columns']} columns from the cache of an earlier run).", "",
              "| matrix | count (Re < −NULL·s) | eigenvalues nearest zero (N/m) |",
              "|---|---|---|", row("reference K_r − TᵀLT", out["reference_raw"]),
              row("reference, rigid motions deflated", out["reference"])]
