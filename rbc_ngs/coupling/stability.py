@@ -27,7 +27,8 @@ The count is that of the deformation, not of the cell's rigid-body motions: the 
 constraints (:func:`~rbc_ngs.coupling.problem.minimal_constraints`) pin single nodes, so the
 constrained space holds nearly rigid motions (a rigid motion less its few pinned components)
 whose eigenvalues are of the order of the shell's softest deformation modes and of either sign
-(the field's torque on the held cell; a rotation about the field axis is a null mode of K − L).
+(the field's torque on the held cell; a rotation about the field axis, in a nearly uniform
+field, is nearly a null mode of K − L).
 So the matrix is compressed to the complement of the six rigid motions of the deformed cell
 (:func:`~rbc_ngs.coupling.stability.rigid_motions`,
 :func:`~rbc_ngs.coupling.stability.deflated`: they get the eigenvalue s, the shell's stiffness
@@ -202,9 +203,9 @@ def arnoldi(apply, start, steps: int):
 
 
 def krylov_spaces(apply, start, sizes):
-    """(V, H) as :func:`arnoldi` gives them after each of the increasing step numbers `sizes`,
-    of one Arnoldi run (it ends early, with a last pair, where the Krylov space is
-    invariant)."""
+    """(V, H) as :func:`rbc_ngs.coupling.stability.arnoldi` gives them, after each of the
+    increasing step numbers `sizes` of one Arnoldi run (it ends early, with a last pair, where
+    the Krylov space is invariant)."""
     scale = float(np.linalg.norm(start))
     for j, basis, H in newton.arnoldi(apply, start, sizes[-1]):
         invariant = H[j + 1, j] <= 1e-12 * scale
