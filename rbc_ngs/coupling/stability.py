@@ -13,12 +13,27 @@ converged where a potential step would (the fixed point's test to the settings' 
 
 Stability is that of K − L, not of K (the shell under frozen loads may buckle while the load
 stiffness stabilises the mode): at each converged state an Arnoldi run of `krylov` steps on
-I − K⁻¹L gives V (orthonormal) and H = Vᵀ(I − K⁻¹L)V, so that L ≈ L̃ = K V (I − H) Vᵀ on the
+I − K⁻¹L (doubled, up to 4 `krylov`, until the count below is that of the space half its
+size) gives V (orthonormal) and H = Vᵀ(I − K⁻¹L)V, so that L ≈ L̃ = K V (I − H) Vᵀ on the
 Krylov space (the space of K⁻¹L's dominant eigenvalues, the ones that make K − L singular);
 the constrained K_r = TᵀKT is dense at coarse, and the inertia is the number of eigenvalues of
 K_r − Tᵀ L̃ T with negative real part (a dense count). det(K_r − Tᵀ L̃ T) = det K_r · det H, the
-parity rule of ``benchmarks/coupled/eds_stability.py``. The test function ψ = sign(det)·min|eig|
-of the same matrix; the mode is its eigenvector of smallest modulus, in displacements.
+parity rule of ``benchmarks/coupled/eds_stability.py``. The test function ψ = ±min|eig|/max|eig|
+of the same matrix, its sign (−1) to the number of its real eigenvalues counted negative (the
+sign of det where none is near zero); the mode is its eigenvector of smallest modulus, in
+displacements.
+
+The count is that of the deformation, not of the cell's rigid-body motions: the six minimal
+constraints (:func:`~rbc_ngs.coupling.problem.minimal_constraints`) pin single nodes, so the
+constrained space holds nearly rigid motions (a rigid motion less its few pinned components)
+whose eigenvalues are of the order of the shell's softest deformation modes and of either sign
+(the field's torque on the held cell; a rotation about the field axis, in a nearly uniform
+field, is nearly a null mode of K − L).
+So the matrix is compressed to the complement of the six rigid motions of the deformed cell
+(:func:`~rbc_ngs.coupling.stability.rigid_motions`,
+:func:`~rbc_ngs.coupling.stability.deflated`: they get the eigenvalue s, the shell's stiffness
+scale max|diag K_r|), and an eigenvalue counts as negative only below −NULL·s: one within round-off
+of zero (an exact symmetry's) counts on no CPU.
 """
 from __future__ import annotations
 
@@ -29,7 +44,14 @@ from .arclength import StepFailure, System
 from .motion import MeshQualityError
 from .staggered import centred, relative_change
 
-KRYLOV = 20   # Arnoldi steps of the inertia count (electric solves per converged state)
+#: Arnoldi steps of the inertia count at first (electric solves per converged state); the
+#: space is doubled (up to 4 KRYLOV) until the count is that of the space half its size.
+KRYLOV = 20
+#: Eigenvalues of the coupled tangent with real part above −NULL·s (s the shell's stiffness
+#: scale, max|diag K_r|) are not counted as negative (module docstring): far above the
+#: round-off of the dense eigenvalues (~1e-15 s), far below the softest deformation modes
+#: (~1e-4 s at coarse; measured in ``benchmarks/coupled/inertia_reference.py``).
+NULL = 1e-7
 
 
 class CoupledPath(System):
@@ -109,31 +131,43 @@ class CoupledPath(System):
         self.problem._prepare_mesh(g)
 
     def _analysis(self, u, lam):
-        """(eigenvalues, eigenvectors in reduced coordinates) of K_r − Tᵀ L̃ T (module
-        docstring), cached per point."""
+        """(eigenvalues, eigenvectors in reduced coordinates, stiffness scale s) of
+        K_r − Tᵀ L̃ T on the complement of the rigid motions (module docstring), cached per
+        point."""
         key = (np.asarray(u).tobytes(), float(lam))
         if key not in self.analysed:
             apply, _ = self._linear(u, lam)
             x, g, _, _ = self._map(u, lam)
             T = self.problem.constraints.T
             start = T @ (T.T @ (x.ravel() if np.any(x) else np.ones(x.size)))
-            V, H = arnoldi(apply, start, self.krylov)
             K = self.problem.model.tangent(g).toarray()
-            values, vectors = np.linalg.eig(projected_tangent(T.T @ (T.T @ K).T, T.T @ V, H))
-            self.analysed = {key: (values, vectors)}
+            reduced = T.T @ (T.T @ K).T
+            scale = float(np.max(np.abs(np.diag(reduced))))
+            rigid = np.linalg.qr(T.T @ rigid_motions(self.problem.surface.vertices + g))[0]
+            count = None
+            for V, H in krylov_spaces(apply, start, [self.krylov * 2 ** k for k in range(3)]):
+                coupled = projected_tangent(reduced, T.T @ V, H)
+                values, vectors = np.linalg.eig(deflated(coupled, rigid, scale))
+                new = int(np.sum(values.real < -NULL * scale))
+                if new == count:
+                    break  # the doubled space counts the same
+                count = new
+            self.analysed = {key: (values, vectors, scale)}
         return self.analysed[key]
 
     def test(self, u, lam):
-        values, _ = self._analysis(u, lam)
-        sign = np.prod(np.sign(values.real[np.abs(values.imag) < 1e-12 * np.abs(values)]))
+        """ψ = (−1)^(the real eigenvalues counted negative) · min|eig| / max|eig|."""
+        values, _, scale = self._analysis(u, lam)
+        real = values.real[np.abs(values.imag) < 1e-12 * np.abs(values)]
+        sign = (-1.0) ** np.sum(real < -NULL * scale)
         return float(sign * np.min(np.abs(values)) / np.max(np.abs(values)))
 
     def inertia(self, u, lam):
-        values, _ = self._analysis(u, lam)
-        return int(np.sum(values.real < 0))
+        values, _, scale = self._analysis(u, lam)
+        return int(np.sum(values.real < -NULL * scale))
 
     def mode(self, u, lam):
-        values, vectors = self._analysis(u, lam)
+        values, vectors, _ = self._analysis(u, lam)
         k = int(np.argmin(np.abs(values)))
         full = self.problem.constraints.T @ np.real(vectors[:, k])
         return complex(values[k]), full / np.linalg.norm(full)
@@ -146,15 +180,39 @@ def projected_tangent(K, V, H) -> np.ndarray:
     return K - K @ V @ (np.eye(H.shape[0]) - H) @ V.T
 
 
+def rigid_motions(points) -> np.ndarray:
+    """The six rigid-body motions (3n, 6) of `points` (n, 3): the translations along the axes
+    and the rotations about the axes through their centroid (flat, node-major)."""
+    arm = points - np.mean(points, axis=0)
+    return np.column_stack([np.tile(e, len(points)) for e in np.eye(3)]
+                           + [np.cross(e, arm).ravel() for e in np.eye(3)])
+
+
+def deflated(A, Q, shift: float) -> np.ndarray:
+    """(I − QQᵀ) A (I − QQᵀ) + shift QQᵀ, Q (n, k) orthonormal: in the basis [Q⊥, Q] the
+    block diagonal of A compressed to the complement of range Q and shift·I on range Q, so
+    its eigenvalues are those of the compression and k times `shift`."""
+    P = np.eye(len(A)) - Q @ Q.T
+    return P @ A @ P + shift * (Q @ Q.T)
+
+
 def arnoldi(apply, start, steps: int):
     """`steps` steps of :func:`rbc_ngs.coupling.newton.arnoldi` from `start` (fewer where the
     Krylov space is invariant): the orthonormal basis V (n, m) and H = Vᵀ A V (m, m)."""
+    return list(krylov_spaces(apply, start, [steps]))[-1]
+
+
+def krylov_spaces(apply, start, sizes):
+    """(V, H) as :func:`rbc_ngs.coupling.stability.arnoldi` gives them, after each of the
+    increasing step numbers `sizes` of one Arnoldi run (it ends early, with a last pair, where
+    the Krylov space is invariant)."""
     scale = float(np.linalg.norm(start))
-    for j, basis, H in newton.arnoldi(apply, start, steps):
-        if H[j + 1, j] <= 1e-12 * scale:
-            break
-    m = j + 1
-    return np.column_stack(basis[:m]), H[:m, :m]
+    for j, basis, H in newton.arnoldi(apply, start, sizes[-1]):
+        invariant = H[j + 1, j] <= 1e-12 * scale
+        if invariant or j + 1 in sizes:
+            yield np.column_stack(basis[:j + 1]), H[:j + 1, :j + 1].copy()
+        if invariant:
+            return
 
 
 #: The smallest arclength step (scaled unknowns) before the continuation gives up.
