@@ -34,6 +34,7 @@ SCRIPTS = {
     "coupled.coupling_compare": ([], []),
     "coupled.critical_path": ([], []),
     "coupled.eds_stability": ([], []),
+    "coupled.inertia_reference": (["--modes", "1068"], []),
     "coupled.electrodeform": ([], []),
     "coupled.electrodeform_convergence": ([], []),
     "coupled.electrodeform_symmetry": ([], []),
