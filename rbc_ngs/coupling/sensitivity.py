@@ -79,8 +79,6 @@ def electric_load_derivatives(problem, u, voltage: float, directions) -> list:
             problem.electrical = direction.electrical
             solver.set_parameters(direction.electrical)
             out.append((problem.electric_load(u, voltage) - q) / direction.step)
-            problem.electrical = kept
-            solver.set_parameters(kept)
     finally:
         problem.electrical, problem.electric.last, solver.tol = kept, last, tol
         solver.set_parameters(kept)
