@@ -49,8 +49,8 @@ from .staggered import centred, relative_change
 KRYLOV = 20
 #: Eigenvalues of the coupled tangent with real part above −NULL·s (s the shell's stiffness
 #: scale, max|diag K_r|) are not counted as negative (module docstring): far above the
-#: round-off of the dense eigenvalues (~1e-15 s), far below the softest deformation modes
-#: (~1e-4 s at coarse; measured in ``benchmarks/coupled/inertia_reference.py``).
+#: round-off of the dense eigenvalues (~1e-15·s), far below the softest deformation modes
+#: (~1e-4·s at coarse; measured in ``benchmarks/coupled/inertia_reference.py``).
 NULL = 1e-7
 
 
