@@ -6,6 +6,7 @@ import pytest
 
 from rbc_ngs import coupled
 from rbc_ngs.coupling import FixedPointError, fixed_point
+from rbc_ngs.la import SingularTangent
 
 
 def test_gmres_solves_and_its_ritz_values_are_the_eigenvalues_of_a_full_krylov_space():
@@ -77,6 +78,20 @@ def test_the_map_derivative_of_electrodeformation_matches_a_central_difference_o
     derivative = action(v.ravel())
     assert np.linalg.norm(derivative - central) <= 2e-2 * np.linalg.norm(central)
     assert np.linalg.norm(central) > 1e-2  # the load stiffness is felt: not a trivial check
+
+    # a shell tangent that cannot be factorised at g is a failed step (split), not a crash
+    class SingularShell:
+        def tangent(self, g):
+            return self
+
+        def solver(self, transform):
+            def solve(b):
+                raise SingularTangent("zero pivot")
+            return solve
+
+    singular = problem.map_derivative(1.5, mech, SingularShell())(x, g)
+    with pytest.raises(FixedPointError, match="shell tangent at G\\(x\\) is singular"):
+        singular(v.ravel())
 
 
 def test_coupled_newton_and_the_fixed_point_reach_one_equilibrium():

@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from ..geometry import diameters
+from ..la import SingularTangent
 from ..mechanics.loads import MembraneTension, tension_nodal_loads
 from . import newton
 from .mesh import MovingDomain
@@ -295,7 +296,8 @@ class ElectroDeformation:
         """derivative(x, g) -> (v ↦ G'(x) v = K(g)⁻¹ L(x) v, flat), for the map of :meth:`fixed_point_map`
         whose last evaluation (`mech`) was G(x) = g: L v the forward difference of the electric
         load (Maxwell, plus the nodal loads of the membrane stress (5) of the same geometry with
-        ``electrostatic_tension``), K(g) the tangent of `mechanics` (default the shell's) at g."""
+        ``electrostatic_tension``), K(g) the tangent of `mechanics` (default the shell's) at g. A
+        singular K(g) raises :class:`~rbc_ngs.coupling.newton.CoupledNewtonError` (the step fails)."""
         mechanics = self.model if mechanics is None else mechanics
 
         def load(x, electric=None):
@@ -307,7 +309,17 @@ class ElectroDeformation:
             self.timings["mechanics"] += time.perf_counter() - t0
             # q(x) of the map's last electric solve (at x)
             action = newton.load_derivative(load, x, load(x, mech["electric"]), self.cell_size)
-            return lambda v: solve(action(v))
+
+            def apply(v):
+                try:
+                    return solve(action(v))
+                except SingularTangent as exc:   # (factorised at the first action)
+                    # no correction from this state: a failed step, split as a stalled one
+                    raise newton.CoupledNewtonError(
+                        f"no coupled Newton correction: the shell tangent at G(x) is singular "
+                        f"({exc})") from None
+
+            return apply
 
         return derivative
 
