@@ -517,3 +517,21 @@ def test_every_shipped_study_loads_and_its_points_validate(name):
     spec = study.load(study.shipped(name))
     for point in study.expand(spec):
         configuration.make_settings(spec["experiment"], point["config"])
+
+
+@pytest.mark.parametrize("set_up", [False, True])
+def test_a_set_up_worker_prints_no_ngsolve_timer_noise(set_up):
+    """More finite-element spaces than ngcore has profiling timers: a plain process prints the
+    library's overflow line on stderr, a worker set up by set_up_worker nothing."""
+    import subprocess
+    import sys
+
+    code = ("import ngsolve\nfrom netgen.occ import unit_square\n"
+            "from rbc_ngs.study.points import NGSOLVE_TIMERS, set_up_worker\n"
+            + ("set_up_worker(1)\n" if set_up else "")
+            + "mesh = ngsolve.Mesh(unit_square.GenerateMesh(maxh=0.5))\n"
+            "for _ in range(NGSOLVE_TIMERS // 2):\n    ngsolve.H1(mesh, order=1)\nprint('done')\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=Path(rbc_ngs.__file__).parent.parent)
+    assert done.returncode == 0 and done.stdout.strip() == "done", done.stderr
+    assert ("no more timer available" in done.stderr) != set_up, done.stderr

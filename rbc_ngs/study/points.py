@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import copy
 import functools
+import os
+import sys
 import threading
 import time
 
@@ -50,10 +52,38 @@ TIME_POINTS = 16
 _ONE_TASK = threading.Lock()  # one point at a time in a process: they share its mesh cache
 
 
-def _limit_threads(threads: int) -> None:
+#: Slots of ngcore's table of profiling timers (NgProfiler::SIZE).
+NGSOLVE_TIMERS = 8192
+
+
+def set_up_worker(threads: int) -> None:
+    """A worker process's NGSolve: `threads` threads, and its table of profiling timers filled
+    (once per process, :func:`_fill_timer_table`)."""
     import ngsolve
 
     ngsolve.SetNumThreads(int(threads))
+    _fill_timer_table()
+
+
+@functools.cache
+def _fill_timer_table() -> None:
+    """Every finite-element space takes profiling timers that are never freed, so a long-lived
+    worker (a sample's fits, a study) would print ngcore's one-time "no more timer available
+    (FESpace), reusing last one" into the run's output: the table is filled here with stderr
+    closed. The timers only profile; the spaces built afterwards share one slot. (For those
+    few milliseconds another thread's stderr is lost too.)"""
+    import ngsolve
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            for _ in range(NGSOLVE_TIMERS):
+                ngsolve.Timer("unused")
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def run_point(experiment: str, config: dict, stops=None, *, runner=run_config, threads: int = 1,
@@ -70,7 +100,7 @@ def run_point(experiment: str, config: dict, stops=None, *, runner=run_config, t
     from ..geometry import reuse_meshes
 
     with _ONE_TASK:
-        _limit_threads(threads)
+        set_up_worker(threads)
         reuse_meshes(4 if reuse else 0)
         start = time.perf_counter()
         try:

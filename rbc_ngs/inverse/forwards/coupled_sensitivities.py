@@ -65,9 +65,9 @@ class FrequencyModel:
 
     def __init__(self, settings, stops, threads: int | None = None):
         if threads is not None:   # an actor on a worker: its share of the cores (as a study's
-            import ngsolve        # point, rbc_ngs.study.points; more threads wait for each other)
+            from ...study.points import set_up_worker   # point; more threads wait for each other)
 
-            ngsolve.SetNumThreads(int(threads))
+            set_up_worker(threads)
         self.settings, self.stops = settings, np.sort(np.asarray(stops, dtype=float))
         self.problem, self.states, self.anchor = None, None, None
         self.counts = {"ramps": 0, "warm_solves": 0, "warm_failures": 0,
