@@ -3,7 +3,8 @@ distributions, each one's 34 kV/m spectrum made by a model with σ = 0.05 µm no
 fitted by ``rbc-ngs fit electrodeform --data CELLS.csv`` (a ``cell`` column) on 2 workers, and
 the population estimates checked against the drawn truths.
 
-    PYTHONPATH=. python -m benchmarks.fits.eds_sample [--cells 24] [--quick] [--out DIR]
+    PYTHONPATH=. python -m benchmarks.fits.eds_sample [--cells 24] [--quick] [--external K]
+        [--out DIR]
 
 The population (:data:`POPULATION`, normal in SI): radius 3.9 ± 0.15 µm, ε_mem 4.5 ± 0.5
 (C = ε₀ ε_mem/d, d = 4.5 nm), µ0 2.5 ± 0.2 µN/m, σ_cell 0.65 ± 0.08 S/m, seed :data:`SEED`;
@@ -24,7 +25,9 @@ columns of 0.05 µm).
 Checked (the issue's acceptance): every fit converged; the mean of the drawn truths of each
 parameter inside ``mean_ci95``, their sample SD inside ``sd_ci95``; the pooled fraction of the
 per-cell, per-parameter 95 % intervals holding their truth (≥ 85 %); total wall time and the
-per-cell median; lines on stderr that are not the fit's own (library noise). Results: a section
+per-cell median; lines on stderr that are not the fit's own (library noise); with
+``--external K``, the first K cells' estimates on an external scheduler against the
+LocalCluster's. Results: a section
 of ``docs/validation/results/eds_fit.md``; the sample's ``cells.csv`` and ``population.json``
 beside the script (``eds_sample_<mode>/``).
 """
@@ -37,6 +40,7 @@ import math
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -134,11 +138,12 @@ def write_sample(path, truths: list, quick: bool, made: list) -> None:
         csv.writer(handle, lineterminator="\n").writerows([header, *rows])
 
 
-def fit_sample(data, out, quick: bool, workers: int = 2) -> tuple:
-    """``rbc-ngs fit electrodeform`` of the sample on `workers` processes: (seconds, stdout,
-    the stderr lines that are not the fit's own)."""
+def fit_sample(data, out, quick: bool, workers: int = 2, scheduler: str | None = None) -> tuple:
+    """``rbc-ngs fit electrodeform`` of the sample on `workers` processes (or on the running
+    Dask `scheduler`): (seconds, stdout, the stderr lines that are not the fit's own)."""
     command = [sys.executable, "-m", "rbc_ngs.cli", "fit", "electrodeform", "--data",
-               relative(data), "--parameters", *NAMES, *CLI_SETS, "--workers", str(workers),
+               relative(data), "--parameters", *NAMES, *CLI_SETS,
+               *(["--scheduler", scheduler] if scheduler else ["--workers", str(workers)]),
                "--model", "simplified" if quick else "full", "--out", relative(out)]
     if not quick:   # the full model by warm starts and sensitivities (eds_fit_sensitivities)
         command += ["--method", "sensitivities"]
@@ -150,6 +155,50 @@ def fit_sample(data, out, quick: bool, workers: int = 2) -> tuple:
     noise = [line for line in done.stderr.splitlines()
              if line.strip() and not line.startswith(("fit:", "rbc-ngs:"))]
     return seconds, done.stdout, noise
+
+
+def _estimates(out) -> dict:
+    return {p.stem: json.loads(p.read_text())["estimates"]
+            for p in sorted((out / "cells").glob("*.json"))}
+
+
+def external_check(data, folder, cells: int, quick: bool, workers: int) -> dict:
+    """The first `cells` cells of the sample `data` fitted again on an external Dask scheduler
+    with separately started workers (``dask scheduler``, ``dask worker``; one thread each, as
+    the LocalCluster's), their per-cell estimates against those of the LocalCluster fit in
+    ``folder/fit``: the largest relative difference."""
+    import os
+
+    lines = data.read_text().splitlines(keepends=True)
+    chosen = sorted({line.split(",")[0] for line in lines[2:]})[:cells]
+    subset = folder / "external" / "cells_data.csv"
+    subset.parent.mkdir(parents=True, exist_ok=True)
+    subset.write_text("".join(lines[:2] + [line for line in lines[2:]
+                                           if line.split(",")[0] in chosen]))
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **{name: "1" for name in (
+        "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS", "MKL_NUM_THREADS")})
+    dask = [str(Path(sys.executable).parent / "dask")]
+    file = folder / "external" / "scheduler.json"
+    file.unlink(missing_ok=True)
+    quiet = dict(env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    processes = [subprocess.Popen(dask + ["scheduler", "--scheduler-file", str(file), "--port",
+                                          "0", "--no-dashboard"], **quiet)]
+    try:
+        while not file.exists():
+            time.sleep(0.2)
+        address = json.loads(file.read_text())["address"]
+        processes.append(subprocess.Popen(dask + ["worker", address, "--nworkers", str(workers),
+                                                  "--nthreads", "1", "--no-dashboard"], **quiet))
+        seconds, _, noise = fit_sample(subset, folder / "external" / "fit", quick,
+                                       scheduler=address)
+    finally:
+        for process in reversed(processes):
+            process.terminate()
+            process.wait(timeout=60)
+    local, external = _estimates(folder / "fit"), _estimates(folder / "external" / "fit")
+    difference = max(abs(external[c][n] / local[c][n] - 1) for c in external for n in NAMES)
+    return {"cells": sorted(external), "seconds": seconds, "largest_relative_difference":
+            difference, "noise": noise}
 
 
 def check(truths: list, folder) -> dict:
@@ -199,6 +248,14 @@ def report(result: dict) -> list:
                      f"{p['mean_ci95'][1]:.4g}] | {'yes' if p['mean_inside'] else '**no**'} | "
                      f"{p['truth_sd']:.3g} | {p['sd']:.3g} [{p['sd_ci95'][0]:.3g}, "
                      f"{p['sd_ci95'][1]:.3g}] | {'yes' if p['sd_inside'] else '**no**'} |")
+    if "external" in result:
+        e = result["external"]
+        lines += ["", f"`--external {len(e['cells'])}`: the cells {', '.join(e['cells'])} fitted "
+                  f"again on an external scheduler (`dask scheduler`, `dask worker --nworkers "
+                  f"{result['workers']} --nthreads 1`) in {e['seconds']:.0f} s: largest relative "
+                  f"difference of a per-cell estimate from the LocalCluster's "
+                  f"{e['largest_relative_difference']:.1e}; lines of library output on stderr: "
+                  f"{len(e['noise'])}."]
     return lines + [""]
 
 
@@ -206,6 +263,8 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cells", type=int, default=24)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--external", type=int, default=0, metavar="K",
+                        help="then fit the first K cells again on an external Dask scheduler")
     add_output_options(parser, "the simplified model makes and fits the spectra")
     args = parser.parse_args(argv)
     outputs = Outputs(__file__, args.out)
@@ -220,6 +279,9 @@ def main(argv=None) -> None:
     result = {"cells": args.cells, "quick": args.quick, "workers": args.workers,
               "seconds": seconds, "noise": noise,
               "truths": truths, "check": check(truths, folder / "fit")}
+    if args.external:
+        result["external"] = external_check(data, folder, args.external, args.quick,
+                                            args.workers)
     (folder / "result.json").write_text(json.dumps(result, indent=2) + "\n")
     lines = report(result)
     print("\n".join(lines))
