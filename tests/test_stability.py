@@ -223,3 +223,70 @@ def test_the_inertia_counts_the_deformation_not_the_held_rigid_motions_nor_a_nul
     np.testing.assert_allclose(values[-2:], 9.0)
     Z = np.linalg.svd(np.eye(5) - Q @ Q.T)[0][:, :3]
     np.testing.assert_allclose(values[:3], np.sort(np.linalg.eigvalsh(Z.T @ B @ Z)), atol=1e-12)
+
+
+class NonlinearShell:
+    """A stand-in ElectroDeformation for the residual form: internal forces K x + c x³
+    (componentwise), electric loads Ψ² (f + B x) on the geometry x, held by the 3-2-1
+    constraints."""
+
+    cell_size = 1.0
+
+    def __init__(self, points, seed=3):
+        from types import SimpleNamespace
+
+        import scipy.sparse as sp
+
+        from rbc_ngs.mechanics.model import ShellTangent
+        from rbc_ngs.mechanics.newton import LinearConstraints
+
+        rng = np.random.default_rng(seed)
+        n = points.size
+        M = rng.standard_normal((n, n))
+        K, self.B = 2 * np.eye(n) + 0.1 * (M + M.T), 0.3 * rng.standard_normal((n, n))
+        self.f, c = rng.standard_normal(n), 0.5
+        self.settings = SimpleNamespace(electrostatic_tension=False, tolerance=1e-9)
+        self.surface = SimpleNamespace(vertices=points)
+        self.constraints = LinearConstraints.from_dofs(n, fixed=[0, 1, 2, 4, 5, 8])
+        self.model = SimpleNamespace(
+            internal_force=lambda x: (K @ x.ravel() + c * x.ravel() ** 3).reshape(-1, 3),
+            tangent=lambda x: ShellTangent(sp.csr_matrix(K + 3 * c * np.diag(
+                np.ravel(x) ** 2)), 0.0, np.zeros(n)))
+
+    def loads(self, x, voltage):
+        return (voltage ** 2 * (self.f + self.B @ np.ravel(x))).reshape(-1, 3), None
+
+    def electric_load(self, x, voltage, electric=None):
+        return (self.loads(x, voltage) if electric is None else electric)[0]
+
+
+def test_the_residual_form_vanishes_at_the_equilibrium_and_its_derivatives_are_its_own():
+    """ResidualPath: R(x, λ) = S [q_int(x) − q_e(x; λ)] + (I − P) x is zero at an equilibrium
+    of the constrained dofs (found by Newton on the plain residual), its tangent action and
+    R_λ agree with central differences of R (the load stiffness by its forward difference,
+    exact for these linear loads), and a displacement off the constrained space is no
+    equilibrium."""
+    from rbc_ngs.coupling.problem import State
+    from rbc_ngs.coupling.stability import ResidualPath
+
+    points = np.random.default_rng(1).standard_normal((4, 3))
+    problem = NonlinearShell(points)
+    T = problem.constraints.T
+    path = ResidualPath(problem, State(0.0, np.zeros_like(points), np.zeros_like(points)), 1.0)
+    lam = 0.7
+    x = np.zeros(points.size)
+    for _ in range(30):   # Newton on Tᵀ(q_int − q_e) = 0 over the constrained dofs
+        r = T.T @ (problem.model.internal_force(x).ravel() - problem.electric_load(
+            x, lam ** 0.5).ravel())
+        J = T.T @ (problem.model.tangent(x).toarray() - lam * problem.B) @ T
+        x = x - T @ np.linalg.solve(J, r)
+    assert np.linalg.norm(path.residual(x, lam)) < 1e-12
+    v = np.random.default_rng(2).standard_normal(x.size)
+    apply, r_lam = path._linear(x + 0.1 * v, lam)
+    h = 1e-6
+    central = (path.residual(x + 0.1 * v + h * v, lam) - path.residual(x + 0.1 * v - h * v, lam))
+    np.testing.assert_allclose(apply(v), central / (2 * h), rtol=1e-6, atol=1e-8)
+    central = (path.residual(x + 0.1 * v, lam + h) - path.residual(x + 0.1 * v, lam - h))
+    np.testing.assert_allclose(r_lam, central / (2 * h), rtol=1e-6, atol=1e-8)
+    off = x + 1e-3 * (v - T @ ((T.T @ v) / np.asarray(T.T @ T @ np.ones(T.shape[1])).ravel()))
+    assert np.linalg.norm(path.residual(off, lam)) > 1e-4

@@ -59,6 +59,8 @@ def main(argv=None) -> None:
     parser.add_argument("--follow-from", type=float, metavar="V",
                         help="the potential steps only to V, then the continuation to "
                              "--voltage-max (default: the continuation only after a failure)")
+    parser.add_argument("--form", choices=["fixed-point", "residual"], default="fixed-point",
+                        help="the path's residual (rbc_ngs.coupling.stability.FORMS)")
     add_output_options(parser, "500 kHz, 2 steps to 0.6 V, then 3 path states towards 1 V")
     args = parser.parse_args(argv)
     if args.quick:
@@ -68,7 +70,8 @@ def main(argv=None) -> None:
     settings = Settings(frequency=args.frequency, voltage_max=top, steps=args.steps,
                         resolution=args.resolution, acceleration="aitken")
     case = f"{args.resolution}_{args.frequency:g}Hz_{args.voltage_max:g}V" + (
-        "" if args.follow_from is None else f"_from_{args.follow_from:g}V")
+        "" if args.follow_from is None else f"_from_{args.follow_from:g}V") + (
+        "" if args.form == "fixed-point" else f"_{args.form}")
     outputs = Outputs(__file__, args.out)
     problem = ElectroDeformation(settings)
     converged, error, seconds = steps(problem, settings)
@@ -77,12 +80,13 @@ def main(argv=None) -> None:
     lines = [f"## Critical path: {args.resolution}, {args.frequency:g} Hz, to "
              f"{args.voltage_max:g} V (coupling auto, Aitken)"
              + ("" if args.follow_from is None else
-                f", path-following from {args.follow_from:g} V"), "",
+                f", path-following from {args.follow_from:g} V")
+             + ("" if args.form == "fixed-point" else f", {args.form} form"), "",
              f"`python -m benchmarks.coupled.critical_path --frequency {args.frequency:g} "
              f"--voltage-max {args.voltage_max:g} --steps {args.steps} --resolution "
              f"{args.resolution} --step {args.step:g} --max-path {args.max_path}"
              + ("" if args.follow_from is None else f" --follow-from {args.follow_from:g}")
-             + "`", "",
+             + ("" if args.form == "fixed-point" else f" --form {args.form}") + "`", "",
              f"Potential steps: {len(converged)} converged to Ψ = {last.voltage:.4g} V in "
              f"{seconds:.1f} s ({used.count('fixed-point')} by the fixed point, "
              f"{used.count('newton')} by Newton"
@@ -106,7 +110,7 @@ def main(argv=None) -> None:
         states = []
         try:
             path, system = stability.follow(problem, last, args.voltage_max, step=args.step,
-                                            max_steps=args.max_path,
+                                            max_steps=args.max_path, form=args.form,
                                             on_state=lambda s, seed: states.append(s.to_json()))
             stopped = None
         except Exception as exc:  # the path's own failure is a result, recorded

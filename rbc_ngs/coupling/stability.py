@@ -11,6 +11,14 @@ branch); unknowns scaled, x/ℓ (ℓ the cell size) and λ/Ψ_ref². The bordere
 by GMRES (:func:`rbc_ngs.coupling.newton.gmres`) to its forcing term; the corrector has
 converged where a potential step would (the fixed point's test to the settings' δ).
 
+Residual form (:class:`ResidualPath`): G is defined only where the shell under the frozen loads
+of Γ(x) has an equilibrium that its load-stepped Newton reaches; near a singular K (the
+frozen-load shell buckles while K − L stays regular) it has none and the fixed-point form stops.
+The equilibrium's own residual, scaled by the fixed constrained inverse S of the shell tangent
+at the path's first state, R = S (q_int(x) − q_e(x)) + (I − P) x (P the projection on the
+constrained displacements), has the same zeros and the tangent S (K(x) − L(x)) + I − P: one
+electric solve per residual and per action, K(x) only multiplied.
+
 Stability is that of K − L, not of K (the shell under frozen loads may buckle while the load
 stiffness stabilises the mode): at each converged state an Arnoldi run of `krylov` steps on
 I − K⁻¹L (doubled, up to 4 `krylov`, until the count below is that of the space half its
@@ -99,17 +107,22 @@ class CoupledPath(System):
         reference = centred(self.problem.surface.vertices)
         return relative_change(x.ravel(), g.ravel(), reference) < self.problem.settings.tolerance
 
+    def _preconditioned(self, u, lam):
+        """v ↦ (I − K(g)⁻¹L(x)) v at (u, λ) (flat, scaled): the tangent the inertia is counted
+        on. (The forward difference needs a direction: a zero v, as the bordered systems' first
+        Krylov vector has, maps to zero.)"""
+        x, g, mech, voltage = self._map(u, lam)
+        action = self.problem.map_derivative(voltage, mech)(x, g)
+        return lambda v: v - action(v) if np.any(v) else v
+
     def _linear(self, u, lam):
         """The actions v ↦ (I − K⁻¹L) v (flat, scaled) and R_λ at (u, λ)."""
         x, g, mech, voltage = self._map(u, lam)
-        action = self.problem.map_derivative(voltage, mech)(x, g)
         solve = self.problem.model.tangent(g).solver(transform=self.problem.constraints.T)
         maxwell = mech["electric"][0]
         # ∂G/∂λ_scaled = K⁻¹ q_e / λ · λ_ref, displacement scaled by ℓ; R = −F
         r_lam = -solve(maxwell.ravel()) / max(lam, 1e-300) / self.size
-        # (the forward difference needs a direction: a zero v, as the bordered systems' first
-        # Krylov vector has, maps to zero)
-        return (lambda v: v - action(v) if np.any(v) else v), r_lam
+        return self._preconditioned(u, lam), r_lam
 
     def solve_bordered(self, u, lam, row, rhs):
         apply, r_lam = self._linear(u, lam)
@@ -136,7 +149,7 @@ class CoupledPath(System):
         point."""
         key = (np.asarray(u).tobytes(), float(lam))
         if key not in self.analysed:
-            apply, _ = self._linear(u, lam)
+            apply = self._preconditioned(u, lam)
             x, g, _, _ = self._map(u, lam)
             T = self.problem.constraints.T
             start = T @ (T.T @ (x.ravel() if np.any(x) else np.ones(x.size)))
@@ -171,6 +184,73 @@ class CoupledPath(System):
         k = int(np.argmin(np.abs(values)))
         full = self.problem.constraints.T @ np.real(vectors[:, k])
         return complex(values[k]), full / np.linalg.norm(full)
+
+
+class ResidualPath(CoupledPath):
+    """The same path by the equilibrium's own residual (module docstring, "Residual form"),
+    R(x, λ) = S [q_int(x) − q_e(x; λ)]/ℓ + (x − P x)/ℓ: S = T (TᵀK₀T)⁻¹ Tᵀ the constrained
+    inverse of the shell tangent at the path's first state (a fixed scaling, so that R is one
+    function along the path and its tangent S (K(x) − L(x)) + I − P is the identity at Ψ = 0),
+    P the projection on the constrained displacements. No shell equilibrium under frozen loads
+    is solved: the path goes on where the frozen-load shell has none near it while K − L is
+    regular. The inertia is counted as :class:`CoupledPath`'s, with K at the state itself."""
+
+    def __init__(self, problem, state, lam_ref: float, krylov: int = KRYLOV):
+        from ..mechanics.model import ShellTangent
+
+        super().__init__(problem, state, lam_ref, krylov)
+        K0 = problem.model.tangent(state.u)
+        T = self._T = problem.constraints.T
+        # its own factorisation: the model's is refilled by the inertia count's tangents
+        self._scale = ShellTangent(K0.sparse, K0.volume_coefficient, K0.volume_gradient
+                                   ).solver(transform=T)
+        self._weights = np.asarray(T.T @ T @ np.ones(T.shape[1])).ravel()
+
+    def _project(self, v):
+        return self._T @ ((self._T.T @ v) / self._weights)
+
+    def _map(self, u, lam):
+        """(x, x, the loads' record, voltage) at the scaled (u, λ): the electric loads and the
+        internal forces at x itself, cached for the last point."""
+        key = (np.asarray(u).tobytes(), float(lam))
+        if self.cache.get("key") != key:
+            voltage = float(np.sqrt(max(lam, 0.0) * self.lam_ref))
+            x = self._x(u)
+            try:
+                electric = self.problem.loads(x, voltage)
+                load = self.problem.electric_load(x, voltage, electric)
+                force = self.problem.model.internal_force(x)
+            except (ValueError, MeshQualityError) as exc:  # an inadmissible shell or mesh
+                raise StepFailure(str(exc)) from exc
+            self.cache = dict(key=key, x=x, g=x, voltage=voltage, force=force,
+                              mech={"electric": electric, "load": load, "u": x})
+        c = self.cache
+        return c["x"], c["g"], c["mech"], c["voltage"]
+
+    def residual(self, u, lam):
+        x, _, mech, _ = self._map(u, lam)
+        x = x.ravel()
+        return (self._scale(self.cache["force"].ravel() - mech["load"].ravel())
+                + x - self._project(x)) / self.size
+
+    def converged(self, y, delta, tol):
+        """The potential step's test with x − ℓR in place of G(x) (to first order the same)."""
+        x = self._x(y[:-1]).ravel()
+        reference = centred(self.problem.surface.vertices)
+        g = x - self.residual(y[:-1], y[-1]) * self.size
+        return relative_change(x, g, reference) < self.problem.settings.tolerance
+
+    def _linear(self, u, lam):
+        """The actions v ↦ (S (K − L) + I − P) v (flat, scaled) and R_λ = −S q_e/λ/ℓ."""
+        x, _, mech, voltage = self._map(u, lam)
+        K = self.problem.model.tangent(x)
+        load = newton.load_derivative(lambda z: self.problem.electric_load(z, voltage), x,
+                                      mech["load"], self.size)
+
+        def apply(v):
+            return self._scale(K @ v - load(v)) + v - self._project(v) if np.any(v) else v
+
+        return apply, -self._scale(mech["load"].ravel()) / max(lam, 1e-300) / self.size
 
 
 def projected_tangent(K, V, H) -> np.ndarray:
@@ -220,7 +300,8 @@ MIN_STEP = 1e-4
 
 
 def follow(problem, state, voltage_stop: float, *, step: float = 0.05, max_steps: int = 40,
-           switch: bool = True, resume=None, critical=None, on_state=None):
+           switch: bool = True, resume=None, critical=None, on_state=None,
+           form: str = "fixed-point"):
     """Pseudo-arclength continuation (:func:`rbc_ngs.coupling.arclength.follow`) of the coupled
     equilibrium of `problem` from its converged `state` (Ψ > 0) towards Ψ = `voltage_stop`
     (λ scaled by its square), switching at a bifurcation with `switch`. `resume`: a
@@ -228,12 +309,15 @@ def follow(problem, state, voltage_stop: float, *, step: float = 0.05, max_steps
     then the shell equilibrium accepted there (the seed of its shell solves; the electric mesh
     is moved to it first), `critical` the critical points found before it (the list the path
     appends to). `on_state(path_state, seed)` after each converged state, `seed` its accepted
-    equilibrium (a :class:`~rbc_ngs.coupling.problem.State`): what a resume needs. Returns
-    (Path, the CoupledPath)."""
+    equilibrium (a :class:`~rbc_ngs.coupling.problem.State`): what a resume needs. `form`:
+    the residual, ``"fixed-point"`` (:class:`CoupledPath`) or ``"residual"``
+    (:class:`ResidualPath`). Returns (Path, the system)."""
     from . import arclength
 
+    if form not in FORMS:
+        raise ValueError(f"form must be one of {', '.join(FORMS)}, got {form!r}")
     lam_ref = float(voltage_stop) ** 2
-    system = CoupledPath(problem, state, lam_ref)
+    system = (CoupledPath if form == "fixed-point" else ResidualPath)(problem, state, lam_ref)
     if resume is not None:
         problem._prepare_mesh(state.u)
     first = resume or arclength.start(system, state.u.ravel() / system.size,
@@ -244,6 +328,11 @@ def follow(problem, state, voltage_stop: float, *, step: float = 0.05, max_steps
                             on_state=None if on_state is None else
                             (lambda s: on_state(s, system.seed)))
     return path, system
+
+
+#: The residuals of the path: its fixed-point form (:class:`CoupledPath`) and the
+#: equilibrium's own (:class:`ResidualPath`).
+FORMS = ("fixed-point", "residual")
 
 
 def voltage(system: CoupledPath, lam: float) -> float:
