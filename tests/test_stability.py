@@ -122,8 +122,8 @@ def test_a_stopped_and_resumed_path_following_takes_the_same_path(monkeypatch, t
     start = State(0.2, np.array([[0.0, 0.04, 0.04]]), np.zeros((1, 3)))
     written, real = [], critical.write_path
 
-    def write(out, first, state, seed, found):
-        real(out, first, state, seed, found)
+    def write(out, first, state, seed, found, form):
+        real(out, first, state, seed, found, form)
         written.append((state, len(found)))
         if out.name == "stopped" and len(written) == 9:
             raise KeyboardInterrupt  # a kill after the checkpoint of the 9th state
@@ -290,3 +290,33 @@ def test_the_residual_form_vanishes_at_the_equilibrium_and_its_derivatives_are_i
     np.testing.assert_allclose(r_lam, central / (2 * h), rtol=1e-6, atol=1e-8)
     off = x + 1e-3 * (v - T @ ((T.T @ v) / np.asarray(T.T @ T @ np.ones(T.shape[1])).ravel()))
     assert np.linalg.norm(path.residual(off, lam)) > 1e-4
+
+
+def test_where_the_fixed_point_form_stops_the_path_goes_on_by_the_residual_form(monkeypatch):
+    """critical.analyse: a fixed-point path that stops (its shell under frozen loads has no
+    equilibrium) after two converged states is continued by the residual form from the second,
+    its seed the shell equilibrium accepted there; the finding names the switch."""
+    from types import SimpleNamespace
+
+    from rbc_ngs.coupling import arclength, stability
+    from rbc_ngs.experiments.electrodeform import critical
+
+    states = [arclength.PathState([0.0] * 3, lam, [0.0] * 4, 0.1) for lam in (0.5, 0.6, 0.8)]
+    seeds = [SimpleNamespace(voltage=2 * s.lam ** 0.5) for s in states]
+    calls = []
+
+    def follow(problem, seed, voltage_max, *, resume, on_state, form, **options):
+        calls.append((form, resume, seed))
+        if form == "fixed-point":
+            for s, accepted in zip(states[:2], seeds):
+                on_state(s, accepted)
+            raise arclength.StepFailure("no mechanical equilibrium")
+        return arclength.Path(states, []), SimpleNamespace(size=1e-6, lam_ref=4.0)
+
+    monkeypatch.setattr(stability, "follow", follow)
+    state = SimpleNamespace(voltage=1.4)
+    sentence, numbers, end = critical.analyse(SimpleNamespace(), state, 2.0, None)
+    assert [c[0] for c in calls] == ["fixed-point", "residual"]
+    assert calls[1][1] is states[1] and calls[1][2] is seeds[1]
+    assert f"by the residual form from Ψ = {seeds[1].voltage:.4g} V" in sentence
+    assert numbers["kind"] is None and end is None

@@ -107,6 +107,14 @@ class CoupledPath(System):
         reference = centred(self.problem.surface.vertices)
         return relative_change(x.ravel(), g.ravel(), reference) < self.problem.settings.tolerance
 
+    def equilibrium(self, u, lam):
+        """(u, total electric load, shell Newton iterations) of the equilibrium at the path's
+        converged (u, λ) (scaled): G evaluated once more there."""
+        voltage = float(np.sqrt(max(lam, 0.0) * self.lam_ref))
+        G, mech = self.problem.fixed_point_map(self.seed, voltage)
+        u = G(self._x(u))
+        return u, mech["load"], mech["newton"]
+
     def _preconditioned(self, u, lam):
         """v ↦ (I − K(g)⁻¹L(x)) v at (u, λ) (flat, scaled): the tangent the inertia is counted
         on. (The forward difference needs a direction: a zero v, as the bordered systems' first
@@ -226,6 +234,11 @@ class ResidualPath(CoupledPath):
                               mech={"electric": electric, "load": load, "u": x})
         c = self.cache
         return c["x"], c["g"], c["mech"], c["voltage"]
+
+    def equilibrium(self, u, lam):
+        """(x, its electric load, 0): the converged x itself (no shell solve)."""
+        x, _, mech, _ = self._map(u, lam)
+        return x, mech["load"], 0
 
     def residual(self, u, lam):
         x, _, mech, _ = self._map(u, lam)

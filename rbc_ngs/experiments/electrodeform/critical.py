@@ -5,7 +5,9 @@ point bracketed by two converged states (the inertia of K − L changes between 
 point or a bifurcation) with its voltage, eigenvalue and mode (``critical_mode.vtu`` in the
 run's folder), and the state beyond it where the path reaches one; or that the inertia did not
 change (the step's solve lost the path, the cell did not lose its stability); or where the
-continuation itself stopped. Complex pairs of eigenvalues (flutter) are not located.
+continuation itself stopped. The path follows the fixed-point form of the residual; where that
+stops (the shell under the frozen loads has no equilibrium near the path), it goes on from its
+last converged state by the equilibrium's own residual (:class:`~rbc_ngs.coupling.stability.ResidualPath`). Complex pairs of eigenvalues (flutter) are not located.
 
 Where the path reaches ``voltage_max`` its end state is the run's result (:func:`end_state`,
 its record's ``coupling_used`` ``"continuation"``). With a folder, every converged state of the
@@ -27,24 +29,26 @@ MAX_PATH_STATES = 20
 PATH_CHECKPOINT = "path_state.json"
 
 
-def write_path(out: Path, start, path_state, seed, critical: list) -> None:
+def write_path(out: Path, start, path_state, seed, critical: list,
+               form: str = "fixed-point") -> None:
     """The checkpoint of the path from the converged step `start` (a
     :class:`~rbc_ngs.coupling.problem.State`) at its converged `path_state`, `seed` the shell
-    equilibrium accepted there, `critical` the critical points found so far."""
+    equilibrium accepted there, `critical` the critical points found so far, `form` the
+    path's residual there (:data:`~rbc_ngs.coupling.stability.FORMS`)."""
     import dataclasses
 
     from ...io import write_json
 
     write_json(Path(out) / PATH_CHECKPOINT, {
-        "from_V": start.voltage, "state": dataclasses.asdict(path_state),
+        "from_V": start.voltage, "form": form, "state": dataclasses.asdict(path_state),
         "seed": {"voltage_V": seed.voltage, "u_m": seed.u, "load_N": seed.load},
         "critical": [c.to_dict() for c in critical]})
 
 
 def read_path(out: Path | None, start):
-    """(PathState, seed State, critical points) of the folder's path checkpoint if it continues
-    from the converged step `start` (the same potential), else None (no folder, no checkpoint,
-    or one of an earlier failure that a later step got past)."""
+    """(PathState, seed State, critical points, form) of the folder's path checkpoint if it
+    continues from the converged step `start` (the same potential), else None (no folder, no
+    checkpoint, or one of an earlier failure that a later step got past)."""
     import json
 
     from ...coupling.arclength import Critical, PathState
@@ -61,7 +65,8 @@ def read_path(out: Path | None, start):
         seed = State(float(s["voltage_V"]), np.array(s["u_m"], dtype=float),
                      np.array(s["load_N"], dtype=float))
         return (PathState(**data["state"]), seed,
-                [Critical.from_dict(c) for c in data["critical"]])
+                [Critical.from_dict(c) for c in data["critical"]],
+                data.get("form", "fixed-point"))
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"--resume: {path} cannot be read ({type(exc).__name__}: {exc}); "
                          "remove it to start the path-following anew") from None
@@ -76,13 +81,11 @@ def end_state(problem, system, path):
     from ...coupling.problem import State, record
 
     last = path.states[-1]
-    voltage = stability.voltage(system, last.lam)
-    G, mech = problem.fixed_point_map(system.seed, voltage)
-    u = G(np.reshape(last.u, (-1, 3)) * system.size)
-    new = State(voltage, u, mech["load"])
+    u, load, newton_iterations = system.equilibrium(last.u, last.lam)
+    new = State(stability.voltage(system, last.lam), u, load)
     problem.electric.report_fields()
     new.record = record(problem, new, changes=[], iterations=len(path.states) - 1,
-                        newton_iterations=mech["newton"], coupling_used="continuation")
+                        newton_iterations=newton_iterations, coupling_used="continuation")
     return new
 
 
@@ -93,21 +96,36 @@ def analyse(problem, state, voltage_max: float, out: Path | None) -> tuple[str, 
     from ...coupling.arclength import ContinuationError
 
     resumed = read_path(out, state)
-    seed, resume, critical = (state, None, []) if resumed is None else (
-        resumed[1], resumed[0], resumed[2])
+    seed, resume, critical, form = (state, None, [], "fixed-point") if resumed is None else (
+        resumed[1], resumed[0], resumed[2], resumed[3])
     start = f"path-following from Ψ = {state.voltage:.4g} V" + (
         "" if resumed is None else f" (resumed at Ψ = {voltage_max * resume.lam ** 0.5:.4g} V)")
-    checkpoint = None if out is None else (
-        lambda s, accepted: write_path(out, state, s, accepted, critical))
-    try:
-        path, system = stability.follow(problem, seed, voltage_max, max_steps=MAX_PATH_STATES,
-                                        resume=resume, critical=critical, on_state=checkpoint)
-    except (ContinuationError, ArithmeticError, RuntimeError, ValueError) as exc:
-        # (StepFailure is an ArithmeticError; a failed inner solve ends the path there)
-        stopped = getattr(exc, "state", None)
-        reached = state.voltage if stopped is None else voltage_max * max(stopped.lam, 0.0) ** 0.5
-        return (f"{start}: no critical point bracketed before it stopped at Ψ = {reached:.4g} V "
-                f"({exc})", {"kind": None, "reached_V": reached}, None)
+    latest = {}
+
+    def converged(path_state, accepted):
+        latest.update(state=path_state, seed=accepted)
+        if out is not None:
+            write_path(out, state, path_state, accepted, critical, form)
+
+    while True:
+        try:
+            path, system = stability.follow(problem, seed, voltage_max, resume=resume,
+                                            max_steps=MAX_PATH_STATES, critical=critical,
+                                            on_state=converged, form=form)
+            break
+        except (ContinuationError, ArithmeticError, RuntimeError, ValueError) as exc:
+            # (StepFailure is an ArithmeticError; a failed inner solve ends the path there)
+            if form == "fixed-point":   # the frozen-load shell found no equilibrium: go on
+                form = "residual"       # from the last converged state by the residual itself
+                if latest:
+                    resume, seed = latest["state"], latest["seed"]
+                start += f"; by the residual form from Ψ = {seed.voltage:.4g} V"
+                continue
+            stopped = getattr(exc, "state", None)
+            reached = state.voltage if stopped is None else \
+                voltage_max * max(stopped.lam, 0.0) ** 0.5
+            return (f"{start}: no critical point bracketed before it stopped at Ψ = "
+                    f"{reached:.4g} V ({exc})", {"kind": None, "reached_V": reached}, None)
     end = end_state(problem, system, path) if path.states[-1].lam == 1.0 else None
     return (*_finding(problem, system, path, start, out), end)
 
