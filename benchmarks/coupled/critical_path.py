@@ -59,7 +59,7 @@ def main(argv=None) -> None:
     parser.add_argument("--follow-from", type=float, metavar="V",
                         help="the potential steps only to V, then the continuation to "
                              "--voltage-max (default: the continuation only after a failure)")
-    parser.add_argument("--form", choices=["fixed-point", "residual"], default="fixed-point",
+    parser.add_argument("--form", choices=stability.FORMS, default=stability.FORMS[0],
                         help="the path's residual (rbc_ngs.coupling.stability.FORMS)")
     add_output_options(parser, "500 kHz, 2 steps to 0.6 V, then 3 path states towards 1 V")
     args = parser.parse_args(argv)
